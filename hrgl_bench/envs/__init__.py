@@ -1,0 +1,10 @@
+"""Environments: the grid core, the shared observation builder, and the MuJoCo quadrotor variant."""
+
+from hrgl_bench.envs.config import Action, RewardConfig, TaskConfig, task_config_for_map
+from hrgl_bench.envs.gridmap import GridMap, MapError, load_map, parse_map_text
+from hrgl_bench.envs.registration import grid_env_id, register_envs
+
+register_envs()
+
+__all__ = ["Action", "GridMap", "MapError", "RewardConfig", "TaskConfig", "grid_env_id", "load_map",
+           "parse_map_text", "register_envs", "task_config_for_map"]

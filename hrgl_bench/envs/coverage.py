@@ -1,0 +1,161 @@
+"""Coverage bookkeeping over N environments, shared by the grid core and the MuJoCo variant.
+
+Uncovered targets are stored per environment on a padded copy of the map, so that sensor footprints
+and local crops near the border index into padding instead of needing bounds checks. Padding cells are
+never targets. A running count of uncovered targets per g-by-g block feeds the pooled global map
+without re-pooling every step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+
+@dataclass(frozen=True)
+class PaddedLayout:
+    """Index arithmetic between the map's flat cells and a padded flat grid."""
+
+    height: int
+    width: int
+    pad: int
+
+    def __post_init__(self) -> None:
+        if self.pad < 1:
+            raise ValueError(f"pad must be >= 1 so a padding cell exists, got {self.pad}")
+
+    @property
+    def padded_height(self) -> int:
+        return self.height + 2 * self.pad
+
+    @property
+    def padded_width(self) -> int:
+        return self.width + 2 * self.pad
+
+    @property
+    def padded_cells(self) -> int:
+        return self.padded_height * self.padded_width
+
+    @property
+    def padding_cell(self) -> int:
+        """A padded index that lies outside the map: the always-empty sink for invalid lookups."""
+        return 0
+
+    def to_padded(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        return (np.asarray(rows) + self.pad) * self.padded_width + np.asarray(cols) + self.pad
+
+    def flat_to_padded(self, flat: np.ndarray) -> np.ndarray:
+        rows, cols = np.divmod(np.asarray(flat), self.width)
+        return self.to_padded(rows, cols)
+
+    def pad_layer(self, layer: np.ndarray, value) -> np.ndarray:
+        return np.pad(layer, self.pad, constant_values=value)
+
+
+def pooled_block_ids(layout: PaddedLayout, pool: int) -> tuple[np.ndarray, int, int]:
+    """Block id of every padded cell (padding cells map to the extra id ``gh * gw``)."""
+    h, w = layout.height, layout.width
+    gh, gw = -(-h // pool), -(-w // pool)
+    rows, cols = np.divmod(np.arange(h * w), w)
+    ids = np.full(layout.padded_cells, gh * gw, dtype=np.int64)
+    ids[layout.to_padded(rows, cols)] = (rows // pool) * gw + cols // pool
+    return ids, gh, gw
+
+
+class CoverageTracker:
+    """Which targets each of N environments has covered, and the metrics derived from it."""
+
+    def __init__(self, layout: PaddedLayout, num_envs: int, pool: int, milestones: tuple[float, ...]):
+        self.layout = layout
+        self.num_envs = num_envs
+        self.block_ids, self.global_h, self.global_w = pooled_block_ids(layout, pool)
+        self.num_blocks = self.global_h * self.global_w
+        self.milestones = np.asarray(milestones, dtype=np.float64)
+        self._milestone_list = [float(m) for m in milestones]
+        self.uncovered = np.zeros((num_envs, layout.padded_cells), dtype=bool)
+        self.block_uncovered = np.zeros((num_envs, self.num_blocks + 1), dtype=np.int32)
+        self.total = np.ones(num_envs, dtype=np.int32)
+        self.covered = np.zeros(num_envs, dtype=np.int32)
+        self.milestone_step = np.full((num_envs, len(milestones)), -1, dtype=np.int32)
+        self._rows = np.arange(num_envs)[:, None]
+        self._windows: dict[int, np.ndarray] = {}
+        self._block_offsets = (np.arange(num_envs) * (self.num_blocks + 1))[:, None]
+
+    def reset(self, envs: np.ndarray, targets: np.ndarray) -> None:
+        """Restart the given envs with ``targets``: one ``(H, W)`` layer for all, or one per env."""
+        envs = np.asarray(envs, dtype=np.int64)
+        if targets.ndim == 2:
+            targets = np.broadcast_to(targets, (len(envs), *targets.shape))
+        padded = np.pad(targets, ((0, 0), (self.layout.pad,) * 2, (self.layout.pad,) * 2))
+        padded = padded.reshape(len(envs), -1)
+        self.uncovered[envs] = padded
+        counts = np.zeros((len(envs), self.num_blocks + 1), dtype=np.int32)
+        for i in range(len(envs)):
+            counts[i] = np.bincount(self.block_ids[padded[i]], minlength=self.num_blocks + 1)
+        self.block_uncovered[envs] = counts
+        self.total[envs] = np.maximum(padded.sum(axis=1), 1)
+        self.covered[envs] = 0
+        self.milestone_step[envs] = -1
+
+    def apply_view(self, cells: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """Cover the padded ``cells`` (N, F) each env sees; returns newly covered counts (N,).
+
+        Entries equal to ``layout.padding_cell`` are no-ops, which is how callers mask envs or cells.
+        """
+        seen = self.uncovered[self._rows, cells]
+        newly = seen.sum(axis=1, dtype=np.int32)
+        if not newly.any():
+            return newly
+        self.uncovered[self._rows, cells] = False
+        blocks = (self.block_ids[cells] + self._block_offsets)[seen]
+        self.block_uncovered.reshape(-1)[:] -= np.bincount(
+            blocks, minlength=self.block_uncovered.size).astype(np.int32)
+        self.covered += newly
+        self._record_milestones(steps)
+        return newly
+
+    def apply_view_one(self, env: int, cells: np.ndarray, step: int) -> int:
+        """:meth:`apply_view` for a single env with Python-scalar bookkeeping (the N = 1 fast path)."""
+        row = self.uncovered[env]
+        seen = row[cells]
+        newly = int(np.count_nonzero(seen))
+        if newly:
+            hit = cells[seen]
+            row[hit] = False
+            self.block_uncovered[env] -= np.bincount(self.block_ids[hit], minlength=self.num_blocks + 1
+                                                     ).astype(np.int32)
+            self.covered[env] += newly
+            rate = int(self.covered[env]) / int(self.total[env])
+            marks = self.milestone_step[env]
+            for k, milestone in enumerate(self._milestone_list):
+                if marks[k] < 0 and rate >= milestone - 1e-12:
+                    marks[k] = step
+        return newly
+
+    def _record_milestones(self, steps: np.ndarray) -> None:
+        if not len(self.milestones):
+            return
+        reached = self.coverage_rate[:, None] >= self.milestones[None, :] - 1e-12
+        first = reached & (self.milestone_step < 0)
+        if first.any():
+            self.milestone_step[first] = np.broadcast_to(steps[:, None], first.shape)[first]
+
+    def windows(self, size: int) -> np.ndarray:
+        """A strided (N, Hp-size+1, Wp-size+1, size, size) view of every size-by-size window."""
+        if size not in self._windows:
+            lay = self.layout
+            grid = self.uncovered.reshape(self.num_envs, lay.padded_height, lay.padded_width)
+            self._windows[size] = sliding_window_view(grid, (size, size), axis=(1, 2))
+        return self._windows[size]
+
+    @property
+    def coverage_rate(self) -> np.ndarray:
+        return self.covered / self.total
+
+    def uncovered_map(self, env: int) -> np.ndarray:
+        """``(H, W)`` bool of env's remaining targets (a copy)."""
+        lay = self.layout
+        grid = self.uncovered[env].reshape(lay.padded_height, lay.padded_width)
+        return grid[lay.pad:lay.pad + lay.height, lay.pad:lay.pad + lay.width].copy()

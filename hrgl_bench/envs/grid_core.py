@@ -1,0 +1,296 @@
+"""The batched grid coverage core: N environments stepped in lockstep with numpy, no per-env loop.
+
+Step semantics (paper 2.2, uavSim where the paper is silent):
+
+1. The action is applied. A move into an obstacle, an NFZ or off the map leaves the UAV in place and
+   counts as a safety-controller activation, as does LAND off a landing zone. LAND on a landing zone
+   lands and ends the episode. HOVER stays.
+2. Every action, LAND included, costs one unit of battery.
+3. Unless it just landed, the UAV's camera covers the targets it sees from its new cell. The view at
+   reset does not count: nothing is seen before the first action.
+4. Reward: ``coverage`` per newly covered cell, ``step`` unless the step ended landed, ``blocked`` per
+   safety activation, ``crash`` when the battery is empty and the UAV has not landed.
+5. The episode terminates on landing or an empty battery (a crash if not landed), and truncates at
+   ``max_steps``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hrgl_bench.envs.config import MOVES, Action, TaskConfig
+from hrgl_bench.envs.coverage import CoverageTracker
+from hrgl_bench.envs.gridmap import GridMap, load_map, validate_map
+from hrgl_bench.envs.observation import ObservationBuilder, layout_for
+from hrgl_bench.envs.visibility import cached_visibility, footprint_offsets
+
+
+@dataclass(frozen=True)
+class MoveTables:
+    """Per (cell, action): the next cell and whether the safety controller refuses the action."""
+
+    next_cell: np.ndarray
+    refused: np.ndarray
+    lands: np.ndarray
+
+
+def build_move_tables(gmap: GridMap, actions: tuple[Action, ...]) -> MoveTables:
+    h, w = gmap.shape
+    rows, cols = np.divmod(np.arange(h * w), w)
+    blocked = gmap.blocked
+    next_cell = np.empty((h * w, len(actions)), dtype=np.int64)
+    refused = np.zeros((h * w, len(actions)), dtype=bool)
+    lands = np.zeros((h * w, len(actions)), dtype=bool)
+    landing = gmap.landing.reshape(-1)
+    for k, action in enumerate(actions):
+        dr, dc = MOVES[action]
+        nr, nc = rows + dr, cols + dc
+        inside = (nr >= 0) & (nr < h) & (nc >= 0) & (nc < w)
+        ok = inside.copy()
+        ok[inside] = ~blocked[nr[inside], nc[inside]]
+        next_cell[:, k] = np.where(ok, nr * w + nc, rows * w + cols)
+        if action == Action.LAND:
+            lands[:, k] = landing
+            refused[:, k] = ~landing
+        elif action != Action.HOVER:
+            refused[:, k] = ~ok
+    return MoveTables(next_cell, refused, lands)
+
+
+def sensor_cells(gmap: GridMap, config: TaskConfig, coverage: CoverageTracker) -> np.ndarray:
+    """``(H*W, F)`` padded indices each cell's camera sees; unseen offsets point at the padding cell."""
+    h, w = gmap.shape
+    table = cached_visibility(gmap, config.sensor_half_size)
+    offsets = footprint_offsets(config.sensor_half_size)
+    rows, cols = np.divmod(np.arange(h * w), w)
+    cells = coverage.layout.to_padded(rows[:, None] + offsets[None, :, 0], cols[:, None] + offsets[None, :, 1])
+    return np.where(table, cells, coverage.layout.padding_cell)
+
+
+@dataclass
+class StepResult:
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    newly_covered: np.ndarray
+    refused: np.ndarray
+
+
+class GridCore:
+    """N coverage environments on one map. Arrays are indexed by env; positions are flat cells."""
+
+    def __init__(self, config: TaskConfig, num_envs: int, seed: int | None = None,
+                 gmap: GridMap | None = None):
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.config = config
+        self.map = gmap if gmap is not None else load_map(config.map, sensor_half_size=config.sensor_half_size)
+        if gmap is not None:
+            validate_map(self.map, sensor_half_size=config.sensor_half_size)
+        self.num_envs = num_envs
+        self.actions = config.actions
+        self.num_actions = len(self.actions)
+        self.moves = build_move_tables(self.map, self.actions)
+        self.coverage = CoverageTracker(layout_for(self.map, config), num_envs, config.global_pool,
+                                        config.milestones)
+        self.observer = ObservationBuilder(self.map, config, self.coverage.layout)
+        self.sensor = sensor_cells(self.map, config, self.coverage)
+        self.landing_cells = np.flatnonzero(self.map.landing)
+        self.max_steps = config.max_steps if config.max_steps is not None else np.iinfo(np.int32).max
+        self._obs = self.observer.allocate(num_envs)
+        self._rngs = [np.random.default_rng() for _ in range(num_envs)]
+        self.pos = np.zeros(num_envs, dtype=np.int64)
+        self.battery = np.zeros(num_envs, dtype=np.int32)
+        self.steps = np.zeros(num_envs, dtype=np.int32)
+        self.landed = np.zeros(num_envs, dtype=bool)
+        self.crashed = np.zeros(num_envs, dtype=bool)
+        self.done = np.ones(num_envs, dtype=bool)
+        self.safety_activations = np.zeros(num_envs, dtype=np.int32)
+        self.return_reward = np.zeros(num_envs, dtype=np.float64)
+        self._reward = config.reward
+        # Reward terms fixed by (cell, action): the step cost unless landing, and the safety penalty.
+        self._action_reward = (config.reward.step * ~self.moves.lands
+                               + config.reward.blocked * self.moves.refused).astype(np.float64)
+        self._milestone_keys = [milestone_key(m) for m in config.milestones]
+        self.seed(seed)
+
+    def seed(self, seed: int | None) -> None:
+        """Env i draws from its own generator seeded ``seed + i``, as gymnasium vector envs do."""
+        if seed is None:
+            root = np.random.SeedSequence()
+            self._rngs = [np.random.default_rng(s) for s in root.spawn(self.num_envs)]
+        else:
+            self._rngs = [np.random.default_rng(seed + i) for i in range(self.num_envs)]
+
+    @property
+    def observation_shape(self):
+        return self.observer.shape
+
+    def reset(self, envs: np.ndarray | None = None, observe: bool = True) -> dict[str, np.ndarray] | None:
+        """Start new episodes in ``envs`` (all when None); returns the observation buffers if asked."""
+        envs = np.arange(self.num_envs) if envs is None else np.asarray(envs, dtype=np.int64).reshape(-1)
+        if len(envs):
+            lo, hi = self.config.battery_range
+            draws = [(rng.integers(lo, hi + 1), rng.integers(len(self.landing_cells)))
+                     for rng in (self._rngs[i] for i in envs)]
+            battery, start = (np.array(col) for col in zip(*draws, strict=True))
+            self.battery[envs] = battery
+            self.pos[envs] = self.landing_cells[start]
+            self.steps[envs] = 0
+            self.landed[envs] = False
+            self.crashed[envs] = False
+            self.done[envs] = False
+            self.safety_activations[envs] = 0
+            self.return_reward[envs] = 0.0
+            self.coverage.reset(envs, self._episode_targets(envs))
+        return self.observe() if observe else None
+
+    def _episode_targets(self, envs: np.ndarray) -> np.ndarray:
+        if not self.config.random_targets:
+            return self.map.target
+        from hrgl_bench.envs.generator import sample_targets
+
+        return np.stack([sample_targets(self.map, self._rngs[i], self.config.target_fraction,
+                                        self.config.sensor_half_size) for i in envs])
+
+    def observe(self) -> dict[str, np.ndarray]:
+        return self.observer.build(self._obs, self.pos, self.coverage, self.battery)
+
+    def check_actions(self, actions) -> np.ndarray:
+        actions = np.asarray(actions)
+        if actions.shape != (self.num_envs,):
+            raise ValueError(f"expected a batch of {self.num_envs} actions with shape ({self.num_envs},), "
+                             f"got shape {actions.shape}")
+        if not np.issubdtype(actions.dtype, np.integer):
+            raise TypeError(f"actions must be integers, got dtype {actions.dtype}")
+        if actions.min() < 0 or actions.max() >= self.num_actions:
+            bad = int(actions[(actions < 0) | (actions >= self.num_actions)][0])
+            raise ValueError(f"action {bad} is outside the action space Discrete({self.num_actions})")
+        return actions
+
+    def step(self, actions, active: np.ndarray | None = None, *, checked: bool = False) -> StepResult:
+        """Advance every env (or only ``active`` ones) by one action.
+
+        ``checked=True`` skips action validation for callers that have already validated them.
+        """
+        if not checked:
+            actions = self.check_actions(actions)
+        live = ~self.done if active is None else np.asarray(active, dtype=bool)
+        stale = self.done if active is None else self.done & live
+        if stale.any():
+            raise RuntimeError(f"env(s) {np.flatnonzero(stale).tolist()} stepped after their episode "
+                               "ended; call reset first")
+        all_live = active is None
+        pos = self.pos
+        key = pos * self.num_actions + actions
+        moves = self.moves
+        next_cell = moves.next_cell.take(key)
+        refused = moves.refused.take(key)
+        lands = moves.lands.take(key)
+        reward = self._action_reward.take(key)
+        if not all_live:
+            next_cell = np.where(live, next_cell, pos)
+            refused &= live
+            lands &= live
+            reward *= live
+        self.pos = next_cell
+        spent = np.int32(1) if all_live else live.astype(np.int32)
+        self.battery -= spent
+        self.steps += spent
+        self.landed |= lands
+        self.safety_activations += refused
+        cells = self.sensor[next_cell]
+        sensing = ~lands if all_live else live & ~lands
+        if not sensing.all():
+            cells = np.where(sensing[:, None], cells, self.coverage.layout.padding_cell)
+        newly = self.coverage.apply_view(cells, self.steps)
+        empty = self.battery <= 0
+        if not all_live:
+            empty &= live
+        terminated = lands | empty
+        if empty.any():
+            crashed = empty & ~self.landed
+            self.crashed |= crashed
+            reward += self._reward.crash * crashed
+        if newly.any():
+            reward += self._reward.coverage * newly
+        truncated = self.steps >= self.max_steps
+        if truncated.any():
+            truncated &= ~terminated
+            if not all_live:
+                truncated &= live
+        self.return_reward += reward
+        self.done |= terminated | truncated
+        return StepResult(reward, terminated, truncated, newly, refused)
+
+    def step_one(self, action: int, env: int = 0) -> tuple[float, bool, bool]:
+        """Step one env with Python scalars: the same rules and tables as :meth:`step`, minus the
+        per-call array overhead that dominates at N = 1. Returns (reward, terminated, truncated)."""
+        if self.done[env]:
+            raise RuntimeError(f"env {env} stepped after its episode ended; call reset first")
+        key = int(self.pos[env]) * self.num_actions + action
+        moves = self.moves
+        cell = int(moves.next_cell.flat[key])
+        lands = bool(moves.lands.flat[key])
+        refused = bool(moves.refused.flat[key])
+        reward = float(self._action_reward.flat[key])
+        self.pos[env] = cell
+        self.battery[env] -= 1
+        self.steps[env] += 1
+        steps = int(self.steps[env])
+        if refused:
+            self.safety_activations[env] += 1
+        if lands:
+            self.landed[env] = True
+        else:
+            reward += self._reward.coverage * self.coverage.apply_view_one(env, self.sensor[cell], steps)
+        terminated = lands or int(self.battery[env]) <= 0
+        if terminated and not lands and not self.landed[env]:
+            self.crashed[env] = True
+            reward += self._reward.crash
+        truncated = not terminated and steps >= self.max_steps
+        self.return_reward[env] += reward
+        if terminated or truncated:
+            self.done[env] = True
+        return reward, terminated, truncated
+
+    def metrics(self) -> dict[str, np.ndarray]:
+        """Per-env episode metrics (uavSim's names where they exist)."""
+        cov = self.coverage.coverage_rate
+        out = {
+            "coverage": cov,
+            "landed": self.landed.copy(),
+            "crashed": self.crashed.copy(),
+            "cral": cov * self.landed,
+            "steps": self.steps.copy(),
+            "battery": self.battery.copy(),
+            "safety_activations": self.safety_activations.copy(),
+            "return": self.return_reward.copy(),
+        }
+        for k, key in enumerate(self._milestone_keys):
+            out[key] = self.coverage.milestone_step[:, k].copy()
+        return out
+
+    def metrics_of(self, env: int) -> dict[str, float | int | bool]:
+        """The :meth:`metrics` of one env as Python scalars, without building the batched arrays."""
+        cov = self.coverage
+        coverage = int(cov.covered[env]) / int(cov.total[env])
+        landed = bool(self.landed[env])
+        out = {
+            "coverage": coverage, "landed": landed, "crashed": bool(self.crashed[env]),
+            "cral": coverage * landed, "steps": int(self.steps[env]), "battery": int(self.battery[env]),
+            "safety_activations": int(self.safety_activations[env]), "return": float(self.return_reward[env]),
+        }
+        for key, step in zip(self._milestone_keys, cov.milestone_step[env].tolist(), strict=True):
+            out[key] = step
+        return out
+
+    def cell_of(self, env: int) -> tuple[int, int]:
+        return tuple(int(v) for v in divmod(int(self.pos[env]), self.map.shape[1]))
+
+
+def milestone_key(milestone: float) -> str:
+    """Info key of the first step at which coverage reached ``milestone`` (-1 while not reached)."""
+    return f"steps_to_{milestone:.2f}"

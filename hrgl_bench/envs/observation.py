@@ -1,0 +1,125 @@
+"""The multi-scale observation (paper section 2.2.2), shared by the grid and MuJoCo variants.
+
+Layout, for N environments (single envs drop the leading N):
+
+==============  =========  ====================  ==================================================
+key             dtype      shape                 content
+==============  =========  ====================  ==================================================
+``local``       uint8      (N, 4, l, l)          egocentric crop centred on the UAV, channels
+                                                 [obstacle, nfz, landing, uncovered target], 0/1;
+                                                 outside the map obstacle = nfz = 1, others 0
+``global``      float32    (N, 5, ceil(H/g),     the map average-pooled in g-by-g blocks, channels
+                           ceil(W/g))            [obstacle, nfz, landing, uncovered target, uav];
+                                                 partial border blocks pool the same padding as
+                                                 ``local``; ``uav`` is 1 in the UAV's block
+``battery``     float32    (N, 1)                remaining battery / the battery range's maximum
+``position``    float32    (N, 2)                (row, col) / (H - 1, W - 1), in [0, 1]
+==============  =========  ====================  ==================================================
+
+Static channels depend only on the position, so their local crops come from a per-position table and
+their pooled maps are written once into the output buffer; only the target channels change per step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.envs.coverage import CoverageTracker, PaddedLayout
+from hrgl_bench.envs.gridmap import GridMap
+
+LOCAL_CHANNELS = ("obstacle", "nfz", "landing", "target")
+GLOBAL_CHANNELS = ("obstacle", "nfz", "landing", "target", "uav")
+OBS_KEYS = ("local", "global", "battery", "position")
+
+
+@dataclass(frozen=True)
+class ObservationShape:
+    local: tuple[int, int, int]
+    global_: tuple[int, int, int]
+
+    def space(self) -> gym.spaces.Dict:
+        return gym.spaces.Dict({
+            "local": gym.spaces.Box(0, 1, self.local, dtype=np.uint8),
+            "global": gym.spaces.Box(0.0, 1.0, self.global_, dtype=np.float32),
+            "battery": gym.spaces.Box(0.0, 1.0, (1,), dtype=np.float32),
+            "position": gym.spaces.Box(0.0, 1.0, (2,), dtype=np.float32),
+        })
+
+
+def layout_for(gmap: GridMap, config: TaskConfig) -> PaddedLayout:
+    pad = max(config.local_size // 2, config.sensor_half_size, 1)
+    return PaddedLayout(gmap.shape[0], gmap.shape[1], pad)
+
+
+def _pool_static(layer: np.ndarray, pool: int, pad_value: float) -> np.ndarray:
+    h, w = layer.shape
+    gh, gw = -(-h // pool), -(-w // pool)
+    full = np.full((gh * pool, gw * pool), pad_value, dtype=np.float32)
+    full[:h, :w] = layer
+    return full.reshape(gh, pool, gw, pool).mean(axis=(1, 3), dtype=np.float32)
+
+
+class ObservationBuilder:
+    """Builds batched observations from positions, the coverage tracker and the battery."""
+
+    def __init__(self, gmap: GridMap, config: TaskConfig, layout: PaddedLayout):
+        self.layout = layout
+        self.local_size = l = config.local_size
+        self.pool = config.global_pool
+        self.battery_scale = np.float32(1.0 / config.battery_range[1])
+        h, w = gmap.shape
+        rows, cols = np.divmod(np.arange(h * w), w)
+        # Top-left corner of each position's crop in padded coordinates.
+        self._crop_row = rows + layout.pad - l // 2
+        self._crop_col = cols + layout.pad - l // 2
+        statics = np.stack([layout.pad_layer(gmap.obstacle, 1), layout.pad_layer(gmap.nfz, 1),
+                            layout.pad_layer(gmap.landing, 0)]).astype(np.uint8)
+        windows = sliding_window_view(statics, (l, l), axis=(1, 2))
+        self._static_local = np.ascontiguousarray(
+            windows[:, self._crop_row, self._crop_col].transpose(1, 0, 2, 3))
+        self._env_indices = np.arange(0)
+        self._static_global = np.stack([
+            _pool_static(gmap.obstacle, self.pool, 1.0), _pool_static(gmap.nfz, self.pool, 1.0),
+            _pool_static(gmap.landing, self.pool, 0.0)])
+        gh, gw = self._static_global.shape[1:]
+        self._uav_onehot = np.zeros((h * w, gh, gw), dtype=np.float32)
+        self._uav_onehot[np.arange(h * w), rows // self.pool, cols // self.pool] = 1.0
+        self._position = np.stack([rows / max(h - 1, 1), cols / max(w - 1, 1)], axis=1).astype(np.float32)
+        self.shape = ObservationShape(local=(4, l, l), global_=(5, gh, gw))
+        self._inv_block_area = np.float32(1.0 / (self.pool * self.pool))
+
+    def _env_index(self, n: int) -> np.ndarray:
+        if len(self._env_indices) != n:
+            self._env_indices = np.arange(n)
+        return self._env_indices
+
+    def allocate(self, num_envs: int) -> dict[str, np.ndarray]:
+        gh, gw = self.shape.global_[1:]
+        buffers = {
+            "local": np.zeros((num_envs, *self.shape.local), dtype=np.uint8),
+            "global": np.zeros((num_envs, *self.shape.global_), dtype=np.float32),
+            "battery": np.zeros((num_envs, 1), dtype=np.float32),
+            "position": np.zeros((num_envs, 2), dtype=np.float32),
+        }
+        buffers["global"][:, :3] = self._static_global
+        return buffers
+
+    def build(self, out: dict[str, np.ndarray], pos: np.ndarray, coverage: CoverageTracker,
+              battery: np.ndarray) -> dict[str, np.ndarray]:
+        """Fill ``out`` (from :meth:`allocate`) for all envs; ``pos`` are flat map cells (N,)."""
+        n = len(pos)
+        local = out["local"]
+        local[:, :3] = self._static_local[pos]
+        local[:, 3] = coverage.windows(self.local_size)[self._env_index(n), self._crop_row[pos], self._crop_col[pos]]
+        glob = out["global"]
+        gh, gw = self.shape.global_[1:]
+        glob[:, 3] = (coverage.block_uncovered[:, :-1] * self._inv_block_area).reshape(n, gh, gw)
+        glob[:, 4] = self._uav_onehot[pos]
+        np.multiply(battery, self.battery_scale, out=out["battery"][:, 0], casting="unsafe")
+        out["position"][:] = self._position[pos]
+        return out

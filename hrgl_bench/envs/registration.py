@@ -1,0 +1,40 @@
+"""Gymnasium ids for every shipped map: ``hrgl_bench/GridCoverage-<Map>-v0``."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from hrgl_bench.envs.config import MAP_PRESETS, task_config_for_map
+from hrgl_bench.envs.gridmap import SHIPPED_MAPS
+
+NAMESPACE = "hrgl_bench"
+
+
+def grid_env_id(map_name: str) -> str:
+    return f"{NAMESPACE}/GridCoverage-{map_name.capitalize()}-v0"
+
+
+def _make_grid_env(map_name: str, **kwargs):
+    from hrgl_bench.envs.grid_env import GridCoverageEnv
+
+    render_mode = kwargs.pop("render_mode", None)
+    return GridCoverageEnv(task_config_for_map(map_name, **kwargs), render_mode=render_mode)
+
+
+def _make_grid_vector_env(map_name: str, num_envs: int = 1, **kwargs):
+    from hrgl_bench.envs.grid_env import GridCoverageVectorEnv
+
+    kwargs.pop("vectorization_mode", None)
+    kwargs.pop("vector_kwargs", None)
+    render_mode = kwargs.pop("render_mode", None)
+    return GridCoverageVectorEnv(num_envs, task_config_for_map(map_name, **kwargs), render_mode=render_mode)
+
+
+def register_envs() -> None:
+    for name in SHIPPED_MAPS:
+        env_id = grid_env_id(name)
+        if env_id in gym.registry:
+            continue
+        assert name in MAP_PRESETS, name
+        gym.register(id=env_id, entry_point=f"{__name__}:_make_grid_env",
+                     vector_entry_point=f"{__name__}:_make_grid_vector_env", kwargs={"map_name": name})
