@@ -1,0 +1,54 @@
+"""What every policy implements, learned or classical, so the runner can evaluate any of them."""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.envs.coverage import CoverageTracker
+from hrgl_bench.envs.gridmap import GridMap
+
+
+@runtime_checkable
+class GridState(Protocol):
+    """The batched task state a policy may read: the grid core and the MuJoCo variant both expose it.
+
+    Learned agents read only the observation; classical planners read the map and this state, as a
+    practitioner's planner with a full map would.
+    """
+
+    config: TaskConfig
+    map: GridMap
+    num_envs: int
+    num_actions: int
+    pos: np.ndarray
+    battery: np.ndarray
+    coverage: CoverageTracker
+
+
+@runtime_checkable
+class Policy(Protocol):
+    name: str
+
+    def begin_episodes(self, state: GridState, envs: np.ndarray) -> None:
+        """Called after ``envs`` were reset, before their first action."""
+
+    def act(self, obs: dict[str, np.ndarray], state: GridState, explore: bool = False) -> np.ndarray:
+        """One action per env, shape (N,), int64."""
+
+
+class RandomPolicy:
+    """Uniform random actions: the floor of every results table."""
+
+    name = "random"
+
+    def __init__(self, seed: int = 0):
+        self._rng = np.random.default_rng(seed)
+
+    def begin_episodes(self, state: GridState, envs: np.ndarray) -> None:
+        return None
+
+    def act(self, obs: dict[str, np.ndarray], state: GridState, explore: bool = False) -> np.ndarray:
+        return self._rng.integers(0, state.num_actions, size=state.num_envs, dtype=np.int64)

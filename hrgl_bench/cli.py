@@ -1,0 +1,92 @@
+"""The ``hrgl-bench`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from hrgl_bench import __version__
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+def _default_gl() -> None:
+    # dm_control and MuJoCo's renderer warn about a missing DISPLAY unless told to render headless.
+    if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+        os.environ["MUJOCO_GL"] = "egl"
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from hrgl_bench.agents.registry import make_reference_policy
+    from hrgl_bench.envs.config import task_config_for_map
+    from hrgl_bench.envs.grid_core import GridCore
+    from hrgl_bench.envs.render import render_map_rgb, save_png
+    from hrgl_bench.evaluation import run_episodes
+
+    config = task_config_for_map(args.map)
+    core = GridCore(config, 1, seed=args.seed)
+    policy = make_reference_policy(args.policy, seed=args.seed)
+    log = run_episodes(policy, core, 1, record_trajectories=True)
+    record = log.records[0]
+    print(f"map {core.map.name} {core.map.shape[0]}x{core.map.shape[1]}, policy {args.policy}, seed {args.seed}")
+    print(f"coverage {record['coverage']:.1%}  landed {bool(record['landed'])}  steps {int(record['steps'])}  "
+          f"battery left {int(record['battery'])}  safety activations {int(record['safety_activations'])}")
+    for key in (k for k in record if k.startswith("steps_to_")):
+        step = int(record[key])
+        print(f"{key.replace('steps_to_', 'steps to ')}: {step if step >= 0 else 'not reached'}")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    image = render_map_rgb(core.map, uncovered=core.coverage.uncovered_map(0), position=core.cell_of(0),
+                           trajectory=log.trajectories[0], footprint_half_size=config.sensor_half_size,
+                           title=f"{core.map.name}: {args.policy}, coverage {record['coverage']:.1%}")
+    save_png(image, out)
+    print(f"wrote {out}")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from hrgl_bench.bench import format_rates, run_env_benchmark
+
+    if args.target != "env":
+        print(f"unknown benchmark '{args.target}' (available: env)", file=sys.stderr)
+        return 2
+    rates = run_env_benchmark(tuple(args.maps.split(",")), tuple(int(n) for n in args.sizes.split(",")),
+                              args.seconds)
+    print(format_rates(rates))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hrgl-bench", description=__doc__.strip() + " " + (
+        "A benchmark for hierarchical RL on UAV coverage path planning."))
+    parser.add_argument("--version", action="version", version=f"hrgl-bench {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    demo = sub.add_parser("demo", help="roll out a reference policy on a map, print coverage, write a picture")
+    demo.add_argument("--map", default="urban", help="shipped map name or path to a .txt map (default: urban)")
+    demo.add_argument("--policy", default="greedy", help="greedy, boustrophedon or random (default: greedy)")
+    demo.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    demo.add_argument("--out", default="demo-output/urban.png", help="PNG to write (default: %(default)s)")
+    demo.set_defaults(handler=_demo)
+
+    bench = sub.add_parser("bench", help="throughput benchmarks (env)")
+    bench.add_argument("target", choices=["env"], help="what to benchmark")
+    bench.add_argument("--maps", default="urban,mahan", help="comma-separated maps (default: %(default)s)")
+    bench.add_argument("--sizes", default="1,64,1024", help="batched core sizes N (default: %(default)s)")
+    bench.add_argument("--seconds", type=float, default=2.0, help="seconds per measurement (default: 2)")
+    bench.set_defaults(handler=_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    _default_gl()
+    args = build_parser().parse_args(argv)
+    handler: Handler = args.handler
+    return handler(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
