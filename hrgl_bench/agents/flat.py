@@ -1,0 +1,61 @@
+"""Flat Double-DQN reference in the style of Theile et al. 2020: local and global maps into one
+Q-network over the primitive actions."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hrgl_bench.agents.base import GridState
+from hrgl_bench.agents.dqn import DoubleDQN, DQNConfig
+from hrgl_bench.agents.networks import ObsSpec
+from hrgl_bench.envs.grid_core import StepResult
+
+FLAT_KEYS = ("local", "global", "battery", "position")
+
+
+def subset(obs: dict[str, np.ndarray], keys: tuple[str, ...], rows: np.ndarray | None = None) -> dict:
+    """The named keys of a batched observation, optionally only some rows (views where possible)."""
+    if rows is None:
+        return {k: obs[k] for k in keys}
+    return {k: obs[k][rows] for k in keys}
+
+
+class FlatDQNAgent:
+    """One DDQN that sees every map and picks primitive actions directly."""
+
+    name = "flat"
+    learns = True
+
+    def __init__(self, obs_spec: ObsSpec, num_actions: int, config: DQNConfig | None = None):
+        self.spec = ObsSpec(tuple(k for k in obs_spec.keys if k.name in FLAT_KEYS))
+        self.dqn = DoubleDQN(self.spec, num_actions, config or DQNConfig())
+
+    def begin_episodes(self, state: GridState, envs: np.ndarray) -> None:
+        return None
+
+    def act(self, obs: dict[str, np.ndarray], state: GridState, explore: bool = False) -> np.ndarray:
+        return self.dqn.act(subset(obs, self.spec.names), explore)
+
+    def observe(self, obs: dict[str, np.ndarray], actions: np.ndarray, result: StepResult,
+                next_obs: dict[str, np.ndarray], state: GridState) -> None:
+        self.dqn.observe(subset(obs, self.spec.names), actions, result.reward, subset(next_obs, self.spec.names),
+                         result.terminated)
+
+    def update(self) -> dict[str, float] | None:
+        return self.dqn.maybe_update()
+
+    @property
+    def env_steps(self) -> int:
+        return self.dqn.env_steps
+
+    @property
+    def gradient_updates(self) -> int:
+        return self.dqn.updates
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"dqn": self.dqn.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.dqn.load_state_dict(state["dqn"])
