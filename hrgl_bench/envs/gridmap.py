@@ -107,13 +107,14 @@ class GridMap:
         """Serialise in the text format; ``parse_map_text(m.to_text())`` reproduces ``m``."""
         rows = []
         step = DEFAULT_HEIGHT_STEP
+        building = _text_building_height(self, step)
         for r in range(self.shape[0]):
             chars = []
             for c in range(self.shape[1]):
-                chars.append(_cell_char(self, r, c, step))
+                chars.append(_cell_char(self, r, c, step, building))
             rows.append("".join(chars))
         header = [f"name: {self.name}", f"cell_size: {self.cell_size:g}",
-                  f"building_height: {DEFAULT_BUILDING_HEIGHT:g}", f"height_step: {step:g}"]
+                  f"building_height: {building:g}", f"height_step: {step:g}"]
         return "\n".join(header + ["---"] + rows) + "\n"
 
     def reachable(self) -> np.ndarray:
@@ -123,10 +124,26 @@ class GridMap:
         return self._cache["reachable"]
 
 
-def _cell_char(m: GridMap, r: int, c: int, step: float) -> str:
+def _text_building_height(m: GridMap, step: float) -> float:
+    """The height to write for '#' and 'X' cells, so heights the digits cannot express survive.
+
+    'X' cells have no digit form, so their height wins; else the first obstacle height that is not a
+    digit times ``step``; else the default. The format holds one such height, so others still round.
+    """
+    candidates = m.heights[m.obstacle & m.nfz]
+    if not candidates.size:
+        h = m.heights[m.obstacle]
+        digits = np.rint(h / step)
+        candidates = h[(digits < 1) | (digits > 9) | (np.abs(digits * step - h) > 1e-6)]
+    if candidates.size and np.isfinite(candidates[0]) and candidates[0] > 0:
+        return float(candidates[0])
+    return DEFAULT_BUILDING_HEIGHT
+
+
+def _cell_char(m: GridMap, r: int, c: int, step: float, building: float = DEFAULT_BUILDING_HEIGHT) -> str:
     if m.obstacle[r, c] and not m.nfz[r, c]:
         h = float(m.heights[r, c])
-        if abs(h - DEFAULT_BUILDING_HEIGHT) < 1e-6:
+        if abs(h - building) < 1e-6:
             return "#"
         digit = int(round(h / step))
         if 1 <= digit <= 9 and abs(digit * step - h) < 1e-6:
