@@ -84,7 +84,7 @@ def _nearest_landing(gmap: GridMap) -> np.ndarray:
     rows_cols = ((-1, 0), (1, 0), (0, -1), (0, 1))
     while len(frontier):
         fr, fc = np.divmod(frontier, w)
-        nxt_cells, nxt_owner = [], []
+        nxt_cells = []
         for dr, dc in rows_cols:
             nr, nc = fr + dr, fc + dc
             ok = (nr >= 0) & (nr < h) & (nc >= 0) & (nc < w)
@@ -96,6 +96,5 @@ def _nearest_landing(gmap: GridMap) -> np.ndarray:
             seen[cand] = True
             owner[cand] = src[first]
             nxt_cells.append(cand)
-            nxt_owner.append(src[first])
         frontier = np.unique(np.concatenate(nxt_cells)) if nxt_cells else np.empty(0, dtype=np.int64)
     return owner

@@ -64,7 +64,8 @@ class TaskConfig:
     random_targets: bool = False
     """Regenerate targets every episode with the seeded target generator instead of the map's own."""
     target_fraction: tuple[float, float] = (0.2, 0.5)
-    """Fraction of the map covered by generated targets when ``random_targets`` is set."""
+    """Share of the cells that can hold a target (free and seeable) that generated targets cover, when
+    ``random_targets`` is set."""
     max_steps: int | None = None
     """Truncate episodes after this many steps; None means the battery alone ends them."""
     milestones: tuple[float, ...] = (0.55, 0.65)

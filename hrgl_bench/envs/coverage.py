@@ -75,6 +75,7 @@ class CoverageTracker:
         self.milestones = np.asarray(milestones, dtype=np.float64)
         self._milestone_list = [float(m) for m in milestones]
         self.uncovered = np.zeros((num_envs, layout.padded_cells), dtype=bool)
+        self.targets = np.zeros((num_envs, layout.padded_cells), dtype=bool)
         self.block_uncovered = np.zeros((num_envs, self.num_blocks + 1), dtype=np.int32)
         self.total = np.ones(num_envs, dtype=np.int32)
         self.covered = np.zeros(num_envs, dtype=np.int32)
@@ -91,6 +92,7 @@ class CoverageTracker:
         padded = np.pad(targets, ((0, 0), (self.layout.pad,) * 2, (self.layout.pad,) * 2))
         padded = padded.reshape(len(envs), -1)
         self.uncovered[envs] = padded
+        self.targets[envs] = padded
         counts = np.zeros((len(envs), self.num_blocks + 1), dtype=np.int32)
         for i in range(len(envs)):
             counts[i] = np.bincount(self.block_ids[padded[i]], minlength=self.num_blocks + 1)
@@ -154,8 +156,15 @@ class CoverageTracker:
     def coverage_rate(self) -> np.ndarray:
         return self.covered / self.total
 
+    def _unpad(self, layer: np.ndarray) -> np.ndarray:
+        lay = self.layout
+        grid = layer.reshape(lay.padded_height, lay.padded_width)
+        return grid[lay.pad:lay.pad + lay.height, lay.pad:lay.pad + lay.width].copy()
+
     def uncovered_map(self, env: int) -> np.ndarray:
         """``(H, W)`` bool of env's remaining targets (a copy)."""
-        lay = self.layout
-        grid = self.uncovered[env].reshape(lay.padded_height, lay.padded_width)
-        return grid[lay.pad:lay.pad + lay.height, lay.pad:lay.pad + lay.width].copy()
+        return self._unpad(self.uncovered[env])
+
+    def target_map(self, env: int) -> np.ndarray:
+        """``(H, W)`` bool of env's targets this episode, covered or not (a copy)."""
+        return self._unpad(self.targets[env])

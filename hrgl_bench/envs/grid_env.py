@@ -91,6 +91,7 @@ class GridCoverageEnv(gym.Env):
         from hrgl_bench.envs.render import render_map_rgb
 
         return render_map_rgb(self.map, uncovered=self.core.coverage.uncovered_map(0),
+                              targets=self.core.coverage.target_map(0),
                               position=self.core.cell_of(0), trajectory=self._trajectory,
                               footprint_half_size=self.config.sensor_half_size)
 
@@ -161,6 +162,6 @@ class GridCoverageVectorEnv(VectorEnv):
         from hrgl_bench.envs.render import render_map_rgb
 
         return tuple(render_map_rgb(self.core.map, uncovered=self.core.coverage.uncovered_map(i),
-                                    position=self.core.cell_of(i),
+                                    targets=self.core.coverage.target_map(i), position=self.core.cell_of(i),
                                     footprint_half_size=self.config.sensor_half_size)
                      for i in range(self.num_envs))
