@@ -82,24 +82,33 @@ class CoverageTracker:
         self.milestone_step = np.full((num_envs, len(milestones)), -1, dtype=np.int32)
         self._rows = np.arange(num_envs)[:, None]
         self._windows: dict[int, np.ndarray] = {}
+        self._padded_cache: tuple[np.ndarray, np.ndarray] | None = None
         self._block_offsets = (np.arange(num_envs) * (self.num_blocks + 1))[:, None]
 
     def reset(self, envs: np.ndarray, targets: np.ndarray) -> None:
         """Restart the given envs with ``targets``: one ``(H, W)`` layer for all, or one per env."""
         envs = np.asarray(envs, dtype=np.int64)
         if targets.ndim == 2:
-            targets = np.broadcast_to(targets, (len(envs), *targets.shape))
-        padded = np.pad(targets, ((0, 0), (self.layout.pad,) * 2, (self.layout.pad,) * 2))
-        padded = padded.reshape(len(envs), -1)
+            # One layer for every env: pad and count it once (the common fixed-target case).
+            padded = self._padded_layer(targets)[None]
+        else:
+            padded = np.pad(targets, ((0, 0), (self.layout.pad,) * 2, (self.layout.pad,) * 2))
+            padded = padded.reshape(len(envs), -1)
         self.uncovered[envs] = padded
         self.targets[envs] = padded
-        counts = np.zeros((len(envs), self.num_blocks + 1), dtype=np.int32)
-        for i in range(len(envs)):
+        counts = np.zeros((len(padded), self.num_blocks + 1), dtype=np.int32)
+        for i in range(len(padded)):
             counts[i] = np.bincount(self.block_ids[padded[i]], minlength=self.num_blocks + 1)
         self.block_uncovered[envs] = counts
         self.total[envs] = np.maximum(padded.sum(axis=1), 1)
         self.covered[envs] = 0
         self.milestone_step[envs] = -1
+
+    def _padded_layer(self, layer: np.ndarray) -> np.ndarray:
+        cached = self._padded_cache
+        if cached is None or cached[0] is not layer:
+            self._padded_cache = cached = (layer, self.layout.pad_layer(layer, False).reshape(-1))
+        return cached[1]
 
     def apply_view(self, cells: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """Cover the padded ``cells`` (N, F) each env sees; returns newly covered counts (N,).
