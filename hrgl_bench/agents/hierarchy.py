@@ -1,0 +1,498 @@
+"""The hierarchical agent family: the HRL baseline, ACHMP and HRGL (paper sections 2.1, 3 and 4).
+
+* **High level**: a Double DQN on ``global``, ``battery`` and ``position``. Its actions are the subgoals
+  of :class:`~hrgl_bench.agents.subgoals.SubgoalSpace` plus "return and land". It decides again after
+  ``subgoal_horizon`` (k) low-level steps, or earlier when the subgoal is reached, and learns from SMDP
+  transitions: the discounted sum of extrinsic rewards over the option, bootstrapped with gamma**steps.
+  "Return and land" is a commitment: it lasts until the episode ends, never cut at k.
+* **Low level**: a goal-conditioned Double DQN on ``local``, ``battery`` and ``goal`` (the subgoal's
+  offset over the map size, and a return flag) over the moves and hover. Its intrinsic reward is
+  ``-||position - subgoal|| / max(H, W)`` plus ``arrival_bonus`` on arrival. Under "return and land",
+  once it stands on its landing subgoal the hierarchy issues LAND.
+* **ACHMP** adds the adjacency network psi and, on the high level's Boltzmann policy
+  ``pi(g|s) = softmax(Q(s, .) / T)``, the loss ``L_adj = E_s sum_g pi(g|s) max(0, ||psi(s) - psi(g)|| - eps)``.
+  A DDQN has no actor to penalise, so this is our formulation of the paper's adjacency constraint; the
+  ``hard`` mode masks non-adjacent subgoals instead (an ablation).
+* **HRGL** adds coverage landmarks (farthest point sampling over visited cells), target landmarks (an RND
+  novelty queue of states in uncovered target blocks), the dynamic goal (the largest uncovered component
+  of the pooled target map), a Dijkstra plan over psi-distances whose first landmark gives a pseudo-
+  landmark, and ``L_lm`` of the same hinge form toward it. The pseudo-landmark is computed when the high
+  level decides and stored beside its transition, so each update reuses it rather than replanning.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import torch
+
+from hrgl_bench.agents import adjacency as adj
+from hrgl_bench.agents import landmarks as lm
+from hrgl_bench.agents.base import GridState
+from hrgl_bench.agents.dqn import DoubleDQN, DQNConfig
+from hrgl_bench.agents.flat import subset
+from hrgl_bench.agents.networks import ObsSpec
+from hrgl_bench.agents.subgoals import SubgoalSpace, build_subgoal_space
+from hrgl_bench.envs.config import Action
+from hrgl_bench.envs.grid_core import StepResult
+from hrgl_bench.envs.gridmap import GridMap
+
+Method = Literal["hrl", "achmp", "hrgl"]
+METHODS: tuple[str, ...] = ("hrl", "achmp", "hrgl")
+HIGH_KEYS = ("global", "battery", "position")
+LOW_KEYS = ("local", "battery", "goal")
+
+
+@dataclass(frozen=True)
+class LandmarkConfig:
+    """HRGL's landmark guidance (paper section 4)."""
+
+    coverage_landmarks: int = 20
+    """Landmarks drawn by farthest point sampling over visited cells (HIGL: 20)."""
+    target_landmarks: int = 10
+    """Landmarks taken from the top of the RND novelty queue."""
+    queue_size: int = 50
+    """Capacity of each env's target-landmark priority queue."""
+    use_coverage: bool = True
+    """Ablation switch (paper Fig. 11): without coverage landmarks."""
+    use_target: bool = True
+    """Ablation switch (paper Fig. 11): without target landmarks."""
+    space: Literal["psi", "xy"] = "psi"
+    """Space in which coverage landmarks are spread out."""
+    goal_strategy: Literal["largest", "nearest"] = "largest"
+    """Which uncovered component's centroid is the dynamic goal."""
+    pseudo_step: float = 2.0
+    """Pseudo-landmark step delta from the UAV toward the first landmark, in global blocks (x g cells)."""
+    cut_threshold: float = 3.0
+    """Planning-graph edges longer than this psi-distance are cut (each node keeps its best edge)."""
+    refresh_every: int = 2_000
+    """Env steps between recomputing the coverage landmarks."""
+    loss_space: Literal["psi", "cell"] = "psi"
+    """The landmark loss's distance: psi-space hinge, or squared distance in cell space."""
+    rnd_lr: float = 1e-3
+    """Learning rate of the RND predictor."""
+
+
+@dataclass(frozen=True)
+class HierarchyConfig:
+    """One hierarchical method's hyper-parameters; the suite sets the shared ones once for all methods."""
+
+    method: Method = "hrl"
+    """'hrl' (baseline), 'achmp' (adds the adjacency loss) or 'hrgl' (adds landmarks and the landmark loss)."""
+    subgoal_horizon: int = 10
+    """k: low-level steps per high-level decision at most."""
+    arrival_bonus: float = 1.0
+    """Intrinsic reward for reaching the subgoal."""
+    hindsight: bool = False
+    """Also store each option's low-level transitions relabelled with the cell it actually ended in."""
+    high: DQNConfig = field(default_factory=lambda: DQNConfig(hidden_sizes=(256, 256), learning_starts=200,
+                                                              train_every=2))
+    low: DQNConfig = field(default_factory=lambda: DQNConfig(hidden_sizes=(256, 256)))
+    adjacency: adj.AdjacencyConfig = field(default_factory=adj.AdjacencyConfig)
+    lambda_adj: float = 1.0
+    """Weight of the adjacency loss (ACHMP, HRGL); 0 turns it off (the paper's Fig. 10 sweep)."""
+    adjacency_mode: Literal["soft", "hard"] = "soft"
+    """'soft' adds L_adj to the TD loss; 'hard' masks non-adjacent subgoals when acting (ablation)."""
+    lambda_lm: float = 1.0
+    """Weight of the landmark loss (HRGL)."""
+    landmarks: LandmarkConfig = field(default_factory=LandmarkConfig)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"unknown hierarchical method '{self.method}' (valid: {', '.join(METHODS)})")
+        if self.subgoal_horizon < 1:
+            raise ValueError(f"subgoal_horizon must be >= 1, got {self.subgoal_horizon}")
+        if self.lambda_adj < 0 or self.lambda_lm < 0:
+            raise ValueError("lambda_adj and lambda_lm must be >= 0")
+
+    @property
+    def uses_adjacency(self) -> bool:
+        return self.method in ("achmp", "hrgl")
+
+    @property
+    def uses_landmarks(self) -> bool:
+        return self.method == "hrgl"
+
+
+@dataclass
+class _Episodes:
+    """Per-env option bookkeeping for one batched core (training and evaluation cores each get one)."""
+
+    n: int
+    hl_spec: ObsSpec
+    max_len: int
+    subgoal: np.ndarray = field(init=False)
+    hl_action: np.ndarray = field(init=False)
+    returning: np.ndarray = field(init=False)
+    option_steps: np.ndarray = field(init=False)
+    option_return: np.ndarray = field(init=False)
+    needs_decision: np.ndarray = field(init=False)
+    pseudo: np.ndarray = field(init=False)
+    hl_obs: dict[str, np.ndarray] = field(init=False)
+    trajectory: np.ndarray = field(init=False)
+    length: np.ndarray = field(init=False)
+    queues: list = field(init=False)
+
+    def __post_init__(self) -> None:
+        n = self.n
+        self.subgoal = np.zeros(n, dtype=np.int64)
+        self.hl_action = np.zeros(n, dtype=np.int64)
+        self.returning = np.zeros(n, dtype=bool)
+        self.option_steps = np.zeros(n, dtype=np.int32)
+        self.option_return = np.zeros(n, dtype=np.float64)
+        self.needs_decision = np.ones(n, dtype=bool)
+        self.pseudo = np.full((n, 2), np.nan, dtype=np.float32)
+        self.hl_obs = {k.name: np.zeros((n, *k.shape), dtype=k.dtype) for k in self.hl_spec.keys}
+        self.trajectory = np.zeros((n, self.max_len), dtype=np.int64)
+        self.length = np.zeros(n, dtype=np.int64)
+        self.queues = []
+        self.last_low_obs: dict[str, np.ndarray] | None = None
+        self.last_low_action = np.zeros(n, dtype=np.int64)
+        self.scripted = np.zeros(n, dtype=bool)
+
+
+class HierarchicalAgent:
+    """HRL / ACHMP / HRGL over any env that yields the shared observation and exposes :class:`GridState`."""
+
+    learns = True
+
+    def __init__(self, gmap: GridMap, obs_spec: ObsSpec, actions: tuple[Action, ...], pool: int,
+                 config: HierarchyConfig | None = None):
+        self.config = config = config or HierarchyConfig()
+        self.name = config.method
+        self.map = gmap
+        h, w = gmap.shape
+        self.shape = (h, w)
+        self.subgoals: SubgoalSpace = build_subgoal_space(gmap, pool)
+        self.actions = actions
+        self.land_index = actions.index(Action.LAND)
+        self.low_actions = np.array([i for i, a in enumerate(actions) if a != Action.LAND], dtype=np.int64)
+        self.high_spec = ObsSpec(tuple(k for k in obs_spec.keys if k.name in HIGH_KEYS))
+        low_base = ObsSpec(tuple(k for k in obs_spec.keys if k.name in ("local", "battery")))
+        self.low_spec = low_base.with_key("goal", (3,), "float32")
+        self.high = DoubleDQN(self.high_spec, self.subgoals.num_actions, dataclasses.replace(config.high,
+                                                                                           seed=config.seed))
+        self.low = DoubleDQN(self.low_spec, len(self.low_actions), dataclasses.replace(config.low,
+                                                                                      seed=config.seed + 1))
+        self._scale = np.float32(1.0 / max(h, w))
+        self._norm = np.array([max(h - 1, 1), max(w - 1, 1)], dtype=np.float32)
+        self._subgoal_rc = np.stack(np.divmod(self.subgoals.cells, w), axis=1).astype(np.float32)
+        self._contexts: dict[int, _Episodes] = {}
+        self._pseudo_side = np.full((config.high.buffer_size, 2), np.nan, dtype=np.float32)
+        self.adjacency = (adj.AdjacencyTrainer(self.shape, dataclasses.replace(config.adjacency,
+                                                                               seed=config.seed + 3))
+                          if config.uses_adjacency else None)
+        self.rnd = (lm.RandomNetworkDistillation(self.shape, lm.RNDConfig(lr=config.landmarks.rnd_lr,
+                                                                          seed=config.seed + 2))
+                    if config.uses_landmarks else None)
+        self._coverage_landmarks = np.empty(0, dtype=np.int64)
+        self._landmarks_at = -1
+        self.last_metrics: dict[str, float] = {}
+
+    # ------------------------------------------------------------------ episode bookkeeping
+
+    def _context(self, state: GridState) -> _Episodes:
+        key = id(state)
+        ctx = self._contexts.get(key)
+        if ctx is None or ctx.n != state.num_envs:
+            ctx = _Episodes(state.num_envs, self.high_spec, state.config.battery_range[1] + 2)
+            if self.config.uses_landmarks:
+                ctx.queues = [lm.TargetLandmarkQueue(self.config.landmarks.queue_size)
+                              for _ in range(state.num_envs)]
+            self._contexts[key] = ctx
+        return ctx
+
+    def begin_episodes(self, state: GridState, envs: np.ndarray) -> None:
+        ctx = self._context(state)
+        ctx.needs_decision[envs] = True
+        ctx.returning[envs] = False
+        ctx.option_steps[envs] = 0
+        ctx.option_return[envs] = 0.0
+        ctx.trajectory[envs, 0] = state.pos[envs]
+        ctx.length[envs] = 1
+        for i in np.asarray(envs).tolist():
+            if ctx.queues:
+                ctx.queues[i].clear()
+
+    # ------------------------------------------------------------------ acting
+
+    def act(self, obs: dict[str, np.ndarray], state: GridState, explore: bool = False) -> np.ndarray:
+        ctx = self._context(state)
+        rows = np.flatnonzero(ctx.needs_decision)
+        if len(rows):
+            high_obs = subset(obs, self.high_spec.names, rows)
+            mask = self._hard_mask(high_obs) if self._hard_adjacency() else None
+            choice = self.high.act(high_obs, explore, mask)
+            self._start_options(ctx, rows, choice, high_obs, state)
+        low_obs = self._low_obs(obs, state.pos, ctx)
+        low_choice = self.low.act(low_obs, explore)
+        actions = self.low_actions[low_choice]
+        ctx.scripted = ctx.returning & (state.pos == ctx.subgoal)
+        actions[ctx.scripted] = self.land_index
+        ctx.last_low_obs = {k: v.copy() for k, v in low_obs.items()}
+        ctx.last_low_action = low_choice
+        return actions
+
+    def _start_options(self, ctx: _Episodes, rows: np.ndarray, choice: np.ndarray,
+                       high_obs: dict[str, np.ndarray], state: GridState) -> None:
+        land = choice == self.subgoals.land_action
+        pos = state.pos[rows]
+        target = self.subgoals.cells[np.minimum(choice, self.subgoals.num_subgoals - 1)]
+        ctx.subgoal[rows] = np.where(land, self.subgoals.nearest_landing[pos], target)
+        ctx.hl_action[rows] = choice
+        ctx.returning[rows] = land
+        ctx.option_steps[rows] = 0
+        ctx.option_return[rows] = 0.0
+        ctx.needs_decision[rows] = False
+        for key, value in high_obs.items():
+            ctx.hl_obs[key][rows] = value
+        if self.config.uses_landmarks:
+            ctx.pseudo[rows] = self._pseudo_landmarks(rows, pos, high_obs, state, ctx)
+
+    def _low_obs(self, obs: dict[str, np.ndarray], pos: np.ndarray, ctx: _Episodes) -> dict[str, np.ndarray]:
+        w = self.shape[1]
+        pr, pc = np.divmod(pos, w)
+        gr, gc = np.divmod(ctx.subgoal, w)
+        goal = np.empty((len(pos), 3), dtype=np.float32)
+        goal[:, 0] = (gr - pr) * self._scale
+        goal[:, 1] = (gc - pc) * self._scale
+        goal[:, 2] = ctx.returning
+        return {"local": obs["local"], "battery": obs["battery"], "goal": goal}
+
+    # ------------------------------------------------------------------ learning
+
+    def observe(self, obs: dict[str, np.ndarray], actions: np.ndarray, result: StepResult,
+                next_obs: dict[str, np.ndarray], state: GridState) -> None:
+        """Store the low level's transitions and the high level's finished options."""
+        ctx = self._context(state)
+        pos = state.pos
+        arrived = pos == ctx.subgoal
+        intrinsic = self._intrinsic(pos, ctx.subgoal, arrived)
+        learned = ~ctx.scripted
+        next_low = self._low_obs(next_obs, pos, ctx)
+        rows = np.flatnonzero(learned)
+        if len(rows):
+            self.low.observe(subset(ctx.last_low_obs, LOW_KEYS, rows), ctx.last_low_action[rows], intrinsic[rows],
+                             subset(next_low, LOW_KEYS, rows), (arrived | result.terminated)[rows])
+        gamma = self.high.config.gamma
+        ctx.option_return += (gamma ** ctx.option_steps) * result.reward
+        ctx.option_steps += 1
+        ended = result.terminated | result.truncated
+        ended |= ~ctx.returning & (arrived | (ctx.option_steps >= self.config.subgoal_horizon))
+        self._record_trajectories(ctx, pos, result)
+        if self.rnd is not None:
+            self._offer_target_states(ctx, pos, state)
+        if ended.any():
+            self._finish_options(ctx, np.flatnonzero(ended), next_obs, result)
+
+    def _intrinsic(self, pos: np.ndarray, subgoal: np.ndarray, arrived: np.ndarray) -> np.ndarray:
+        w = self.shape[1]
+        pr, pc = np.divmod(pos, w)
+        gr, gc = np.divmod(subgoal, w)
+        distance = np.sqrt((pr - gr) ** 2 + (pc - gc) ** 2) * self._scale
+        return (-distance + self.config.arrival_bonus * arrived).astype(np.float32)
+
+    def _finish_options(self, ctx: _Episodes, rows: np.ndarray, next_obs: dict[str, np.ndarray],
+                        result: StepResult) -> None:
+        gamma = self.high.config.gamma
+        write = (self.high.replay.pos + np.arange(len(rows))) % self.high.replay.capacity
+        self._pseudo_side[write] = ctx.pseudo[rows]
+        self.high.observe(subset(ctx.hl_obs, self.high_spec.names, rows), ctx.hl_action[rows],
+                          ctx.option_return[rows], subset(next_obs, self.high_spec.names, rows),
+                          result.terminated[rows], discount=gamma ** ctx.option_steps[rows].astype(np.float64))
+        ctx.needs_decision[rows] = True
+
+    def _record_trajectories(self, ctx: _Episodes, pos: np.ndarray, result: StepResult) -> None:
+        if self.adjacency is None:
+            return
+        room = ctx.length < ctx.max_len
+        idx = np.flatnonzero(room)
+        ctx.trajectory[idx, ctx.length[idx]] = pos[idx]
+        ctx.length[idx] += 1
+        ended = np.flatnonzero(result.terminated | result.truncated)
+        if len(ended):
+            self.adjacency.observe([ctx.trajectory[i, :ctx.length[i]] for i in ended.tolist()],
+                                   self.high.env_steps)
+
+    def update(self) -> dict[str, float] | None:
+        """Run the gradient updates both levels (and psi, RND) owe; returns merged metrics or None."""
+        metrics: dict[str, float] = {}
+        low = self.low.maybe_update()
+        if low:
+            metrics.update({f"low/{k}": v for k, v in low.items()})
+        if self.adjacency is not None:
+            trained = self.adjacency.maybe_train(self.low.env_steps)
+            if trained:
+                metrics.update({f"adjacency/{k}": v for k, v in trained.items()})
+        if self.config.uses_landmarks:
+            self._refresh_coverage_landmarks()
+        high = self.high.maybe_update(self._high_extra_loss if self.config.uses_adjacency else None)
+        if high:
+            metrics.update({f"high/{k}": v for k, v in high.items()})
+        if metrics:
+            self.last_metrics = metrics
+        return metrics or None
+
+    # ------------------------------------------------------------------ ACHMP
+
+    def _psi_ready(self) -> bool:
+        return self.adjacency is not None and self.adjacency.epochs_trained > 0
+
+    def _hard_adjacency(self) -> bool:
+        return self.config.adjacency_mode == "hard" and self._psi_ready()
+
+    def _embed_rc(self, rc: np.ndarray) -> torch.Tensor:
+        """psi of (row, col) cell coordinates, which may lie between cells."""
+        with torch.no_grad():
+            return self.adjacency.network.embed_positions(np.asarray(rc, dtype=np.float32), self.shape)
+
+    def _psi_subgoals(self) -> torch.Tensor:
+        return self._embed_rc(self._subgoal_rc)
+
+    def _hard_mask(self, high_obs: dict[str, np.ndarray]) -> np.ndarray:
+        with torch.no_grad():
+            psi_s = self.adjacency.network(torch.from_numpy(np.ascontiguousarray(high_obs["position"])))
+        mask = adj.adjacency_mask(psi_s, self._psi_subgoals(), self.adjacency.epsilon)
+        full = np.ones((len(psi_s), self.subgoals.num_actions), dtype=bool)  # return-and-land stays valid
+        full[:, : self.subgoals.num_subgoals] = mask.numpy()
+        return full
+
+    def _high_extra_loss(self, batch, q_all: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
+        zero = q_all.sum() * 0.0
+        if not self._psi_ready():
+            return zero, {}
+        temperature = self.high.config.temperature
+        eps = self.adjacency.epsilon
+        with torch.no_grad():
+            psi_s = self.adjacency.network(batch.obs["position"].float())
+        # Only the G subgoal columns are penalised; return-and-land (the last column) keeps its share of
+        # pi but is never "non-adjacent".
+        psi_g = self._psi_subgoals()
+        total, metrics = zero, {}
+        if self.config.lambda_adj > 0 and self.config.adjacency_mode == "soft":
+            l_adj = adj.adjacency_loss(q_all, temperature, psi_s, psi_g, eps)
+            total = total + self.config.lambda_adj * l_adj
+            metrics["loss_adj"] = float(l_adj.detach())
+        if self.config.uses_landmarks and self.config.lambda_lm > 0:
+            pseudo = torch.from_numpy(self._pseudo_side[batch.indices])
+            has = ~torch.isnan(pseudo[:, 0])
+            if has.any():
+                l_lm = self._landmark_loss(q_all[has], pseudo[has], psi_g, temperature, eps)
+                total = total + self.config.lambda_lm * l_lm
+                metrics["loss_lm"] = float(l_lm.detach())
+        return total, metrics
+
+    def _landmark_loss(self, q, pseudo_norm, psi_g, temperature, eps) -> torch.Tensor:
+        if self.config.landmarks.loss_space == "cell":
+            # Squared cell distance: the margin is the pseudo-landmark step itself, squared.
+            margin = float(self.config.landmarks.pseudo_step * self.subgoals.pool) ** 2
+            pseudo_cells = pseudo_norm * torch.from_numpy(self._norm)
+            return lm.landmark_loss(q, temperature, None, None, margin, space="cell",
+                                    pseudo_cells=pseudo_cells, subgoal_cells=torch.from_numpy(self._subgoal_rc))
+        with torch.no_grad():
+            psi_pseudo = self.adjacency.network(pseudo_norm)
+        return lm.landmark_loss(q, temperature, psi_pseudo, psi_g, eps)
+
+    # ------------------------------------------------------------------ HRGL
+
+    def _offer_target_states(self, ctx: _Episodes, pos: np.ndarray, state: GridState) -> None:
+        """Offer each UAV's cell to its env's queue when its block still holds uncovered targets."""
+        coverage = state.coverage
+        blocks = coverage.block_ids[coverage.layout.flat_to_padded(pos)]
+        inside = coverage.block_uncovered[np.arange(len(pos)), blocks] > 0
+        self.rnd.update(pos)
+        rows = np.flatnonzero(inside)
+        if len(rows):
+            novelty = self.rnd.novelty(pos[rows])
+            for i, cell, score in zip(rows.tolist(), pos[rows].tolist(), novelty.tolist(), strict=True):
+                ctx.queues[i].offer(np.array([cell]), np.array([score]))
+
+    def _refresh_coverage_landmarks(self) -> None:
+        cfg = self.config.landmarks
+        if not cfg.use_coverage or not self._psi_ready():
+            return
+        steps = self.low.env_steps
+        if self._landmarks_at >= 0 and steps - self._landmarks_at < cfg.refresh_every:
+            return
+        visited = np.flatnonzero(self.adjacency.memory.visited)
+        if len(visited) == 0:
+            return
+        rc = np.stack(np.divmod(visited, self.shape[1]), axis=1).astype(np.float32)
+        points = self._embed_rc(rc).numpy() if cfg.space == "psi" else rc
+        k = min(cfg.coverage_landmarks, len(visited))
+        self._coverage_landmarks = visited[lm.farthest_point_sampling(points, k, start=0)]
+        self._landmarks_at = steps
+
+    def _pseudo_landmarks(self, rows: np.ndarray, pos: np.ndarray, high_obs: dict[str, np.ndarray],
+                          state: GridState, ctx: _Episodes) -> np.ndarray:
+        """Per deciding env, the pseudo-landmark in normalised (row, col), or NaN without guidance."""
+        out = np.full((len(rows), 2), np.nan, dtype=np.float32)
+        if not self._psi_ready():
+            return out
+        cfg = self.config.landmarks
+        w = self.shape[1]
+        pool = self.subgoals.pool
+        coverage = state.coverage
+        for j, (env, cell) in enumerate(zip(rows.tolist(), pos.tolist(), strict=True)):
+            goal = lm.dynamic_goal(high_obs["global"][j, 3], strategy=cfg.goal_strategy,
+                                   position=(cell // w / pool, cell % w / pool))
+            if goal is None:
+                continue
+            gr = min(int(goal[0]), self.subgoals.global_shape[0] - 1)
+            gc = min(int(goal[1]), self.subgoals.global_shape[1] - 1)
+            goal_cell = int(self.subgoals.cells[gr * self.subgoals.global_shape[1] + gc])
+            nodes = [cell]
+            if cfg.use_coverage:
+                nodes += self._coverage_landmarks.tolist()
+            if cfg.use_target and ctx.queues:
+                queue = ctx.queues[env]
+                queue.drop_covered(self._uncovered_blocks_of(coverage, env))
+                nodes += [int(c) for c in queue.top(cfg.target_landmarks)]
+            nodes.append(goal_cell)
+            rc = np.stack(np.divmod(np.array(nodes), w), axis=1).astype(np.float32)
+            path = lm.plan_first_landmark(self._embed_rc(rc).numpy(), 0, len(nodes) - 1, cfg.cut_threshold)
+            first = path[1] if len(path) > 1 else path[0]
+            pseudo = lm.pseudo_landmark(rc[0], rc[first], cfg.pseudo_step * pool)
+            out[j] = np.asarray(pseudo, dtype=np.float32) / self._norm
+        return out
+
+    def _uncovered_blocks_of(self, coverage, env: int) -> np.ndarray:
+        """Flat-cell mask: True where the cell's block still holds uncovered targets in ``env``."""
+        h, w = self.shape
+        padded = coverage.layout.flat_to_padded(np.arange(h * w))
+        return coverage.block_uncovered[env, coverage.block_ids[padded]] > 0
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def env_steps(self) -> int:
+        return self.low.env_steps
+
+    @property
+    def gradient_updates(self) -> int:
+        return self.low.updates + self.high.updates
+
+    def state_dict(self) -> dict[str, Any]:
+        state = {"high": self.high.state_dict(), "low": self.low.state_dict(),
+                 "pseudo_side": self._pseudo_side.copy(), "coverage_landmarks": self._coverage_landmarks.copy(),
+                 "landmarks_at": self._landmarks_at}
+        if self.adjacency is not None:
+            state["adjacency"] = self.adjacency.state_dict()
+        if self.rnd is not None:
+            state["rnd"] = self.rnd.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.high.load_state_dict(state["high"])
+        self.low.load_state_dict(state["low"])
+        self._pseudo_side[:] = state["pseudo_side"]
+        self._coverage_landmarks = np.asarray(state["coverage_landmarks"], dtype=np.int64)
+        self._landmarks_at = int(state["landmarks_at"])
+        if self.adjacency is not None:
+            self.adjacency.load_state_dict(state["adjacency"])
+        if self.rnd is not None:
+            self.rnd.load_state_dict(state["rnd"])

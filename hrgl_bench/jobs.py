@@ -1,0 +1,165 @@
+"""One benchmark job: train (if the method learns) and evaluate one method on one task with one seed.
+
+A job is a pure function of its :class:`JobSpec`; the runner decides where and when jobs run, and writes
+what :func:`run_job` returns. Checkpoints of learned agents hold every level's weights, optimiser state
+and counters, with the task's observation layout, so a checkpoint for another map size or layout fails to
+load with a message naming what differs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.envs.grid_core import GridCore
+from hrgl_bench.evaluation import run_episodes
+from hrgl_bench.methods import LEARNED, build_agent, method_config
+from hrgl_bench.training import CurvePoint, TrainConfig, summarise, train
+
+CHECKPOINT_FORMAT = "hrgl-bench-agent"
+CHECKPOINT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    suite: str
+    method: str
+    """The method's name in the suite (e.g. 'hrgl-no-target')."""
+    base: str
+    """The method family it instantiates (hrl, achmp, hrgl, flat, greedy, boustrophedon, random)."""
+    seed: int
+    task: TaskConfig
+    params: dict[str, Any] = field(default_factory=dict)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    final_episodes: int = 50
+    eval_task: TaskConfig | None = None
+    """Task of the final evaluation when it differs from training (generalisation suites)."""
+
+    @property
+    def job_id(self) -> str:
+        return f"{self.suite}/{self.method}/seed{self.seed}"
+
+
+@dataclass
+class JobOutcome:
+    final: dict[str, float]
+    curve: list[CurvePoint]
+    wall_time: float
+    env_steps: int
+    gradient_updates: int
+    trajectory: list[tuple[int, int]]
+
+
+def run_job(spec: JobSpec, checkpoint_path: Path | None = None,
+            on_point=None) -> JobOutcome:
+    """Train and evaluate; writes the checkpoint (learned methods) to ``checkpoint_path`` if given."""
+    torch.manual_seed(spec.seed)
+    config = method_config(spec.base, spec.params, spec.seed, prefix=f"methods.{spec.method}")
+    agent = build_agent(spec.base, config, spec.task, spec.seed)
+    start = time.perf_counter()
+    curve: list[CurvePoint] = []
+    env_steps = updates = 0
+    if spec.base in LEARNED:
+        result = train(agent, spec.task, dataclasses.replace(spec.train, seed=spec.seed), on_point=on_point)
+        curve, env_steps, updates = result.curve, result.env_steps, result.gradient_updates
+        if checkpoint_path is not None:
+            save_agent(checkpoint_path, agent, spec)
+    eval_task = spec.eval_task or spec.task
+    core = GridCore(eval_task, min(10, spec.final_episodes), seed=50_000 + spec.seed)
+    log = run_episodes(agent, core, spec.final_episodes, record_trajectories=True)
+    final = summarise(log, eval_task.milestones, eval_task.max_steps or eval_task.battery_range[1])
+    if not curve:
+        # Classical references do not learn: their curve is flat at their final performance.
+        curve = [CurvePoint(0, 0.0, final), CurvePoint(spec.train.total_env_steps, 0.0, final)]
+    return JobOutcome(final, curve, time.perf_counter() - start, env_steps, updates, log.trajectories[0])
+
+
+def _layout(task: TaskConfig) -> dict[str, Any]:
+    core = GridCore(task, 1, seed=0)
+    space = core.observation_shape.space()
+    return {"map": core.map.name, "map_shape": list(core.map.shape), "num_actions": core.num_actions,
+            "observation": {k: [list(s.shape), str(s.dtype)] for k, s in space.spaces.items()}}
+
+
+def save_agent(path: Path, agent, spec: JobSpec) -> Path:
+    payload = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "base": spec.base,
+               "method": spec.method, "params": spec.params, "seed": spec.seed,
+               "task": task_to_dict(spec.task), "layout": _layout(spec.task), "state": agent.state_dict()}
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+class CheckpointLayoutError(ValueError):
+    """A checkpoint made for another map size, observation layout or action set."""
+
+
+def load_agent(path: Path, task: TaskConfig):
+    """Rebuild the agent saved at ``path`` for ``task``; refuses a checkpoint of another layout."""
+    path = Path(path)
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: checkpoint not found") from None
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path}: not an hrgl-bench agent checkpoint")
+    saved, wanted = payload["layout"], _layout(task)
+    problems = [f"{key}: {saved[key]} in checkpoint, {wanted[key]} for this task"
+                for key in ("map_shape", "num_actions") if saved[key] != wanted[key]]
+    for key in sorted(set(saved["observation"]) | set(wanted["observation"])):
+        a, b = saved["observation"].get(key), wanted["observation"].get(key)
+        if a != b:
+            problems.append(f"observation '{key}': {a} in checkpoint, {b} for this task")
+    if problems:
+        raise CheckpointLayoutError(f"{path}: checkpoint does not fit the task: " + "; ".join(problems))
+    config = method_config(payload["base"], payload["params"], payload["seed"])
+    agent = build_agent(payload["base"], config, task, payload["seed"])
+    agent.load_state_dict(payload["state"])
+    return agent, payload
+
+
+def task_to_dict(task: TaskConfig) -> dict[str, Any]:
+    return dataclasses.asdict(task)
+
+
+def task_from_dict(data: dict[str, Any]) -> TaskConfig:
+    from hrgl_bench.envs.config import RewardConfig
+
+    values = dict(data)
+    values["reward"] = RewardConfig(**values.get("reward", {}))
+    for key in ("battery_range", "target_fraction", "milestones"):
+        if key in values and values[key] is not None:
+            values[key] = tuple(values[key])
+    return TaskConfig(**values)
+
+
+def outcome_to_dict(outcome: JobOutcome) -> dict[str, Any]:
+    return {
+        "final": outcome.final,
+        "curve": [{"env_steps": p.env_steps, "wall_time": p.wall_time, **p.metrics} for p in outcome.curve],
+        "wall_time": outcome.wall_time,
+        "env_steps": outcome.env_steps,
+        "gradient_updates": outcome.gradient_updates,
+        "trajectory": [list(map(int, rc)) for rc in outcome.trajectory],
+    }
+
+
+def mean_of(values: list[float]) -> float:
+    return float(np.mean(values)) if values else float("nan")
