@@ -12,6 +12,7 @@ import numpy as np
 from hrgl_bench.agents.base import GridState
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid_core import GridCore, StepResult
+from hrgl_bench.envs.gridmap import GridMap
 from hrgl_bench.evaluation import EpisodeLog, run_episodes
 
 
@@ -74,16 +75,20 @@ def summarise(log: EpisodeLog, milestones: tuple[float, ...], max_steps: int) ->
     return out
 
 
-def evaluate(agent, config: TaskConfig, episodes: int, num_envs: int, seed: int) -> dict[str, float]:
-    core = GridCore(config, min(num_envs, episodes), seed=seed)
+def evaluate(agent, config: TaskConfig, episodes: int, num_envs: int, seed: int,
+             gmap: GridMap | None = None) -> dict[str, float]:
+    core = GridCore(config, min(num_envs, episodes), seed=seed, gmap=gmap)
     log = run_episodes(agent, core, episodes, explore=False)
     return summarise(log, config.milestones, config.max_steps or config.battery_range[1])
 
 
 def train(agent: LearningAgent, config: TaskConfig, train_config: TrainConfig,
-          on_point: Callable[[CurvePoint], None] | None = None, eval_seed: int = 10_000) -> TrainResult:
-    """Train ``agent`` for ``train_config.total_env_steps`` transitions, evaluating along the way."""
-    core = GridCore(config, train_config.num_envs, seed=train_config.seed)
+          on_point: Callable[[CurvePoint], None] | None = None, eval_seed: int = 10_000,
+          gmap: GridMap | None = None) -> TrainResult:
+    """Train ``agent`` for ``train_config.total_env_steps`` transitions, evaluating along the way.
+
+    ``gmap`` overrides ``config.map`` with a ready map (tests and generated maps)."""
+    core = GridCore(config, train_config.num_envs, seed=train_config.seed, gmap=gmap)
     obs = core.reset()
     agent.begin_episodes(core, np.arange(core.num_envs))
     result = TrainResult()
@@ -92,7 +97,7 @@ def train(agent: LearningAgent, config: TaskConfig, train_config: TrainConfig,
     steps = 0
 
     def checkpoint_curve() -> None:
-        metrics = evaluate(agent, config, train_config.eval_episodes, train_config.eval_envs, eval_seed)
+        metrics = evaluate(agent, config, train_config.eval_episodes, train_config.eval_envs, eval_seed, gmap)
         point = CurvePoint(steps, time.perf_counter() - start, metrics)
         result.curve.append(point)
         if on_point is not None:

@@ -461,6 +461,25 @@ class AdjacencyTrainer:
             "positive_pairs": float(self.memory.num_positive_pairs),
         }
 
+    def state_dict(self) -> dict:
+        """psi, its optimiser, the memory and the schedule: everything to resume training exactly."""
+        return {"network": self.network.state_dict(), "optimizer": self.optimizer.state_dict(),
+                "visited": self.memory.visited.copy(), "adjacency": np.packbits(self.memory.adjacency),
+                "rng": self.rng.bit_generator.state, "env_steps": self.env_steps,
+                "last_trained_at": self.last_trained_at, "epochs_trained": self.epochs_trained}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.network.load_state_dict(state["network"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.memory.visited[:] = state["visited"]
+        cells = self.memory.num_cells
+        self.memory.adjacency[:] = np.unpackbits(state["adjacency"], count=cells * cells).reshape(cells, cells)
+        self.memory._positives = None
+        self.rng.bit_generator.state = state["rng"]
+        self.env_steps = int(state["env_steps"])
+        self.last_trained_at = state["last_trained_at"]
+        self.epochs_trained = int(state["epochs_trained"])
+
     def embed_cells(self, flat_cells: np.ndarray | Sequence[int]) -> torch.Tensor:
         """Detached ``(M, E)`` embeddings of flat cells, for losses and planning."""
         with torch.no_grad():

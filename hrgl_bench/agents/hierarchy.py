@@ -572,7 +572,7 @@ class HierarchicalAgent:
         if self.adjacency is not None:
             state["adjacency"] = self.adjacency.state_dict()
         if self.rnd is not None:
-            state["rnd"] = self.rnd.state_dict()
+            state["rnd"] = {"module": self.rnd.state_dict(), "optimizer": self.rnd.optimizer.state_dict()}
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -584,4 +584,5 @@ class HierarchicalAgent:
         if self.adjacency is not None:
             self.adjacency.load_state_dict(state["adjacency"])
         if self.rnd is not None:
-            self.rnd.load_state_dict(state["rnd"])
+            self.rnd.load_state_dict(state["rnd"]["module"])
+            self.rnd.optimizer.load_state_dict(state["rnd"]["optimizer"])

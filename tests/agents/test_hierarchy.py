@@ -1,0 +1,276 @@
+"""The hierarchical agents (HRL, ACHMP, HRGL), the flat reference, and agent checkpoints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from hrgl_bench.agents.base import RandomPolicy
+from hrgl_bench.agents.hierarchy import HierarchicalAgent, HierarchyConfig
+from hrgl_bench.agents.networks import ObsSpec
+from hrgl_bench.agents.subgoals import build_subgoal_space, multi_source_distances
+from hrgl_bench.envs.config import Action, TaskConfig
+from hrgl_bench.envs.grid_core import GridCore
+from hrgl_bench.envs.gridmap import parse_map_text
+from hrgl_bench.evaluation import run_episodes
+from hrgl_bench.jobs import CheckpointLayoutError, JobSpec, load_agent, save_agent
+from hrgl_bench.methods import ConfigError, build_agent, method_config
+from hrgl_bench.training import TrainConfig, train
+
+# Targets in four separate places around two buildings; a random walk from the pad sees few of them.
+TINY = """\
+LL....TTTT
+LL....TTTT
+...##.....
+...##.....
+TT......##
+TT......##
+..........
+TTTT...TTT
+"""
+TINY_TASK = TaskConfig(map="tiny", battery_range=(25, 35), local_size=9, global_pool=2)
+FAST_PSI = {"pretrain_after_steps": 500, "retrain_every_steps": 1000, "pretrain_epochs": 5,
+            "retrain_epochs": 2, "pairs_per_epoch": 1024}
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
+def tiny_core(n: int = 1, seed: int = 0) -> GridCore:
+    return GridCore(TINY_TASK, n, seed=seed, gmap=parse_map_text(TINY))
+
+
+def params_for(base: str) -> dict:
+    params: dict = {"subgoal_horizon": 6} if base in ("hrl", "achmp", "hrgl") else {}
+    if base in ("achmp", "hrgl"):
+        params["adjacency"] = dict(FAST_PSI)
+    return params
+
+
+def make_agent(base: str, seed: int = 0, **extra):
+    core = tiny_core()
+    config = method_config(base, {**params_for(base), **extra}, seed)
+    return build_agent(base, config, TINY_TASK, seed, core=core)
+
+
+# --- subgoal space ----------------------------------------------------------------------------------------
+
+def test_subgoals_aim_at_block_centres_or_the_nearest_free_cell():
+    gmap = parse_map_text(TINY)
+    space = build_subgoal_space(gmap, 2)
+    assert space.global_shape == (4, 5) and space.num_actions == 21 and space.land_action == 20
+    w = gmap.shape[1]
+    assert space.cells[0] == 1 * w + 1  # block (0, 0): its centre (1, 1) is free
+    # Block (1, 1) covers rows 2-3, cols 2-3; its centre (3, 3) is a building: the nearest free cell is used.
+    centre_blocked = space.cells[1 * 5 + 1]
+    assert not gmap.blocked.reshape(-1)[centre_blocked]
+    r, c = divmod(int(centre_blocked), w)
+    assert (r - 3) ** 2 + (c - 3) ** 2 == 1
+    assert all(gmap.reachable().reshape(-1)[space.cells])
+
+
+def test_nearest_landing_follows_paths_not_straight_lines():
+    gmap = parse_map_text("L.#.L\n..#..\n..T..\n")
+    space = build_subgoal_space(gmap, 1)
+    dist_left = multi_source_distances(gmap, np.array([0]))
+    assert space.nearest_landing[1] == 0 and space.nearest_landing[3] == 4
+    assert dist_left[0, 3] == 7  # around the wall
+
+
+# --- the low level ---------------------------------------------------------------------------------------
+
+def test_goal_features_and_intrinsic_reward():
+    agent = make_agent("hrl")
+    w = 10
+    feat = agent.goal_features(np.array([0]), np.array([3 * w + 9]), np.array([True]))[0]
+    assert feat[0] == pytest.approx(3 / 10) and feat[1] == pytest.approx(9 / 10)
+    assert feat[2] == pytest.approx(3 / 4) and feat[3] == 1.0  # 9 cells clipped at the local half-size 4
+    assert list(feat[4:]) == [1.0, 1.0, 1.0]
+    reward = agent._intrinsic(np.array([0, 5]), np.array([3 * w + 4, 5]), np.array([False, True]))
+    assert reward[0] == pytest.approx(-5 / 10) and reward[1] == pytest.approx(1.0)
+
+
+def test_options_end_after_k_steps_or_on_arrival_with_smdp_discounting():
+    agent = make_agent("hrl", subgoal_horizon=3)
+    core = tiny_core()
+    obs = core.reset()
+    agent.begin_episodes(core, np.arange(1))
+    ctx = agent._context(core)
+    agent.act(obs, core, explore=True)
+    ctx.subgoal[0] = core.map.shape[1] * 7 + 9  # far away: the option must time out at k = 3
+    ctx.returning[0] = False
+    gamma = agent.high.config.gamma
+    rewards = []
+    for step in range(3):
+        actions = np.array([int(Action.HOVER)])
+        ctx.scripted[0] = False
+        before = {k: v.copy() for k, v in obs.items()}
+        result = core.step(actions)
+        rewards.append(result.reward[0])
+        agent.observe(before, actions, result, core.observe(), core)
+        assert ctx.needs_decision[0] == (step == 2)
+        obs = core.observe()
+        if step < 2:
+            agent.act(obs, core, explore=True)
+            ctx.subgoal[0] = core.map.shape[1] * 7 + 9
+    replay = agent.high.replay
+    assert replay.size == 1
+    assert replay.reward[0] == pytest.approx(sum(r * gamma ** i for i, r in enumerate(rewards)))
+    assert replay.discount[0] == pytest.approx(gamma ** 3)
+
+
+def test_return_and_land_flies_home_and_lands():
+    agent = make_agent("hrl")
+    core = tiny_core()
+    obs = core.reset()
+    agent.begin_episodes(core, np.arange(1))
+    ctx = agent._context(core)
+    ctx.needs_decision[0] = False
+    ctx.returning[0] = True
+    ctx.subgoal[0] = core.pos[0]  # already on its landing subgoal
+    actions = agent.act(obs, core, explore=False)
+    assert actions[0] == core.actions.index(Action.LAND)
+    result = core.step(actions)
+    assert result.terminated[0] and core.landed[0]
+
+
+def test_hindsight_relabels_each_option_with_the_cell_it_reached():
+    agent = make_agent("hrl", subgoal_horizon=4)
+    core = tiny_core()
+    obs = core.reset()
+    agent.begin_episodes(core, np.arange(1))
+    for _ in range(4):
+        actions = agent.act(obs, core, explore=True)
+        before = {k: v.copy() for k, v in obs.items()}
+        result = core.step(actions)
+        agent.observe(before, actions, result, core.observe(), core)
+        obs = core.observe()
+        if result.terminated[0]:
+            break
+    replay = agent.low.replay
+    relabelled = replay.size - 4
+    assert relabelled >= 1
+    # The last relabelled transition reaches its goal: done, with the arrival bonus, zero offset after it.
+    last = replay.size - 1
+    assert replay.done[last] and replay.reward[last] == pytest.approx(1.0)
+    assert np.allclose(replay.next_obs["goal"][last, :6], 0.0)
+
+
+# --- ACHMP and HRGL wiring ------------------------------------------------------------------------------
+
+def test_unknown_method_and_bad_parameters_are_named():
+    with pytest.raises(ConfigError, match="unknown method 'hrgll'"):
+        method_config("hrgll", {}, 0)
+    with pytest.raises(ConfigError, match=r"method\.landmarks\.use_coverge: unknown key"):
+        method_config("hrgl", {"landmarks": {"use_coverge": False}}, 0)
+    with pytest.raises(ConfigError, match=r"method\.lambda_adj: expected a number"):
+        method_config("achmp", {"lambda_adj": "big"}, 0)
+
+
+@pytest.mark.parametrize("mode", ["soft", "hard"])
+def test_achmp_adds_the_adjacency_loss_once_psi_is_trained(mode):
+    agent = make_agent("achmp", adjacency_mode=mode)
+    core = tiny_core(4)
+    train(agent, TINY_TASK, TrainConfig(total_env_steps=800, num_envs=4, eval_every=10_000, eval_episodes=1),
+          gmap=core.map)
+    assert agent.adjacency.epochs_trained > 0
+    metrics = agent.high.update(agent.high.sample_batch(), agent._high_extra_loss)
+    if mode == "soft":
+        assert metrics["loss_adj"] >= 0.0 and "loss_adj" in metrics
+    else:
+        assert "loss_adj" not in metrics
+        mask = agent._hard_mask({"position": np.array([[0.0, 0.0]], dtype=np.float32)})
+        assert mask.any() and mask[0, -1]
+
+
+def test_hrgl_stores_pseudo_landmarks_and_adds_the_landmark_loss():
+    agent = make_agent("hrgl")
+    train(agent, TINY_TASK, TrainConfig(total_env_steps=1200, num_envs=4, eval_every=10_000, eval_episodes=1),
+          gmap=parse_map_text(TINY))
+    stored = agent._pseudo_side[: agent.high.replay.size]
+    assert (~np.isnan(stored[:, 0])).any()
+    assert np.nanmax(stored) <= 1.0 + 1e-6 and np.nanmin(stored) >= -1e-6
+    assert len(agent._coverage_landmarks) > 0
+    batch = agent.high.sample_batch(512)
+    metrics = agent.high.update(batch, agent._high_extra_loss)
+    assert "loss_lm" in metrics and "loss_adj" in metrics
+
+
+def test_landmark_ablations_switch_the_sources_off():
+    agent = make_agent("hrgl", landmarks={"use_coverage": False, "use_target": False})
+    train(agent, TINY_TASK, TrainConfig(total_env_steps=1200, num_envs=4, eval_every=10_000, eval_episodes=1),
+          gmap=parse_map_text(TINY))
+    assert len(agent._coverage_landmarks) == 0
+
+
+# --- learning --------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("base", ["hrl", "achmp", "hrgl", "flat"])
+def test_short_training_beats_the_random_policy(base):
+    random_cov = run_episodes(RandomPolicy(0), tiny_core(10, seed=1), 20).mean("coverage")
+    agent = make_agent(base)
+    result = train(agent, TINY_TASK, TrainConfig(total_env_steps=3000, num_envs=8, eval_every=10_000,
+                                                 eval_episodes=20), gmap=parse_map_text(TINY))
+    learned = result.curve[-1].metrics["coverage"]
+    assert learned > random_cov + 0.1, (base, learned, random_cov)
+
+
+def test_training_is_deterministic_under_a_seed():
+    def weights():
+        agent = make_agent("hrl")
+        train(agent, TINY_TASK, TrainConfig(total_env_steps=600, num_envs=4, eval_every=10_000, eval_episodes=1),
+              gmap=parse_map_text(TINY))
+        return torch.cat([p.flatten() for p in agent.low.online.parameters()])
+
+    assert torch.equal(weights(), weights())
+
+
+# --- checkpoints ------------------------------------------------------------------------------------------
+
+def _spec(task: TaskConfig, base: str) -> JobSpec:
+    return JobSpec(suite="test", method=base, base=base, seed=0, task=task, params=params_for(base))
+
+
+def test_checkpoint_round_trip_and_layout_mismatch(tmp_path):
+    task = TaskConfig(map="urban", battery_range=(20, 30))
+    for base in ("hrgl", "flat"):
+        config = method_config(base, params_for(base), 0)
+        agent = build_agent(base, config, task, 0)
+        train(agent, task, TrainConfig(total_env_steps=400, num_envs=4, eval_every=10_000, eval_episodes=1))
+        path = save_agent(tmp_path / f"{base}.pt", agent, _spec(task, base))
+        loaded, payload = load_agent(path, task)
+        assert payload["base"] == base
+        core = GridCore(task, 4, seed=3)
+        obs = core.reset()
+        loaded.begin_episodes(core, np.arange(4))
+        if isinstance(agent, HierarchicalAgent):
+            agent.begin_episodes(core, np.arange(4))
+        assert np.array_equal(agent.act(obs, core), loaded.act(obs, core))
+        with pytest.raises(CheckpointLayoutError, match=r"map_shape: \[18, 18\] in checkpoint, \[50, 50\]"):
+            load_agent(path, TaskConfig(map="mahan", global_pool=5))
+        with pytest.raises(CheckpointLayoutError, match="observation 'local'"):
+            load_agent(path, TaskConfig(map="urban", local_size=9))
+
+
+def test_hierarchy_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="unknown hierarchical method 'x'"):
+        HierarchyConfig(method="x")
+    with pytest.raises(ValueError, match="subgoal_horizon must be >= 1"):
+        HierarchyConfig(subgoal_horizon=0)
+
+
+def test_agents_do_not_care_which_env_produced_the_observation():
+    agent = make_agent("hrl")
+    core = tiny_core(2)
+    obs = core.reset()
+    agent.begin_episodes(core, np.arange(2))
+    obs = dict(obs, vehicle=np.zeros((2, 13), dtype=np.float32))  # the MuJoCo variant's extra key
+    assert agent.act(obs, core).shape == (2,)
+    spec = ObsSpec.from_obs(obs)
+    assert "vehicle" in spec.names and "vehicle" not in agent.high_spec.names + agent.low_spec.names
