@@ -117,3 +117,70 @@ def format_rates(rates: list[Rate]) -> str:
     lines = ["| measure | env-steps/s | note |", "|---|---:|---|"]
     lines += [f"| {r.name} | {r.env_steps_per_s:,.0f} | {r.detail} |" for r in rates]
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class TrainingRate:
+    method: str
+    env_steps_per_s: float
+    updates_per_s: float
+    env_steps: int
+    wall_time: float
+    steps_to_milestone: int | None
+    time_to_milestone: float | None
+    final_coverage: float
+
+
+def training_rates(methods: tuple[str, ...], map_name: str = "urban", env_steps: int = 20_000,
+                   num_envs: int = 8, eval_every: int = 5_000, milestone: float = 0.65,
+                   params: dict[str, dict] | None = None) -> list[TrainingRate]:
+    """Train each method once on ``map_name`` (one torch thread) and time it, evaluations included.
+
+    The milestone columns give the first learning-curve point whose greedy evaluation reaches a mean
+    coverage of ``milestone``, or None when the budget ends first.
+    """
+    import torch
+
+    from hrgl_bench.methods import build_agent, method_config
+    from hrgl_bench.training import TrainConfig, train
+
+    torch.set_num_threads(1)
+    task = task_config_for_map(map_name)
+    rates = []
+    for method in methods:
+        config = method_config(method, (params or {}).get(method, {}), 0)
+        agent = build_agent(method, config, task, 0)
+        result = train(agent, task, TrainConfig(total_env_steps=env_steps, num_envs=num_envs,
+                                                eval_every=eval_every, eval_episodes=10))
+        reached = next((p for p in result.curve if p.metrics["coverage"] >= milestone), None)
+        rates.append(TrainingRate(method, result.env_steps / result.wall_time,
+                                  result.gradient_updates / result.wall_time, result.env_steps,
+                                  result.wall_time, reached.env_steps if reached else None,
+                                  reached.wall_time if reached else None, result.curve[-1].metrics["coverage"]))
+    return rates
+
+
+def format_training_rates(rates: list[TrainingRate], milestone: float = 0.65) -> str:
+    lines = [f"| method | env-steps/s | updates/s | wall s | final coverage | steps to {milestone:.0%} | "
+             f"wall s to {milestone:.0%} |", "|---|---:|---:|---:|---:|---:|---:|"]
+    for r in rates:
+        steps = f"{r.steps_to_milestone:,}" if r.steps_to_milestone is not None else f"not in {r.env_steps:,}"
+        when = f"{r.time_to_milestone:.0f}" if r.time_to_milestone is not None else "-"
+        lines.append(f"| {r.method} | {r.env_steps_per_s:,.0f} | {r.updates_per_s:,.0f} | {r.wall_time:.0f} | "
+                     f"{r.final_coverage:.1%} | {steps} | {when} |")
+    return "\n".join(lines)
+
+
+def profile_training(method: str, map_name: str = "urban", env_steps: int = 4_000, top: int = 15) -> str:
+    """cProfile of one short training run: where the time goes, by internal time."""
+    import cProfile
+    import io
+    import pstats
+
+    profiler = cProfile.Profile()
+    profiler.enable()
+    training_rates((method,), map_name, env_steps, eval_every=env_steps)
+    profiler.disable()
+    out = io.StringIO()
+    pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(top)
+    return out.getvalue()
