@@ -50,12 +50,62 @@ def _demo(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     from hrgl_bench.bench import format_rates, run_env_benchmark
 
+    if args.target == "render":
+        return _bench_render(args)
+    if args.target == "mcap":
+        return _bench_mcap(args)
     if args.target != "env":
-        print(f"unknown benchmark '{args.target}' (available: env)", file=sys.stderr)
+        print(f"unknown benchmark '{args.target}' (available: env, render, mcap)", file=sys.stderr)
         return 2
-    rates = run_env_benchmark(tuple(args.maps.split(",")), tuple(int(n) for n in args.sizes.split(",")),
-                              args.seconds)
+    rates = run_env_benchmark(tuple((args.maps or "urban,mahan").split(",")),
+                              tuple(int(n) for n in args.sizes.split(",")), args.seconds)
     print(format_rates(rates))
+    return 0
+
+
+def _bench_render(args: argparse.Namespace) -> int:
+    from hrgl_bench.envs.gridmap import load_map
+    from hrgl_bench.envs.quadrotor.scene import build_scene
+    from hrgl_bench.video import benchmark_render_fps
+
+    print("| map | GL renderer | view | fps |")
+    print("|---|---|---|---:|")
+    for name in (args.maps or "urban,metropolis").split(","):
+        scene = build_scene(load_map(name))
+        model = scene.compile()
+        r = benchmark_render_fps(model, args.width, args.height, args.frames,
+                                 target_geom_ids=scene.target_geom_ids(model))
+        rows = [*((f"{cam} ({args.width}x{args.height})", fps) for cam, fps in r["views"].items()),
+                ("side by side", r["side_by_side_fps"]), ("H.264 encode only", r["encode_fps"]),
+                ("render + encode to MP4", r["pipeline_fps"])]
+        for view, fps in rows:
+            print(f"| {name} | {r['gl_renderer']} | {view} | {fps:.1f} |")
+        print(f"| {name} | | 60 s video at 30 fps | {r['seconds_per_minute_at_30fps']:.0f} s |")
+    return 0
+
+
+def _bench_mcap(args: argparse.Namespace) -> int:
+    from hrgl_bench.video import benchmark_mcap_overhead
+
+    print("| map | camera frame | us/step | bytes/step |")
+    print("|---|---|---:|---:|")
+    for name in (args.maps or "urban,metropolis").split(","):
+        for image in (None, (320, 240)):
+            r = benchmark_mcap_overhead(args.steps, name, image_size=image)
+            label = "none" if image is None else f"JPEG {image[0]}x{image[1]}"
+            print(f"| {name} | {label} | {r['us_per_step']:.0f} | {r['bytes_per_step']:.0f} |")
+    return 0
+
+
+def _inspect(args: argparse.Namespace) -> int:
+    from hrgl_bench.logging.inspect import format_summary, summarise_mcap
+    from hrgl_bench.logging.mcap_log import McapReadError
+
+    try:
+        print(format_summary(summarise_mcap(args.file)))
+    except (OSError, McapReadError) as exc:
+        print(f"hrgl-bench inspect: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -72,12 +122,21 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="demo-output/urban.png", help="PNG to write (default: %(default)s)")
     demo.set_defaults(handler=_demo)
 
-    bench = sub.add_parser("bench", help="throughput benchmarks (env)")
-    bench.add_argument("target", choices=["env"], help="what to benchmark")
-    bench.add_argument("--maps", default="urban,mahan", help="comma-separated maps (default: %(default)s)")
+    bench = sub.add_parser("bench", help="benchmarks: env throughput, MuJoCo rendering fps, MCAP write cost")
+    bench.add_argument("target", choices=["env", "render", "mcap"], help="what to benchmark")
+    bench.add_argument("--maps", default=None,
+                       help="comma-separated maps (default: urban,mahan for env, urban,metropolis otherwise)")
     bench.add_argument("--sizes", default="1,64,1024", help="batched core sizes N (default: %(default)s)")
     bench.add_argument("--seconds", type=float, default=2.0, help="seconds per measurement (default: 2)")
+    bench.add_argument("--width", type=int, default=640, help="render: width of each view (default: 640)")
+    bench.add_argument("--height", type=int, default=480, help="render: height of each view (default: 480)")
+    bench.add_argument("--frames", type=int, default=60, help="render: frames per measurement (default: 60)")
+    bench.add_argument("--steps", type=int, default=2000, help="mcap: steps to log (default: 2000)")
     bench.set_defaults(handler=_bench)
+
+    inspect = sub.add_parser("inspect", help="summarise a rollout MCAP file: topics, counts, duration, metrics")
+    inspect.add_argument("file", help="the .mcap file")
+    inspect.set_defaults(handler=_inspect)
     return parser
 
 
