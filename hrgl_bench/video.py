@@ -416,10 +416,11 @@ def _log_renderer(renderer: str) -> None:
 
 DEFAULT_CAMERAS = ("top", "quadrotor/chase")
 TRAIL_RGBA = (0.63, 0.12, 0.67, 1.0)
-SUBGOAL_RGBA = (0.0, 0.8, 1.0, 0.9)
+# Translucent, so a subgoal just ahead of the vehicle does not hide the chase view.
+SUBGOAL_RGBA = (0.0, 0.8, 1.0, 0.6)
 VEHICLE_RGBA = (1.0, 0.47, 0.0, 1.0)
 VEHICLE_BODY = "quadrotor/airframe"
-LANDMARK_RGBA = (0.6, 0.1, 0.75, 0.85)
+LANDMARK_RGBA = (0.6, 0.1, 0.75, 0.7)
 MARKER_EXTENT_FRACTION = 0.025
 # The trail is drawn as GL lines of this width: 300 capsules would cost llvmpipe more than the scene itself.
 TRAIL_WIDTH_PX = 3.0
