@@ -38,3 +38,6 @@ def register_envs() -> None:
         assert name in MAP_PRESETS, name
         gym.register(id=env_id, entry_point=f"{__name__}:_make_grid_env",
                      vector_entry_point=f"{__name__}:_make_grid_vector_env", kwargs={"map_name": name})
+    from hrgl_bench.envs.quadrotor.registration import register_quadrotor_envs
+
+    register_quadrotor_envs()

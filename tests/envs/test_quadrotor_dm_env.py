@@ -1,0 +1,105 @@
+"""The dm_env interface of the quadrotor task: dm_env's own test mixin, dm_control conventions, discounts."""
+
+import dm_env
+import numpy as np
+import pytest
+from absl.testing import absltest
+from dm_env import test_utils
+
+from hrgl_bench.envs.config import Action, TaskConfig, task_config_for_map
+from hrgl_bench.envs.gridmap import parse_map_text
+from hrgl_bench.envs.quadrotor.dm_env_adapter import QuadrotorCoverageDmEnv
+from hrgl_bench.envs.quadrotor.env import QuadrotorCoverageEnv
+
+PAD_MAP = """\
+name: pad
+cell_size: 10
+---
+TTTTT
+TTLTT
+TT.TT
+"""
+
+
+def urban(**overrides) -> QuadrotorCoverageDmEnv:
+    return QuadrotorCoverageDmEnv(task_config_for_map("urban"), seed=0, **overrides)
+
+
+class DiscreteEnvironmentTest(test_utils.EnvironmentTestMixin, absltest.TestCase):
+    def make_object_under_test(self):
+        return urban()
+
+    def make_action_sequence(self):
+        # Wander, hover and land (refused off the pad, an episode end on it), then start again.
+        for action in (Action.NORTH, Action.EAST, Action.HOVER, Action.LAND, Action.WEST, Action.SOUTH,
+                       Action.LAND, Action.HOVER, Action.LAND):
+            yield np.int64(action)
+
+
+class WaypointEnvironmentTest(test_utils.EnvironmentTestMixin, absltest.TestCase):
+    def make_object_under_test(self):
+        return urban(action_mode="waypoint")
+
+    def make_action_sequence(self):
+        # Up and around, then straight down (a landing or a crash: either ends the episode), and on.
+        for action in ((0.2, 0.3, 0.5), (-0.3, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 0.0, -1.0), (0.1, 0.1, 0.0)):
+            yield np.array(action, dtype=np.float32)
+
+
+def test_specs_are_the_gymnasium_spaces():
+    env = urban()
+    gym_env = QuadrotorCoverageEnv(task_config_for_map("urban"))
+    spec = env.observation_spec()
+    assert list(spec) == list(gym_env.observation_space.spaces)
+    for key, space in gym_env.observation_space.spaces.items():
+        assert spec[key].shape == space.shape and spec[key].dtype == space.dtype
+        assert np.array_equal(spec[key].minimum, space.low) and np.array_equal(spec[key].maximum, space.high)
+    assert env.action_spec().num_values == gym_env.action_space.n
+    waypoint = urban(action_mode="waypoint").action_spec()
+    assert waypoint.shape == (3,) and np.all(waypoint.minimum == -1) and np.all(waypoint.maximum == 1)
+
+
+def test_dm_control_conventions():
+    env = urban()
+    assert env.physics.model.ptr is env.task.model and env.physics.data.ptr is env.task.data
+    assert env.control_timestep() == pytest.approx(env.task.calibration.step_period)
+    first = env.reset()
+    x = env.physics.named.data.qpos["quadrotor/root/"][0]
+    assert first.first() and x == pytest.approx(float(first.observation["vehicle"][0]))
+    assert env.metrics()["termination"] == ""
+
+
+def test_landing_terminates_with_discount_zero_and_step_restarts():
+    env = QuadrotorCoverageDmEnv(TaskConfig(map="pad", global_pool=2), seed=0, gmap=parse_map_text(PAD_MAP))
+    env.reset()
+    step = env.step(np.int64(Action.LAND))
+    assert step.last() and step.discount == 0.0 and env.metrics()["landed"]
+    assert env.step(np.int64(Action.HOVER)).first()
+
+
+def test_truncation_keeps_discount_one():
+    env = QuadrotorCoverageDmEnv(TaskConfig(map="pad", global_pool=2, max_steps=1), seed=0,
+                                 gmap=parse_map_text(PAD_MAP))
+    env.reset()
+    step = env.step(np.int64(Action.HOVER))
+    assert step.last() and step.discount == 1.0 and env.metrics()["termination"] == "max_steps"
+
+
+def test_divergence_is_a_truncation_with_sound_observations():
+    env = urban()
+    env.reset()
+    env.task.data.qvel[:] = np.nan
+    step = env.step(np.int64(Action.EAST))
+    assert step.step_type == dm_env.StepType.LAST and step.discount == 1.0
+    assert env.metrics()["termination"] == "diverged"
+    for key, value in step.observation.items():
+        env.observation_spec()[key].validate(value)
+
+
+def test_bad_actions_raise():
+    env = urban()
+    env.reset()
+    with pytest.raises(ValueError, match="action"):
+        env.step(np.float64("nan"))
+    with pytest.raises(ValueError, match="action"):
+        env.step(np.int64(9))
