@@ -54,6 +54,8 @@ def _bench(args: argparse.Namespace) -> int:
         return _bench_render(args)
     if args.target == "mcap":
         return _bench_mcap(args)
+    if args.target == "quadrotor":
+        return _bench_quadrotor(args)
     if args.target != "env":
         print(f"unknown benchmark '{args.target}' (available: env, render, mcap)", file=sys.stderr)
         return 2
@@ -61,6 +63,35 @@ def _bench(args: argparse.Namespace) -> int:
                               tuple(int(n) for n in args.sizes.split(",")), args.seconds)
     print(format_rates(rates))
     return 0
+
+
+def _bench_quadrotor(args: argparse.Namespace) -> int:
+    from hrgl_bench.envs.gridmap import SHIPPED_MAPS
+    from hrgl_bench.envs.quadrotor.bench import format_quadrotor_rates, run_quadrotor_benchmark
+
+    maps = tuple(args.maps.split(",")) if args.maps else SHIPPED_MAPS
+    print(format_quadrotor_rates(run_quadrotor_benchmark(maps, args.seconds)))
+    return 0
+
+
+def _export_scene(args: argparse.Namespace) -> int:
+    from hrgl_bench.envs.gridmap import MapError, load_map
+    from hrgl_bench.envs.quadrotor.scene import export_scene
+
+    try:
+        gmap = load_map(args.map)
+    except MapError as exc:
+        print(f"hrgl-bench export-scene: {exc}", file=sys.stderr)
+        return 1
+    print(f"wrote {export_scene(gmap, args.dir)}")
+    return 0
+
+
+def _add_export_scene(sub) -> None:
+    export = sub.add_parser("export-scene", help="write a map's MuJoCo scene as MJCF XML (for MuJoCo's viewer)")
+    export.add_argument("map", help="shipped map name or path to a .txt map")
+    export.add_argument("dir", help="directory to write the XML (and any assets) into")
+    export.set_defaults(handler=_export_scene)
 
 
 def _bench_render(args: argparse.Namespace) -> int:
@@ -123,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(handler=_demo)
 
     bench = sub.add_parser("bench", help="benchmarks: env throughput, MuJoCo rendering fps, MCAP write cost")
-    bench.add_argument("target", choices=["env", "render", "mcap"], help="what to benchmark")
+    bench.add_argument("target", choices=["env", "render", "mcap", "quadrotor"], help="what to benchmark")
     bench.add_argument("--maps", default=None,
                        help="comma-separated maps (default: urban,mahan for env, urban,metropolis otherwise)")
     bench.add_argument("--sizes", default="1,64,1024", help="batched core sizes N (default: %(default)s)")
@@ -137,6 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
     inspect = sub.add_parser("inspect", help="summarise a rollout MCAP file: topics, counts, duration, metrics")
     inspect.add_argument("file", help="the .mcap file")
     inspect.set_defaults(handler=_inspect)
+
+    _add_export_scene(sub)
     return parser
 
 
