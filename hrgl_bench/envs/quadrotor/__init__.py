@@ -1,55 +1,36 @@
-"""MuJoCo quadrotor variant of the coverage task: vehicle, flight controller and map scenes.
+"""MuJoCo quadrotor variant of the coverage task: vehicle, flight controller, map scenes and the task env.
 
-dm_control picks its OpenGL backend when it is first imported, and on a headless machine an unset
-``MUJOCO_GL`` makes it try GLFW, which warns that there is no display. So ``egl`` is chosen here, before
-any submodule imports dm_control, unless the user set a backend or a display exists.
+dm_control and MuJoCo's renderer pick their OpenGL backend when first imported, and on a headless machine
+an unset ``MUJOCO_GL`` makes them try GLFW, which warns that there is no display. So ``egl`` is chosen
+here, before any submodule imports them, unless the user set a backend or a display exists.
+
+The public names are loaded on first use, so that ``import hrgl_bench`` (which registers the gymnasium
+ids of this variant) does not import MuJoCo or dm_control.
 """
 
+import importlib
 import os
 
 if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
-from hrgl_bench.envs.quadrotor.controller import (  # noqa: E402
-    CascadedController,
-    ControllerParams,
-    Mixer,
-    VehicleBinding,
-    WaypointFollower,
-)
-from hrgl_bench.envs.quadrotor.scene import (  # noqa: E402
-    MapFrame,
-    Rect,
-    SceneModel,
-    SceneParams,
-    build_scene,
-    export_scene,
-    merge_obstacle_rectangles,
-    set_geom_rgba,
-)
-from hrgl_bench.envs.quadrotor.vehicle import (  # noqa: E402
-    ROTOR_NAMES,
-    VehicleParams,
-    load_vehicle_mjcf,
-    vehicle_xml_path,
-)
+_EXPORTS = {
+    "CascadedController": "controller", "ControllerParams": "controller", "Mixer": "controller",
+    "VehicleBinding": "controller", "WaypointFollower": "controller",
+    "MapFrame": "scene", "Rect": "scene", "SceneModel": "scene", "SceneParams": "scene",
+    "build_scene": "scene", "export_scene": "scene", "merge_obstacle_rectangles": "scene",
+    "set_geom_rgba": "scene",
+    "ROTOR_NAMES": "vehicle", "VehicleParams": "vehicle", "load_vehicle_mjcf": "vehicle",
+    "vehicle_xml_path": "vehicle",
+}
 
-__all__ = [
-    "ROTOR_NAMES",
-    "CascadedController",
-    "ControllerParams",
-    "MapFrame",
-    "Mixer",
-    "Rect",
-    "SceneModel",
-    "SceneParams",
-    "VehicleBinding",
-    "VehicleParams",
-    "WaypointFollower",
-    "build_scene",
-    "export_scene",
-    "load_vehicle_mjcf",
-    "merge_obstacle_rectangles",
-    "set_geom_rgba",
-    "vehicle_xml_path",
-]
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
