@@ -266,7 +266,9 @@ class HierarchicalAgent:
         rows = np.flatnonzero(ctx.needs_decision)
         if len(rows):
             high_obs = subset(obs, self.high_spec.names, rows)
-            mask = self._hard_mask(high_obs) if self._hard_adjacency() else None
+            mask = self._decision_mask(state.pos[rows])
+            if self._hard_adjacency():
+                mask &= self._hard_mask(high_obs)
             choice = self.high.act(high_obs, explore, mask)
             self._start_options(ctx, rows, choice, high_obs, state)
         low_obs = self._low_obs(obs, state.pos, ctx)
@@ -294,6 +296,15 @@ class HierarchicalAgent:
             ctx.hl_obs[key][rows] = value
         if self.config.uses_landmarks:
             ctx.pseudo[rows] = self._pseudo_landmarks(rows, pos, high_obs, state, ctx)
+
+    def _decision_mask(self, pos: np.ndarray) -> np.ndarray:
+        """Valid high-level actions: every subgoal but the cell the UAV stands on, and return-and-land.
+
+        Without it a greedy high level can pick the subgoal it already reached again and again, each
+        option ending after one step, and the UAV stays put for the rest of the episode."""
+        mask = np.ones((len(pos), self.subgoals.num_actions), dtype=bool)
+        mask[:, : self.subgoals.num_subgoals] = self.subgoals.cells[None, :] != pos[:, None]
+        return mask
 
     def _low_obs(self, obs: dict[str, np.ndarray], pos: np.ndarray, ctx: _Episodes) -> dict[str, np.ndarray]:
         return {"local": obs["local"], "battery": obs["battery"],
@@ -554,6 +565,28 @@ class HierarchicalAgent:
         h, w = self.shape
         padded = coverage.layout.flat_to_padded(np.arange(h * w))
         return coverage.block_uncovered[env, coverage.block_ids[padded]] > 0
+
+    # ------------------------------------------------------------------ inspection (videos, logs, transfer)
+
+    def current_subgoals(self, state: GridState) -> np.ndarray:
+        """Each env's current subgoal as a flat cell index, shape (N,); the landing cell while returning."""
+        return self._context(state).subgoal.copy()
+
+    def returning(self, state: GridState) -> np.ndarray:
+        """Whether each env's current option is return-and-land, shape (N,)."""
+        return self._context(state).returning.copy()
+
+    def current_landmarks(self, state: GridState, env: int = 0) -> np.ndarray:
+        """HRGL's landmarks for ``env`` as flat cells: the coverage landmarks, then that env's target landmarks
+        (best first), as the next decision would plan over them; empty for HRL and ACHMP."""
+        if not self.config.uses_landmarks:
+            return np.empty(0, dtype=np.int64)
+        cfg = self.config.landmarks
+        cells = [self._coverage_landmarks] if cfg.use_coverage else []
+        ctx = self._context(state)
+        if cfg.use_target and ctx.queues:
+            cells.append(ctx.queues[env].top(cfg.target_landmarks))
+        return np.concatenate(cells).astype(np.int64) if cells else np.empty(0, dtype=np.int64)
 
     # ------------------------------------------------------------------ state
 
