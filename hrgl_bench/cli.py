@@ -54,6 +54,8 @@ def _bench(args: argparse.Namespace) -> int:
         return _bench_render(args)
     if args.target == "mcap":
         return _bench_mcap(args)
+    if args.target == "train":
+        return _bench_train(args)
     if args.target == "quadrotor":
         return _bench_quadrotor(args)
     if args.target != "env":
@@ -92,6 +94,16 @@ def _add_export_scene(sub) -> None:
     export.add_argument("map", help="shipped map name or path to a .txt map")
     export.add_argument("dir", help="directory to write the XML (and any assets) into")
     export.set_defaults(handler=_export_scene)
+
+
+def _bench_train(args: argparse.Namespace) -> int:
+    from hrgl_bench.bench import format_training_rates, profile_training, training_rates
+
+    map_name = (args.maps or "urban").split(",")[0]
+    print(format_training_rates(training_rates(tuple(args.methods.split(",")), map_name, args.env_steps)))
+    if args.profile:
+        print(profile_training(args.profile, map_name))
+    return 0
 
 
 def _bench_render(args: argparse.Namespace) -> int:
@@ -140,12 +152,7 @@ def _inspect(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hrgl-bench", description=__doc__.strip() + " " + (
-        "A benchmark for hierarchical RL on UAV coverage path planning."))
-    parser.add_argument("--version", action="version", version=f"hrgl-bench {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
+def _add_demo(sub) -> None:
     demo = sub.add_parser("demo", help="roll out a reference policy on a map, print coverage, write a picture")
     demo.add_argument("--map", default="urban", help="shipped map name or path to a .txt map (default: urban)")
     demo.add_argument("--policy", default="greedy", help="greedy, boustrophedon or random (default: greedy)")
@@ -153,8 +160,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="demo-output/urban.png", help="PNG to write (default: %(default)s)")
     demo.set_defaults(handler=_demo)
 
+
+def _add_bench(sub) -> None:
     bench = sub.add_parser("bench", help="benchmarks: env throughput, MuJoCo rendering fps, MCAP write cost")
-    bench.add_argument("target", choices=["env", "render", "mcap", "quadrotor"], help="what to benchmark")
+    bench.add_argument("target", choices=["env", "render", "mcap", "train", "quadrotor"], help="what to benchmark")
     bench.add_argument("--maps", default=None,
                        help="comma-separated maps (default: urban,mahan for env, urban,metropolis otherwise)")
     bench.add_argument("--sizes", default="1,64,1024", help="batched core sizes N (default: %(default)s)")
@@ -163,13 +172,32 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--height", type=int, default=480, help="render: height of each view (default: 480)")
     bench.add_argument("--frames", type=int, default=60, help="render: frames per measurement (default: 60)")
     bench.add_argument("--steps", type=int, default=2000, help="mcap: steps to log (default: 2000)")
+    bench.add_argument("--methods", default="hrl,achmp,hrgl,flat", help="train: methods (default: %(default)s)")
+    bench.add_argument("--env-steps", type=int, default=20_000, help="train: env steps per method (default: 20000)")
+    bench.add_argument("--profile", default=None, metavar="METHOD", help="train: also profile one short run")
     bench.set_defaults(handler=_bench)
 
+
+def _add_inspect(sub) -> None:
     inspect = sub.add_parser("inspect", help="summarise a rollout MCAP file: topics, counts, duration, metrics")
     inspect.add_argument("file", help="the .mcap file")
     inspect.set_defaults(handler=_inspect)
 
-    _add_export_scene(sub)
+
+def _subcommands() -> tuple[Callable[[argparse._SubParsersAction], None], ...]:
+    """Each entry adds one subcommand (or a group of them) to the parser; append new ones here."""
+    from hrgl_bench.runner.commands import RUNNER_COMMANDS
+
+    return (*RUNNER_COMMANDS, _add_demo, _add_bench, _add_inspect, _add_export_scene)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hrgl-bench", description=__doc__.strip() + " " + (
+        "A benchmark for hierarchical RL on UAV coverage path planning."))
+    parser.add_argument("--version", action="version", version=f"hrgl-bench {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in _subcommands():
+        add(sub)
     return parser
 
 

@@ -21,5 +21,5 @@ if ! "$venv/bin/python" -c "import torch" >/dev/null 2>&1; then
   "$venv/bin/pip" install -q "torch==2.13.0"
 fi
 echo "[setup] installing hrgl-bench and its dependencies" >&2
-"$venv/bin/pip" install -q -e "$root[dev,bench,video]"
+"$venv/bin/pip" install -q -e "$root[dev,bench,video,ray]"
 echo "$want" > "$stamp"

@@ -1,0 +1,86 @@
+"""``hrgl-bench list`` and ``hrgl-bench eval``: what can be run, and a saved agent on a suite's task."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import TextIO
+
+from hrgl_bench.methods import METHOD_BASES
+from hrgl_bench.runner.profiles import PROFILES
+from hrgl_bench.runner.suites import Suite, SuiteError, available_suites, load_suite
+
+METHOD_DESCRIPTIONS = {
+    "hrl": "hierarchical DDQN baseline: a high level picks subgoals every k steps, a low level reaches them",
+    "achmp": "HRL plus the adjacency network and its loss, keeping subgoals k-step reachable (paper stage one)",
+    "hrgl": "ACHMP plus coverage and target landmarks that guide the high level globally (paper stage two)",
+    "flat": "a single Double DQN over primitive actions (reference)",
+    "greedy": "classical planner: fly to the nearest cell that sees uncovered targets, land before the battery "
+              "runs out (reference)",
+    "boustrophedon": "classical lawnmower sweep with a return to land (reference)",
+    "random": "uniformly random actions (floor reference)",
+}
+
+
+def _suite_lines(name: str, path: Path) -> list[str]:
+    try:
+        suite = load_suite(path)
+    except SuiteError as exc:
+        return [f"  {name:<18} INVALID: {exc}"]
+    gen = suite.generalisation
+    where = suite.header.map if gen is None else (f"train {len(gen.train_maps)} / eval {len(gen.eval_maps)} "
+                                                  "generated maps")
+    budgets = ", ".join(f"{p} {b.total_env_steps}" for p, b in suite.profiles.items())
+    return [f"  {name:<18} {suite.header.description}",
+            f"  {'':<18} map {Path(where).name if where.endswith('.txt') else where}; milestone "
+            f"{suite.milestone:.0%}; seeds {list(suite.header.seeds)}; {suite.header.figures}",
+            f"  {'':<18} methods: {', '.join(suite.methods)}",
+            f"  {'':<18} env steps per learned job: {budgets}"]
+
+
+def list_everything(stream: TextIO) -> int:
+    print("Suites (suites/*.toml):", file=stream)
+    suites = available_suites()
+    if not suites:
+        print("  none found (set HRGL_BENCH_SUITES or run from the checkout)", file=stream)
+    for name, path in suites.items():
+        print("\n".join(_suite_lines(name, path)), file=stream)
+    print("\nMethods (a suite's [methods.<name>] has one of these bases):", file=stream)
+    for base in METHOD_BASES:
+        print(f"  {base:<14} {METHOD_DESCRIPTIONS.get(base, '')}", file=stream)
+    print("\nProfiles (--profile):", file=stream)
+    for info in PROFILES.values():
+        print(f"  {info.name:<8} {info.length}: {info.purpose}", file=stream)
+    return 0
+
+
+def _eval_tasks(suite: Suite):
+    if suite.generalisation is None:
+        return [suite.task]
+    return [suite.task.with_overrides(map=m) for m in suite.generalisation.eval_maps]
+
+
+def evaluate_checkpoint(checkpoint: Path, suite: Suite, episodes: int, seed: int, stream: TextIO,
+                        json_out: Path | None = None) -> dict:
+    """Play ``episodes`` greedy episodes of the saved agent on each of the suite's evaluation tasks."""
+    from hrgl_bench.envs.grid_core import GridCore
+    from hrgl_bench.evaluation import run_episodes
+    from hrgl_bench.jobs import load_agent
+    from hrgl_bench.training import summarise
+
+    results = {}
+    for task in _eval_tasks(suite):
+        agent, payload = load_agent(checkpoint, task)
+        core = GridCore(task, min(10, episodes), seed=seed)
+        log = run_episodes(agent, core, episodes)
+        metrics = summarise(log, task.milestones, task.max_steps or task.battery_range[1])
+        results[task.map] = metrics
+        m = suite.milestone
+        print(f"{payload['method']} (seed {payload['seed']}) on {task.map}, {episodes} episodes: coverage "
+              f"{metrics['coverage']:.1%}, landed {metrics['landed']:.0%}, cral {metrics['cral']:.1%}, arrival at "
+              f"{m:.0%} {metrics[f'arrival_{m:.2f}']:.0%}, steps to {m:.0%} {metrics[f'steps_to_{m:.2f}']:.1f} "
+              f"(misses count as {task.max_steps or task.battery_range[1]})", file=stream)
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+    return results

@@ -1,0 +1,380 @@
+"""Where jobs run: in this process, in a pool of local worker processes, or on a Ray cluster.
+
+Every executor runs :func:`execute_job` on a :class:`JobTask` and streams :class:`JobStarted`,
+:class:`JobProgress` and :class:`JobFinished` events back. The job itself writes its directory (so on a
+cluster the results land in the shared output directory from whichever node ran it); the driver only
+schedules, shows progress and builds the report.
+
+Local workers are started with ``spawn`` (no forked copies of the driver's threads or torch state),
+ignore SIGINT (the driver decides what an interrupt means and kills them), and exit when the driver dies,
+even mid-job, so a SIGKILLed run leaves no orphan still writing into the output directory.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import multiprocessing as mp
+import os
+import signal
+import threading
+import time
+import traceback
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
+from pathlib import Path
+from typing import Any, Protocol
+
+from hrgl_bench.jobs import JobSpec
+from hrgl_bench.runner import results as res
+
+DEFAULT_JOB_FUNCTION = "hrgl_bench.jobs:run_job"
+POLL_S = 0.2
+
+
+@dataclass(frozen=True)
+class JobTask:
+    spec: JobSpec
+    job_dir: str
+    origin: dict[str, Any]
+    """Package version and git commit of the driver, recorded in the job's config."""
+    job_function: str = DEFAULT_JOB_FUNCTION
+    """``module:function`` with run_job's signature; tests swap in one that raises."""
+    threads: int = 1
+    """torch threads of the job."""
+
+    @property
+    def job_id(self) -> str:
+        return self.spec.job_id
+
+
+@dataclass(frozen=True)
+class JobStarted:
+    job_id: str
+    where: str
+
+
+@dataclass(frozen=True)
+class JobProgress:
+    job_id: str
+    env_steps: int
+    total_env_steps: int
+    metrics: dict[str, float]
+
+
+@dataclass(frozen=True)
+class JobResult:
+    job_id: str
+    status: str
+    """'complete', 'failed' (the job raised; traceback in error.json) or 'unwritable' (output location)."""
+    wall_time: float = 0.0
+    final: dict[str, float] = field(default_factory=dict)
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class JobFinished:
+    result: JobResult
+
+
+Event = JobStarted | JobProgress | JobFinished
+Emit = Callable[[Event], None]
+
+
+def _resolve(dotted: str) -> Callable:
+    module, _, name = dotted.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def _limit_threads(threads: int) -> None:
+    import torch
+
+    torch.set_num_threads(threads)
+    # A reused worker has set it already; the first setting stays.
+    with contextlib.suppress(RuntimeError):
+        torch.set_num_interop_threads(threads)
+
+
+def execute_job(task: JobTask, emit: Emit) -> JobResult:
+    """Run one job and write its directory; never raises for a job's own error."""
+    spec = task.spec
+    paths = res.JobPaths(Path(task.job_dir))
+    start = time.perf_counter()
+    emit(JobStarted(task.job_id, f"pid {os.getpid()}"))
+    try:
+        res.clear_job(paths)
+        res.write_job_config(paths, spec, task.origin)
+    except OSError as exc:
+        return JobResult(task.job_id, "unwritable", message=f"{paths.root}: {exc.strerror or exc}")
+    try:
+        _limit_threads(task.threads)
+        job = _resolve(task.job_function)
+        total = spec.train.total_env_steps
+
+        def on_point(point) -> None:
+            emit(JobProgress(task.job_id, point.env_steps, total, dict(point.metrics)))
+
+        checkpoint = paths.checkpoint
+        outcome = job(spec, checkpoint, on_point)
+        res.write_job_outcome(paths, spec, outcome)
+    except Exception as exc:  # a job's failure is data: record it and let the other jobs go on
+        trace = traceback.format_exc()
+        if res.is_write_error(exc):
+            return JobResult(task.job_id, "unwritable", time.perf_counter() - start,
+                             message=f"{paths.root}: {exc.strerror or exc}")
+        try:
+            res.write_job_failure(paths, exc, trace)
+        except OSError as write_exc:
+            return JobResult(task.job_id, "unwritable", time.perf_counter() - start,
+                             message=f"{paths.root}: {write_exc.strerror or write_exc}")
+        return JobResult(task.job_id, "failed", time.perf_counter() - start, message=f"{type(exc).__name__}: {exc}")
+    return JobResult(task.job_id, "complete", time.perf_counter() - start, final=dict(outcome.final))
+
+
+class Executor(Protocol):
+    def run(self, tasks: Iterable[JobTask]) -> Iterator[Event]:
+        """Run the tasks; yields events until every task has finished. Closing the iterator stops them."""
+        ...
+
+    def stop_submitting(self) -> None:
+        """Start no further tasks (after a full disk); running ones finish."""
+        ...
+
+
+class InlineExecutor:
+    """Jobs one after another in this process (``--workers 0``): for debugging and tests."""
+
+    def __init__(self) -> None:
+        self._stop = False
+
+    def stop_submitting(self) -> None:
+        self._stop = True
+
+    def run(self, tasks: Iterable[JobTask]) -> Iterator[Event]:
+        for task in tasks:
+            if self._stop:
+                return
+            pending: list[Event] = []
+            result = execute_job(task, pending.append)
+            yield from pending
+            yield JobFinished(result)
+
+
+# --- local process pool ---------------------------------------------------------------------------------------
+
+
+def _exit_with_parent() -> None:
+    """Kill this worker the moment the driver dies, even in the middle of a job."""
+    parent = mp.parent_process()
+    if parent is None:
+        return
+
+    def watch() -> None:
+        parent.join()
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _worker_main(conn: Connection) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _exit_with_parent()
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            return
+        result = execute_job(task, conn.send)
+        conn.send(JobFinished(result))
+
+
+@dataclass
+class _Worker:
+    process: Any
+    conn: Connection
+    task: JobTask | None = None
+
+
+class LocalExecutor:
+    """``workers`` long-lived processes; a worker that dies fails its job and is replaced."""
+
+    def __init__(self, workers: int):
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        self.workers = workers
+        self._ctx = mp.get_context("spawn")
+        self._stop = False
+
+    def stop_submitting(self) -> None:
+        self._stop = True
+
+    def _start_worker(self) -> _Worker:
+        parent_end, child_end = self._ctx.Pipe(duplex=True)
+        process = self._ctx.Process(target=_worker_main, args=(child_end,), name="hrgl-bench-worker", daemon=True)
+        process.start()
+        child_end.close()
+        return _Worker(process, parent_end)
+
+    def run(self, tasks: Iterable[JobTask]) -> Iterator[Event]:
+        pending = deque(tasks)
+        pool: list[_Worker] = []
+        try:
+            pool = [self._start_worker() for _ in range(min(self.workers, len(pending)))]
+            while True:
+                self._assign(pool, pending)
+                busy = [w for w in pool if w.task is not None]
+                if not busy:
+                    return
+                yield from self._collect(pool, busy)
+        finally:
+            self._shutdown(pool)
+
+    def _assign(self, pool: list[_Worker], pending: deque[JobTask]) -> None:
+        for worker in pool:
+            if worker.task is None and pending and not self._stop:
+                worker.task = pending.popleft()
+                worker.conn.send(worker.task)
+
+    def _collect(self, pool: list[_Worker], busy: list[_Worker]) -> Iterator[Event]:
+        by_handle = {w.conn: w for w in busy} | {w.process.sentinel: w for w in busy}
+        ready: list[_Worker] = []
+        for handle in wait(list(by_handle), timeout=POLL_S):
+            if by_handle[handle] not in ready:
+                ready.append(by_handle[handle])
+        for worker in ready:
+            # Events the worker sent before it died still count; only then is its job lost.
+            yield from self._drain(worker)
+            if worker.task is not None and not worker.process.is_alive():
+                yield self._lost(pool, worker)
+
+    def _drain(self, worker: _Worker) -> Iterator[Event]:
+        try:
+            while worker.conn.poll():
+                event = worker.conn.recv()
+                if isinstance(event, JobFinished):
+                    worker.task = None
+                yield event
+                if worker.task is None:
+                    return
+        except (EOFError, OSError):
+            return  # the process died: the caller sees it is no longer alive
+
+    def _lost(self, pool: list[_Worker], worker: _Worker) -> JobFinished:
+        task = worker.task
+        assert task is not None
+        worker.process.join(timeout=1)
+        code = worker.process.exitcode
+        pool[pool.index(worker)] = self._start_worker()
+        return JobFinished(JobResult(task.job_id, "failed", message=f"worker process died (exit code {code})"))
+
+    def _shutdown(self, pool: list[_Worker]) -> None:
+        for worker in pool:
+            if worker.task is None and worker.process.is_alive():
+                with contextlib.suppress(OSError):
+                    worker.conn.send(None)
+        for worker in pool:
+            if worker.task is not None:
+                worker.process.kill()  # interrupted mid-job: its directory stays partial and reruns
+            worker.process.join(timeout=5)
+            if worker.process.is_alive():
+                worker.process.kill()
+                worker.process.join(timeout=5)
+            worker.conn.close()
+
+
+# --- Ray ------------------------------------------------------------------------------------------------------
+
+
+def _ray_entry(task: JobTask, queue) -> JobResult:
+    """A job on a Ray worker; progress goes through a Ray queue to the driver."""
+    def emit(event: Event) -> None:
+        queue.put_nowait(event)
+
+    return execute_job(task, emit)
+
+
+class RayExecutor:
+    """Jobs as Ray tasks, one CPU (``threads``) each.
+
+    With ``RAY_ADDRESS`` set (or ``address`` given), it joins that cluster; otherwise it starts a local
+    Ray instance with ``local_cpus`` CPUs. The output directory must be on a filesystem every node sees.
+    """
+
+    def __init__(self, local_cpus: int, threads: int = 1, address: str | None = None):
+        self.local_cpus = max(1, local_cpus)
+        self.threads = threads
+        self.address = address or os.environ.get("RAY_ADDRESS") or None
+        self._stop = False
+
+    def stop_submitting(self) -> None:
+        self._stop = True
+
+    def _init(self):
+        try:
+            import ray
+        except ImportError:
+            raise RuntimeError("--executor ray needs Ray: pip install 'hrgl-bench[ray]'") from None
+        if ray.is_initialized():
+            return ray, False
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+        if self.address:
+            ray.init(address=self.address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=self.local_cpus, include_dashboard=False, log_to_driver=False)
+        return ray, True
+
+    def run(self, tasks: Iterable[JobTask]) -> Iterator[Event]:
+        ray, started = self._init()
+        from ray.util.queue import Empty, Queue
+
+        queue = Queue()
+        remote = ray.remote(num_cpus=self.threads, max_retries=0)(_ray_entry)
+        refs: dict[Any, JobTask] = {}
+        try:
+            for task in tasks:
+                refs[remote.remote(task, queue)] = task
+            while refs:
+                done, _ = ray.wait(list(refs), num_returns=1, timeout=POLL_S)
+                yield from self._progress(queue, Empty)
+                for ref in done:
+                    task = refs.pop(ref)
+                    yield from self._progress(queue, Empty)
+                    yield JobFinished(self._result(ray, ref, task))
+                if self._stop:
+                    for ref in refs:
+                        ray.cancel(ref)
+        finally:
+            for ref in refs:
+                ray.cancel(ref, force=True)
+            queue.shutdown()
+            if started:
+                ray.shutdown()
+
+    @staticmethod
+    def _progress(queue, empty) -> Iterator[Event]:
+        while True:
+            try:
+                yield queue.get_nowait()
+            except empty:
+                return
+
+    @staticmethod
+    def _result(ray, ref, task: JobTask) -> JobResult:
+        try:
+            return ray.get(ref)
+        except ray.exceptions.TaskCancelledError:
+            return JobResult(task.job_id, "failed", message="cancelled")
+        except ray.exceptions.RayError as exc:
+            return JobResult(task.job_id, "failed", message=f"Ray task failed: {exc}")
+
+
+def make_executor(kind: str, workers: int, threads: int = 1) -> Executor:
+    if kind == "local":
+        return InlineExecutor() if workers == 0 else LocalExecutor(workers)
+    if kind == "ray":
+        return RayExecutor(local_cpus=workers or 1, threads=threads)
+    raise ValueError(f"unknown executor '{kind}' (valid: local, ray)")

@@ -1,0 +1,469 @@
+"""The output directory of a run: one directory per job, atomic writes, and the rules of ``--resume``.
+
+Layout::
+
+    OUT/run.json                         manifest: format, package version, git commit, profile, suites
+    OUT/<suite>/suite.json               what a report needs to know about the suite (methods, milestone...)
+    OUT/<suite>/<method>/seed<S>/
+        config.json                      the resolved job (task, parameters, budget), version and commit
+        curve.json, curve.csv            learning curve: metrics at regular env-step intervals
+        final.json                       final evaluation (and wall time, env steps, gradient updates)
+        trajectory.json                  one final episode's path, for the trajectory pictures
+        checkpoint.pt                    learned methods only
+        error.json                       only when the job raised: the exception and its traceback
+        COMPLETE                         written last: the job's fingerprint and a SHA-256 of every file
+
+A job directory is *complete* when its marker exists and every file it lists still has its hash; a
+complete job is never rerun. A directory without a valid marker is partial, corrupt or failed, and is
+cleared and rerun. A directory whose ``config.json`` describes another job configuration, or a run made
+by another package version or profile, is refused with :class:`IncompatibleRunError` instead of mixing
+results. Every file is written to a temporary name in its directory, flushed to disk and renamed, so a
+kill or a full disk never leaves a half-written file under a final name.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import datetime as dt
+import enum
+import errno
+import hashlib
+import io
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from hrgl_bench import __version__
+from hrgl_bench.jobs import JobOutcome, JobSpec, task_to_dict
+
+RUN_FORMAT = "hrgl-bench-run"
+RUN_FORMAT_VERSION = 1
+MANIFEST = "run.json"
+SUITE_FILE = "suite.json"
+MARKER = "COMPLETE"
+CHECKPOINT = "checkpoint.pt"
+# OSErrors that mean "this output location cannot take our files", as opposed to a bug in a job.
+WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOTDIR,
+                          errno.EFBIG, errno.EISDIR})
+
+
+class IncompatibleRunError(RuntimeError):
+    """The output directory holds results of another version, profile or job configuration."""
+
+
+class OutputError(RuntimeError):
+    """The output directory cannot be written (full disk, read-only, not a directory...)."""
+
+
+def is_write_error(exc: BaseException) -> bool:
+    return isinstance(exc, OSError) and exc.errno in WRITE_ERRNOS
+
+
+# --- atomic writes --------------------------------------------------------------------------------------------
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a flushed temporary file and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def atomic_write_text(path: Path, text: str) -> Path:
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_json(path: Path, data: Any) -> Path:
+    return atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True, allow_nan=True) + "\n")
+
+
+def read_json(path: Path) -> Any:
+    return json.loads(Path(path).read_text(encoding="utf-8"))
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def check_writable(out: Path) -> None:
+    """Create ``out`` and write a probe file in it; raises :class:`OutputError` with the reason."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out, prefix=".write-probe.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputError(f"cannot write to output directory {out}: {exc.strerror or exc}") from None
+
+
+# --- provenance and fingerprints ------------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=1)
+def git_commit() -> dict[str, Any]:
+    """The checkout's commit and whether it had local changes; empty when not in a git checkout."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+                                timeout=10, check=True).stdout.strip()
+        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                                capture_output=True, text=True, timeout=10, check=True).stdout
+    except (OSError, subprocess.SubprocessError):
+        return {}
+    return {"commit": commit, "dirty": bool(status.strip())}
+
+
+def provenance() -> dict[str, Any]:
+    git = git_commit()
+    return {"hrgl_bench_version": __version__, "git_commit": git.get("commit"), "git_dirty": git.get("dirty")}
+
+
+def spec_to_dict(spec: JobSpec) -> dict[str, Any]:
+    return {"suite": spec.suite, "method": spec.method, "base": spec.base, "seed": spec.seed,
+            "task": task_to_dict(spec.task), "params": spec.params, "train": dataclasses.asdict(spec.train),
+            "final_episodes": spec.final_episodes,
+            "eval_task": None if spec.eval_task is None else task_to_dict(spec.eval_task)}
+
+
+def _canonical(data: Any) -> str:
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
+
+
+def fingerprint(spec: JobSpec) -> str:
+    """A hash of everything that determines a job's results."""
+    return hashlib.sha256(_canonical(spec_to_dict(spec)).encode("utf-8")).hexdigest()
+
+
+def _flatten(data: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(data, dict):
+        out: dict[str, Any] = {}
+        for key in data:
+            out.update(_flatten(data[key], f"{prefix}.{key}" if prefix else str(key)))
+        return out
+    return {prefix: json.loads(_canonical(data))}
+
+
+def first_difference(old: dict[str, Any], new: dict[str, Any]) -> str:
+    """The first key whose value differs, as 'key: X in the directory, Y now'."""
+    a, b = _flatten(old), _flatten(new)
+    for key in sorted(set(a) | set(b)):
+        if a.get(key, "<absent>") != b.get(key, "<absent>"):
+            return f"{key}: {a.get(key, '<absent>')!r} in the directory, {b.get(key, '<absent>')!r} now"
+    return "no visible difference"
+
+
+# --- one job's directory --------------------------------------------------------------------------------------
+
+
+class JobState(enum.Enum):
+    MISSING = "missing"
+    COMPLETE = "complete"
+    PARTIAL = "partial"
+    CORRUPT = "corrupt"
+    FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class JobPaths:
+    """The files of one job directory."""
+
+    root: Path
+
+    @classmethod
+    def of(cls, out: Path, spec: JobSpec) -> JobPaths:
+        return cls(Path(out) / spec.suite / spec.method / f"seed{spec.seed}")
+
+    @property
+    def config(self) -> Path:
+        return self.root / "config.json"
+
+    @property
+    def curve_json(self) -> Path:
+        return self.root / "curve.json"
+
+    @property
+    def curve_csv(self) -> Path:
+        return self.root / "curve.csv"
+
+    @property
+    def final(self) -> Path:
+        return self.root / "final.json"
+
+    @property
+    def trajectory(self) -> Path:
+        return self.root / "trajectory.json"
+
+    @property
+    def checkpoint(self) -> Path:
+        return self.root / CHECKPOINT
+
+    @property
+    def error(self) -> Path:
+        return self.root / "error.json"
+
+    @property
+    def marker(self) -> Path:
+        return self.root / MARKER
+
+
+def job_state(paths: JobPaths, spec: JobSpec) -> tuple[JobState, str]:
+    """What is on disk for ``spec``; raises IncompatibleRunError if the directory holds another config."""
+    if not paths.root.exists():
+        return JobState.MISSING, ""
+    if paths.config.exists():
+        try:
+            saved = read_json(paths.config)
+        except (OSError, ValueError):
+            return JobState.CORRUPT, "config.json is unreadable"
+        if saved.get("fingerprint") != fingerprint(spec):
+            difference = first_difference(saved.get("job", {}), spec_to_dict(spec))
+            raise IncompatibleRunError(
+                f"{paths.root} holds a job with another configuration ({difference}); use another --out, "
+                "or the same suite files, profile and options as the run that made it")
+    if paths.marker.exists():
+        return _verify_marker(paths, spec)
+    if paths.error.exists():
+        return JobState.FAILED, "failed before"
+    return JobState.PARTIAL, "no completion marker"
+
+
+def _verify_marker(paths: JobPaths, spec: JobSpec) -> tuple[JobState, str]:
+    try:
+        marker = read_json(paths.marker)
+        files = marker["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return JobState.CORRUPT, "completion marker is unreadable"
+    if marker.get("fingerprint") != fingerprint(spec):
+        return JobState.CORRUPT, "completion marker belongs to another configuration"
+    for name, digest in files.items():
+        path = paths.root / name
+        if not path.is_file():
+            return JobState.CORRUPT, f"{name} is missing"
+        if file_sha256(path) != digest:
+            return JobState.CORRUPT, f"{name} does not match its recorded hash"
+    return JobState.COMPLETE, ""
+
+
+def clear_job(paths: JobPaths) -> None:
+    """Remove a partial, corrupt or failed job's files before it reruns."""
+    if paths.root.exists():
+        shutil.rmtree(paths.root)
+
+
+def write_job_config(paths: JobPaths, spec: JobSpec, origin: dict[str, Any]) -> None:
+    atomic_write_json(paths.config, {"fingerprint": fingerprint(spec), "job": spec_to_dict(spec), **origin,
+                                     "started": _now()})
+
+
+def curve_rows(outcome: JobOutcome) -> list[dict[str, Any]]:
+    return [{"env_steps": p.env_steps, "wall_time": p.wall_time, **p.metrics} for p in outcome.curve]
+
+
+def _curve_csv(rows: list[dict[str, Any]]) -> str:
+    if not rows:
+        return ""
+    keys = ["env_steps", "wall_time", *sorted(k for k in rows[0] if k not in ("env_steps", "wall_time"))]
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=keys, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buffer.getvalue()
+
+
+def write_job_outcome(paths: JobPaths, spec: JobSpec, outcome: JobOutcome) -> None:
+    """Write the job's results, then the marker that makes the directory complete."""
+    rows = curve_rows(outcome)
+    atomic_write_json(paths.curve_json, rows)
+    atomic_write_text(paths.curve_csv, _curve_csv(rows))
+    atomic_write_json(paths.final, {"final": outcome.final, "wall_time": outcome.wall_time,
+                                    "env_steps": outcome.env_steps, "gradient_updates": outcome.gradient_updates,
+                                    "episodes": spec.final_episodes})
+    atomic_write_json(paths.trajectory, [list(map(int, rc)) for rc in outcome.trajectory])
+    names = ["config.json", "curve.json", "curve.csv", "final.json", "trajectory.json"]
+    if paths.checkpoint.exists():
+        names.append(CHECKPOINT)
+    files = {name: file_sha256(paths.root / name) for name in names}
+    atomic_write_json(paths.marker, {"fingerprint": fingerprint(spec), "files": files, "finished": _now()})
+
+
+def write_job_failure(paths: JobPaths, exc: BaseException, trace: str) -> None:
+    atomic_write_json(paths.error, {"error": f"{type(exc).__name__}: {exc}", "traceback": trace,
+                                    "failed": _now()})
+
+
+def _now() -> str:
+    return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+
+
+# --- the run manifest -----------------------------------------------------------------------------------------
+
+
+def check_run_dir(out: Path, *, resume: bool, profile: str, origin: dict[str, Any]) -> dict[str, Any]:
+    """The manifest this run continues, or a new one; reads only.
+
+    A fresh run needs an empty or missing directory; ``--resume`` needs a directory of this format,
+    package version and profile (or none yet). Raises :class:`IncompatibleRunError` or :class:`OutputError`.
+    """
+    out = Path(out)
+    manifest_path = out / MANIFEST
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"output path {out} exists and is not a directory")
+    if manifest_path.exists():
+        if not resume:
+            raise IncompatibleRunError(f"{out} already holds a run; pass --resume to finish it, or choose "
+                                       "another --out")
+        manifest = _read_manifest(manifest_path)
+        _check_manifest(out, manifest, profile, origin)
+        return manifest
+    if out.is_dir() and any(p.name != ".gitkeep" for p in out.iterdir()):
+        raise IncompatibleRunError(f"{out} is not empty and holds no {MANIFEST}: not an hrgl-bench run "
+                                   "directory; choose another --out")
+    return {"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "profile": profile, "created": _now(),
+            "suites": []}
+
+
+def write_manifest(out: Path, manifest: dict[str, Any], suites: list[str], origin: dict[str, Any]) -> dict:
+    """Record this run (the union of all suites run into ``out``); raises :class:`OutputError`."""
+    out = Path(out)
+    check_writable(out)
+    manifest = {**manifest, "hrgl_bench_version": origin["hrgl_bench_version"],
+                "git_commit": origin.get("git_commit"), "updated": _now(),
+                "suites": sorted(set(manifest.get("suites", [])) | set(suites))}
+    write_or_raise(lambda: atomic_write_json(out / MANIFEST, manifest), out)
+    return manifest
+
+
+def _read_manifest(path: Path) -> dict:
+    try:
+        manifest = read_json(path)
+    except (OSError, ValueError) as exc:
+        raise IncompatibleRunError(f"{path} is unreadable ({exc}); choose another --out") from None
+    if not isinstance(manifest, dict) or manifest.get("format") != RUN_FORMAT:
+        raise IncompatibleRunError(f"{path} is not an hrgl-bench run manifest; choose another --out")
+    return manifest
+
+
+def _check_manifest(out: Path, manifest: dict, profile: str, origin: dict[str, Any]) -> None:
+    if manifest.get("format_version") != RUN_FORMAT_VERSION:
+        raise IncompatibleRunError(f"{out} was written in run format {manifest.get('format_version')}, this "
+                                   f"hrgl-bench writes format {RUN_FORMAT_VERSION}; choose another --out")
+    if manifest.get("hrgl_bench_version") != origin["hrgl_bench_version"]:
+        raise IncompatibleRunError(
+            f"{out} was made by hrgl-bench {manifest.get('hrgl_bench_version')}, this is "
+            f"{origin['hrgl_bench_version']}; results of two versions are not mixed: choose another --out")
+    if manifest.get("profile") != profile:
+        raise IncompatibleRunError(f"{out} was run with --profile {manifest.get('profile')}, not {profile}; "
+                                   "resume it with the same profile or choose another --out")
+
+
+def write_or_raise(write, out: Path) -> None:
+    """Run ``write``; turn a full disk or a read-only location into :class:`OutputError`."""
+    try:
+        write()
+    except OSError as exc:
+        if is_write_error(exc):
+            raise OutputError(f"cannot write to {out}: {exc.strerror or exc}") from None
+        raise
+
+
+def write_suite_metadata(out: Path, name: str, meta: dict[str, Any]) -> None:
+    """Record the suite beside its jobs; the method list keeps methods of earlier runs into this directory."""
+    path = Path(out) / name / SUITE_FILE
+    if path.exists():
+        try:
+            old = read_json(path)
+            known = {m["name"] for m in meta["methods"]}
+            meta = {**meta, "methods": meta["methods"] + [m for m in old.get("methods", []) if m["name"] not in known]}
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+    write_or_raise(lambda: atomic_write_json(path, meta), out)
+
+
+# --- reading a run back (for reports) -------------------------------------------------------------------------
+
+
+@dataclass
+class JobRecord:
+    suite: str
+    method: str
+    seed: int
+    config: dict[str, Any]
+    final: dict[str, Any]
+    curve: list[dict[str, Any]]
+    trajectory: list[list[int]]
+    root: Path
+
+
+@dataclass
+class SuiteResults:
+    name: str
+    meta: dict[str, Any]
+    jobs: list[JobRecord]
+    incomplete: list[str]
+    """Job directories without a completion marker (failed, partial or corrupt)."""
+
+
+@dataclass
+class RunResults:
+    out: Path
+    manifest: dict[str, Any]
+    suites: dict[str, SuiteResults]
+
+
+def load_run(out: Path, suites: list[str] | None = None) -> RunResults:
+    """Every complete job of the run in ``out`` (all suites, or those named)."""
+    out = Path(out)
+    manifest_path = out / MANIFEST
+    if not manifest_path.exists():
+        raise FileNotFoundError(f"{out} holds no {MANIFEST}: not an hrgl-bench run directory")
+    manifest = _read_manifest(manifest_path)
+    names = suites if suites is not None else manifest.get("suites", [])
+    results = {}
+    for name in names:
+        meta_path = out / name / SUITE_FILE
+        if not meta_path.exists():
+            continue
+        meta = read_json(meta_path)
+        jobs, incomplete = _load_suite_jobs(out / name)
+        results[name] = SuiteResults(name, meta, jobs, incomplete)
+    return RunResults(out, manifest, results)
+
+
+def _load_suite_jobs(suite_dir: Path) -> tuple[list[JobRecord], list[str]]:
+    jobs, incomplete = [], []
+    for seed_dir in sorted(suite_dir.glob("*/seed*")):
+        paths = JobPaths(seed_dir)
+        if not paths.marker.exists():
+            incomplete.append(str(seed_dir.relative_to(suite_dir.parent)))
+            continue
+        try:
+            config = read_json(paths.config)
+            final = read_json(paths.final)
+            jobs.append(JobRecord(config["job"]["suite"], config["job"]["method"], int(config["job"]["seed"]),
+                                  config, final, read_json(paths.curve_json), read_json(paths.trajectory),
+                                  seed_dir))
+        except (OSError, ValueError, KeyError) as exc:
+            incomplete.append(f"{seed_dir.relative_to(suite_dir.parent)} (unreadable: {exc})")
+    jobs.sort(key=lambda j: (j.method, j.seed))
+    return jobs, incomplete

@@ -1,0 +1,598 @@
+"""Benchmark suites: one TOML file each in ``suites/``, loaded, validated and expanded into jobs.
+
+A suite file has these tables (see ``suites/urban.toml`` for a commented example):
+
+* ``[suite]``: ``description``, ``map`` (or a ``[generalisation]`` table), ``milestone``, ``seeds``,
+  ``figures`` (which of the paper's tables and figures it reproduces);
+* ``[env]``: the task (:class:`~hrgl_bench.envs.config.TaskConfig` fields) plus ``subgoal_horizon`` (k);
+* ``[learner]``: DDQN settings shared by every learner (the flat agent and both hierarchy levels);
+* ``[hierarchy]``: settings shared by the hierarchical methods (hrl, achmp, hrgl);
+* ``[methods.<name>]``: ``base`` (the method family, default the name), ``label``, ``params`` (what
+  makes this method or ablation variant what it is, nothing else);
+* ``[profiles.smoke|quick|paper]``: the training budget of each profile;
+* ``[generalisation]``, ``[ablation]``, ``[paper]``: optional, see their dataclasses.
+
+Every error names the file, the line and the dotted key (:class:`SuiteError`).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import os
+import re
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.jobs import JobSpec
+from hrgl_bench.methods import HIERARCHICAL, LEARNED, METHOD_BASES, ConfigError, dataclass_from_dict, method_config
+from hrgl_bench.runner.profiles import PROFILES, ProfileBudget
+from hrgl_bench.runner.tomlkeys import KeyLines
+
+SUITES_ENV = "HRGL_BENCH_SUITES"
+METHOD_NAME = re.compile(r"^[A-Za-z0-9_-]+$")
+TOP_LEVEL = ("suite", "env", "learner", "hierarchy", "methods", "profiles", "generalisation", "ablation", "paper")
+METHOD_KEYS = ("base", "label", "params")
+# The runner owns these: every job gets its own seed, and a method's family is its base.
+RUNNER_OWNED = ("seed", "method")
+METHOD_LABELS = {"hrl": "HRL", "achmp": "ACHMP", "hrgl": "HRGL", "flat": "Flat DDQN",
+                 "greedy": "Greedy frontier", "boustrophedon": "Boustrophedon", "random": "Random"}
+PAPER_METRICS = ("coverage", "arrival", "steps")
+
+
+class SuiteError(ValueError):
+    """A bad suite file: where (file and line) and which dotted key."""
+
+    def __init__(self, path: Path | str, line: int | None, key: str | None, message: str):
+        self.path, self.line, self.key, self.message = str(path), line, key, message
+        where = self.path if line is None else f"{self.path}:{line}"
+        super().__init__(f"{where}: {key}: {message}" if key else f"{where}: {message}")
+
+
+class UnknownNameError(ValueError):
+    """An unknown suite or method name; the message lists the valid ones."""
+
+
+@dataclass(frozen=True)
+class SuiteHeader:
+    """The ``[suite]`` table."""
+
+    description: str = ""
+    map: str | None = None
+    """A shipped map name, a ``.txt`` map (relative to the suite file) or a ``generated:HxW:seed=S`` spec."""
+    milestone: float = 0.65
+    """Coverage rate whose arrival rate and steps-to-arrive the tables report."""
+    seeds: tuple[int, ...] = (0, 1, 2)
+    figures: str = ""
+    """Which of the paper's tables and figures this suite reproduces."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.milestone <= 1.0:
+            raise ValueError(f"milestone must lie in (0, 1], got {self.milestone}")
+        if not self.seeds:
+            raise ValueError("seeds must name at least one seed")
+        if len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"seeds must be distinct, got {list(self.seeds)}")
+        if any(s < 0 for s in self.seeds):
+            raise ValueError(f"seeds must be >= 0, got {list(self.seeds)}")
+
+
+@dataclass(frozen=True)
+class GeneralisationSpec:
+    """Train on some maps, evaluate on unseen ones: job ``i`` (the i-th seed) trains on
+    ``train_maps[i % len]`` and its final evaluation runs on ``eval_maps[i % len]``. All maps have
+    one size, because a learned agent's input layout depends on the map size."""
+
+    train_maps: tuple[str, ...]
+    eval_maps: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        if not self.train_maps or not self.eval_maps:
+            raise ValueError("train_maps and eval_maps must each name at least one map")
+        shared = sorted(set(self.train_maps) & set(self.eval_maps))
+        if shared:
+            raise ValueError(f"evaluation maps must be unseen in training, but {shared} are in both")
+
+
+@dataclass(frozen=True)
+class AblationSpec:
+    """An ablation suite: its plot compares the methods' final coverage (paper Figs 10, 11)."""
+
+    figure: str
+    """The paper figure it reproduces, e.g. 'Fig. 10'."""
+    title: str = ""
+    parameter: str | None = None
+    """Dotted method parameter swept (e.g. 'lambda_adj'); the plot puts its value on the x axis."""
+
+
+@dataclass(frozen=True)
+class PaperFigure:
+    """One method's numbers as the paper reports them; absent ones are None."""
+
+    coverage: float | None = None
+    """Final coverage rate."""
+    arrival: float | None = None
+    """Arrival rate at the milestone."""
+    steps: float | None = None
+    """Mean steps to the milestone."""
+
+
+@dataclass(frozen=True)
+class PaperReference:
+    source: str
+    figures: dict[str, PaperFigure]
+
+
+@dataclass(frozen=True)
+class MethodEntry:
+    name: str
+    base: str
+    label: str
+    params: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def role(self) -> str:
+        """'method' for the hierarchical methods, 'reference' for the rows beside them."""
+        return "method" if self.base in HIERARCHICAL else "reference"
+
+
+@dataclass(frozen=True)
+class Suite:
+    name: str
+    path: Path
+    header: SuiteHeader
+    task: TaskConfig
+    subgoal_horizon: int
+    learner: dict[str, Any]
+    hierarchy: dict[str, Any]
+    methods: dict[str, MethodEntry]
+    profiles: dict[str, ProfileBudget]
+    generalisation: GeneralisationSpec | None = None
+    ablation: AblationSpec | None = None
+    paper: PaperReference | None = None
+
+    @property
+    def milestone(self) -> float:
+        return self.header.milestone
+
+    @property
+    def max_steps(self) -> int:
+        """What an episode that never reaches the milestone counts as."""
+        return self.task.max_steps or self.task.battery_range[1]
+
+    def seeds(self, count: int | None = None) -> tuple[int, ...]:
+        """The suite's first ``count`` seeds, continued past its list with the next integers."""
+        listed = self.header.seeds
+        if count is None:
+            return listed
+        if count < 1:
+            raise ValueError(f"--seeds must be >= 1, got {count}")
+        extra = range(max(listed) + 1, max(listed) + 1 + max(0, count - len(listed)))
+        return (*listed, *extra)[:count]
+
+    def tasks_for(self, index: int) -> tuple[TaskConfig, TaskConfig | None]:
+        """Training task and (generalisation suites) evaluation task of the ``index``-th seed."""
+        if self.generalisation is None:
+            return self.task, None
+        train_maps, eval_maps = self.generalisation.train_maps, self.generalisation.eval_maps
+        return (self.task.with_overrides(map=train_maps[index % len(train_maps)]),
+                self.task.with_overrides(map=eval_maps[index % len(eval_maps)]))
+
+    def method_params(self, method: str, profile: str) -> dict[str, Any]:
+        """The full parameter table of ``method`` under ``profile``: shared settings, then the method's own."""
+        entry = self.methods[method]
+        budget = self.profiles[profile]
+        return resolved_params(entry.base, self.learner, self.hierarchy, self.subgoal_horizon, budget, entry.params)
+
+    def jobs(self, profile: str, methods: list[str] | None = None, seeds: int | None = None) -> list[JobSpec]:
+        budget = self.profiles[profile]
+        chosen = list(self.methods) if methods is None else methods
+        specs = []
+        for index, seed in enumerate(self.seeds(seeds)):
+            train_task, eval_task = self.tasks_for(index)
+            for name in chosen:
+                entry = self.methods[name]
+                specs.append(JobSpec(suite=self.name, method=name, base=entry.base, seed=seed, task=train_task,
+                                     params=self.method_params(name, profile), train=budget.train_config(),
+                                     final_episodes=budget.final_episodes, eval_task=eval_task))
+        return specs
+
+    def metadata(self) -> dict[str, Any]:
+        """What a report needs to know about the suite, written beside its jobs (``suite.json``)."""
+        return {
+            "name": self.name, "source": str(self.path), "description": self.header.description,
+            "figures": self.header.figures, "map": self.header.map, "milestone": self.milestone,
+            "max_steps": self.max_steps, "seeds": list(self.header.seeds),
+            "generalisation": None if self.generalisation is None else {
+                "train_maps": list(self.generalisation.train_maps),
+                "eval_maps": list(self.generalisation.eval_maps)},
+            "methods": [{"name": m.name, "base": m.base, "label": m.label, "role": m.role, "params": m.params}
+                        for m in self.methods.values()],
+            "ablation": None if self.ablation is None else {
+                "figure": self.ablation.figure, "title": self.ablation.title,
+                "parameter": self.ablation.parameter},
+            "paper": None if self.paper is None else {
+                "source": self.paper.source,
+                "figures": {k: {m: getattr(v, m) for m in PAPER_METRICS} for k, v in self.paper.figures.items()}},
+        }
+
+
+def deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    """``extra`` over ``base``, merging nested tables key by key."""
+    out = copy.deepcopy(base)
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def resolved_params(base: str, learner: dict[str, Any], hierarchy: dict[str, Any], k: int,
+                    budget: ProfileBudget, own: dict[str, Any]) -> dict[str, Any]:
+    """Layering: shared learner, shared hierarchy (with k), profile overrides, then the method's own."""
+    if base not in LEARNED:
+        return copy.deepcopy(own)
+    shared_learner = deep_merge(learner, budget.learner)
+    if base == "flat":
+        return deep_merge(shared_learner, own)
+    # k is both the subgoal horizon and the adjacency horizon, as in HRAC.
+    layered = {"high": shared_learner, "low": shared_learner, "subgoal_horizon": k, "adjacency": {"k_steps": k}}
+    layered = deep_merge(layered, hierarchy)
+    layered = deep_merge(layered, budget.hierarchy)
+    return deep_merge(layered, own)
+
+
+# --- finding suite files --------------------------------------------------------------------------------------
+
+
+def suite_dirs() -> list[Path]:
+    """Where suite names are looked up: $HRGL_BENCH_SUITES, ./suites, then the checkout's suites/."""
+    dirs = []
+    if os.environ.get(SUITES_ENV):
+        dirs.extend(Path(p) for p in os.environ[SUITES_ENV].split(os.pathsep) if p)
+    dirs.append(Path.cwd() / "suites")
+    dirs.append(Path(__file__).resolve().parents[2] / "suites")
+    unique: list[Path] = []
+    for d in dirs:
+        if d.is_dir() and d.resolve() not in [u.resolve() for u in unique]:
+            unique.append(d)
+    return unique
+
+
+def available_suites(dirs: list[Path] | None = None) -> dict[str, Path]:
+    """Suite name -> file; an earlier directory wins."""
+    found: dict[str, Path] = {}
+    for d in dirs if dirs is not None else suite_dirs():
+        for path in sorted(d.glob("*.toml")):
+            found.setdefault(path.stem, path)
+    return found
+
+
+def find_suite(name_or_path: str, dirs: list[Path] | None = None) -> Path:
+    """A suite's file from its name, or a path to a ``.toml`` file."""
+    if name_or_path.endswith(".toml"):
+        path = Path(name_or_path)
+        if not path.is_file():
+            raise UnknownNameError(f"suite file '{name_or_path}' not found")
+        return path
+    known = available_suites(dirs)
+    if name_or_path not in known:
+        where = ", ".join(str(d) for d in (dirs if dirs is not None else suite_dirs())) or "no suites directory"
+        raise UnknownNameError(f"unknown suite '{name_or_path}' (valid: {', '.join(known) or 'none'}; "
+                               f"looked in {where})")
+    return known[name_or_path]
+
+
+def load_suites(names: list[str], dirs: list[Path] | None = None) -> list[Suite]:
+    suites = [load_suite(find_suite(n, dirs)) for n in names]
+    seen: set[str] = set()
+    for s in suites:
+        if s.name in seen:
+            raise UnknownNameError(f"suite '{s.name}' is named twice")
+        seen.add(s.name)
+    return suites
+
+
+# --- loading and validating one file ------------------------------------------------------------------------
+
+
+class _Checker:
+    """Turns ConfigError and ValueError into SuiteError with the file and the key's line."""
+
+    def __init__(self, path: Path, text: str):
+        self.path = path
+        self.keys = KeyLines(text)
+
+    def error(self, key: str | None, message: str) -> SuiteError:
+        line = self.keys.line_of(key) if key else None
+        return SuiteError(self.path, line, key, message)
+
+    def table(self, data: dict[str, Any], key: str) -> dict[str, Any]:
+        value = data.get(key, {})
+        if not isinstance(value, dict):
+            raise self.error(key, f"expected a table, got {type(value).__name__} {value!r}")
+        return value
+
+    def only_keys(self, data: dict[str, Any], allowed: tuple[str, ...], prefix: str) -> None:
+        for key in data:
+            if key not in allowed:
+                where = f"{prefix}.{key}" if prefix else key
+                raise self.error(where, f"unknown key (valid keys: {', '.join(allowed)})")
+
+    def build(self, cls, data: dict[str, Any], prefix: str, base=None):
+        try:
+            return dataclass_from_dict(cls, data, prefix, base=base)
+        except ConfigError as exc:
+            raise self.from_config_error(exc, prefix, data) from None
+
+    def from_config_error(self, exc: ConfigError, prefix: str, data: dict[str, Any]) -> SuiteError:
+        """A SuiteError at the key of ``exc``, refined to a field where a whole-table check names one."""
+        message = str(exc).removeprefix(f"{exc.key}: ")
+        return self.error(refine_key(exc.key, message, prefix, data), message)
+
+
+def load_suite(path: Path | str) -> Suite:
+    """Read and validate one suite file; raises :class:`SuiteError` naming file, line and key."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SuiteError(path, None, None, f"cannot read: {exc.strerror or exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        match = re.search(r"\(at line (\d+)", str(exc))
+        raise SuiteError(path, int(match.group(1)) if match else None, None, f"invalid TOML: {exc}") from None
+    return _parse(path, text, data)
+
+
+def _parse(path: Path, text: str, data: dict[str, Any]) -> Suite:
+    check = _Checker(path, text)
+    check.only_keys(data, TOP_LEVEL, "")
+    header = check.build(SuiteHeader, check.table(data, "suite"), "suite")
+    generalisation = _generalisation(check, data, path)
+    if (header.map is None) == (generalisation is None):
+        raise check.error("suite.map", "name either a map in [suite] or train/eval maps in [generalisation]")
+    if generalisation is None:
+        header = dataclasses.replace(header, map=_resolve_map(header.map, path))
+        maps = [("suite.map", header.map)]
+    else:
+        maps = ([(f"generalisation.train_maps[{i}]", m) for i, m in enumerate(generalisation.train_maps)]
+                + [(f"generalisation.eval_maps[{i}]", m) for i, m in enumerate(generalisation.eval_maps)])
+    task, k = _task(check, data, header, maps)
+    learner = _learner(check, data)
+    hierarchy = _hierarchy(check, data, "hierarchy", check.table(data, "hierarchy"))
+    profiles = _profiles(check, data)
+    methods = _methods(check, data, learner, hierarchy, k, profiles)
+    ablation = _ablation(check, data, methods)
+    paper = _paper(check, data, methods)
+    return Suite(name=path.stem, path=path, header=header, task=task, subgoal_horizon=k, learner=learner,
+                 hierarchy=hierarchy, methods=methods, profiles=profiles, generalisation=generalisation,
+                 ablation=ablation, paper=paper)
+
+
+def _resolve_map(spec: str, path: Path) -> str:
+    """Relative ``.txt`` maps are relative to the suite file; names and generated specs stay as they are."""
+    if spec.endswith(".txt") and not Path(spec).is_absolute():
+        return str((path.parent / spec).resolve())
+    return spec
+
+
+def _generalisation(check: _Checker, data: dict[str, Any], path: Path) -> GeneralisationSpec | None:
+    if "generalisation" not in data:
+        return None
+    spec = check.build(GeneralisationSpec, check.table(data, "generalisation"), "generalisation")
+    return GeneralisationSpec(tuple(_resolve_map(m, path) for m in spec.train_maps),
+                              tuple(_resolve_map(m, path) for m in spec.eval_maps))
+
+
+def _task(check: _Checker, data: dict[str, Any], header: SuiteHeader,
+          maps: list[tuple[str, str]]) -> tuple[TaskConfig, int]:
+    env = dict(check.table(data, "env"))
+    for owned, where in (("map", "[suite].map or [generalisation]"), ("milestones", "[suite].milestone")):
+        if owned in env:
+            raise check.error(f"env.{owned}", f"set this in {where}")
+    k = env.pop("subgoal_horizon", 10)
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise check.error("env.subgoal_horizon", f"expected an integer >= 1 (k), got {k!r}")
+    base = TaskConfig(map=maps[0][1], milestones=(header.milestone,))
+    task = check.build(TaskConfig, env, "env", base=base)
+    _check_maps(check, task, maps)
+    return task, k
+
+
+def _check_maps(check: _Checker, task: TaskConfig, maps: list[tuple[str, str]]) -> None:
+    """Every map loads and passes validation with this task's sensor; all have one size."""
+    from hrgl_bench.envs.grid_core import GridCore
+
+    shapes: dict[tuple[int, int], str] = {}
+    for key, spec in maps:
+        try:
+            core = GridCore(task.with_overrides(map=spec), 1, seed=0)
+        except ValueError as exc:
+            raise check.error(key, str(exc)) from None
+        shapes.setdefault(core.map.shape, key)
+    if len(shapes) > 1:
+        sizes = ", ".join(f"{h}x{w} ({key})" for (h, w), key in shapes.items())
+        raise check.error(maps[0][0], f"all maps of a suite must have one size (a learned agent's input depends "
+                                      f"on it), got {sizes}")
+
+
+def _no_runner_keys(check: _Checker, table: dict[str, Any], prefix: str) -> None:
+    for key in RUNNER_OWNED:
+        if key in table:
+            raise check.error(f"{prefix}.{key}", "set by the runner for every job; remove it")
+
+
+def _learner(check: _Checker, data: dict[str, Any]) -> dict[str, Any]:
+    from hrgl_bench.agents.dqn import DQNConfig
+
+    learner = check.table(data, "learner")
+    _no_runner_keys(check, learner, "learner")
+    check.build(DQNConfig, learner, "learner", base=DQNConfig())
+    return learner
+
+
+def _hierarchy(check: _Checker, data: dict[str, Any], prefix: str, table: dict[str, Any]) -> dict[str, Any]:
+    if "subgoal_horizon" in table:
+        raise check.error(f"{prefix}.subgoal_horizon", "k is set once per suite, in [env].subgoal_horizon")
+    _no_runner_keys(check, table, prefix)
+    _validate_params(check, "hrl", table, prefix)
+    return table
+
+
+def _validate_params(check: _Checker, base: str, params: dict[str, Any], prefix: str) -> None:
+    try:
+        method_config(base, params, seed=0, prefix=prefix)
+    except ConfigError as exc:
+        raise check.from_config_error(exc, prefix, params) from None
+
+
+def refine_key(key: str, message: str, prefix: str, data: dict[str, Any]) -> str:
+    """Checks that span a whole table (``__post_init__``) report the table's key; their messages name the
+    field they are about ("invalid DQNConfig: lr must be > 0"), so the first word of the message that is a
+    key written in that table becomes the error's key. Best effort: otherwise the table's key (and line)
+    stays."""
+    node: Any = data
+    relative = key[len(prefix):].lstrip(".") if key.startswith(prefix) else None
+    if relative is None:
+        return key
+    for part in (p for p in relative.split(".") if p):
+        if not isinstance(node, dict) or part not in node:
+            return key
+        node = node[part]
+    if not isinstance(node, dict):
+        return key
+    for word in re.finditer(r"[A-Za-z_][A-Za-z0-9_]*", message):
+        if word.group(0) in node:
+            return f"{key}.{word.group(0)}"
+    return key
+
+
+def _profiles(check: _Checker, data: dict[str, Any]) -> dict[str, ProfileBudget]:
+    from hrgl_bench.agents.dqn import DQNConfig
+
+    table = check.table(data, "profiles")
+    check.only_keys(table, tuple(PROFILES), "profiles")
+    missing = [p for p in PROFILES if p not in table]
+    if missing:
+        raise check.error("profiles", f"every suite sets a budget for each profile; missing: {', '.join(missing)}")
+    budgets = {}
+    for name in PROFILES:
+        prefix = f"profiles.{name}"
+        raw = table[name]
+        if not isinstance(raw, dict):
+            raise check.error(prefix, f"expected a table, got {raw!r}")
+        for sub in ("learner", "hierarchy"):
+            if sub in raw and not isinstance(raw[sub], dict):
+                raise check.error(f"{prefix}.{sub}", f"expected a table, got {raw[sub]!r}")
+        budget = check.build(ProfileBudget, raw, prefix)
+        _no_runner_keys(check, budget.learner, f"{prefix}.learner")
+        check.build(DQNConfig, budget.learner, f"{prefix}.learner", base=DQNConfig())
+        _hierarchy(check, data, f"{prefix}.hierarchy", budget.hierarchy)
+        budgets[name] = budget
+    return budgets
+
+
+def _methods(check: _Checker, data: dict[str, Any], learner: dict[str, Any], hierarchy: dict[str, Any], k: int,
+             profiles: dict[str, ProfileBudget]) -> dict[str, MethodEntry]:
+    table = check.table(data, "methods")
+    if not table:
+        raise check.error("methods", "a suite needs at least one [methods.<name>] table")
+    methods = {}
+    for name, raw in table.items():
+        prefix = f"methods.{name}"
+        if not METHOD_NAME.match(name):
+            raise check.error(prefix, "method names use letters, digits, '-' and '_' only")
+        if not isinstance(raw, dict):
+            raise check.error(prefix, f"expected a table, got {raw!r}")
+        check.only_keys(raw, METHOD_KEYS, prefix)
+        base = raw.get("base", name)
+        if base not in METHOD_BASES:
+            raise check.error(f"{prefix}.base" if "base" in raw else prefix,
+                              f"unknown method '{base}' (valid: {', '.join(METHOD_BASES)})")
+        label = raw.get("label", METHOD_LABELS[base] if base == name else name)
+        if not isinstance(label, str):
+            raise check.error(f"{prefix}.label", f"expected a string, got {label!r}")
+        params = raw.get("params", {})
+        if not isinstance(params, dict):
+            raise check.error(f"{prefix}.params", f"expected a table, got {params!r}")
+        _no_runner_keys(check, params, f"{prefix}.params")
+        if base in HIERARCHICAL and "subgoal_horizon" in params:
+            raise check.error(f"{prefix}.params.subgoal_horizon",
+                              "k is set once per suite, in [env].subgoal_horizon")
+        for budget in profiles.values():
+            _validate_params(check, base, resolved_params(base, learner, hierarchy, k, budget, params),
+                             f"{prefix}.params")
+        methods[name] = MethodEntry(name, base, label, params)
+    return methods
+
+
+def _ablation(check: _Checker, data: dict[str, Any], methods: dict[str, MethodEntry]) -> AblationSpec | None:
+    if "ablation" not in data:
+        return None
+    spec = check.build(AblationSpec, check.table(data, "ablation"), "ablation")
+    if spec.parameter is not None:
+        for entry in methods.values():
+            if param_value(entry.params, spec.parameter) is None:
+                raise check.error(f"methods.{entry.name}.params",
+                                  f"the ablation sweeps '{spec.parameter}', so every method must set it")
+    return spec
+
+
+def param_value(params: dict[str, Any], dotted: str) -> Any:
+    """The value at a dotted path in nested params, or None."""
+    node: Any = params
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def _paper(check: _Checker, data: dict[str, Any], methods: dict[str, MethodEntry]) -> PaperReference | None:
+    if "paper" not in data:
+        return None
+    table = check.table(data, "paper")
+    source = table.get("source")
+    if not isinstance(source, str) or not source:
+        raise check.error("paper.source" if "source" in table else "paper",
+                          "name the paper's table or figure these numbers come from, e.g. source = \"Table 1\"")
+    figures = {}
+    for name, raw in table.items():
+        if name == "source":
+            continue
+        if name not in methods:
+            raise check.error(f"paper.{name}", f"not a method of this suite (methods: {', '.join(methods)})")
+        if not isinstance(raw, dict):
+            raise check.error(f"paper.{name}", f"expected a table of {', '.join(PAPER_METRICS)}, got {raw!r}")
+        figures[name] = check.build(PaperFigure, raw, f"paper.{name}")
+    return PaperReference(source, figures)
+
+
+def suite_fields_doc() -> dict[str, list[str]]:
+    """Valid keys of each table, for ``hrgl-bench list`` and error messages."""
+    env = [f.name for f in fields(TaskConfig) if f.name not in ("map", "milestones")] + ["subgoal_horizon"]
+    return {"suite": [f.name for f in fields(SuiteHeader)], "env": env,
+            "methods.<name>": list(METHOD_KEYS), "profiles.<name>": [f.name for f in fields(ProfileBudget)]}
+
+
+def select_methods(suites: list[Suite], names: list[str] | None) -> dict[str, list[str]]:
+    """Per suite, the methods to run: all, or those of ``names`` it has; unknown names list valid ones."""
+    if names is None:
+        return {s.name: list(s.methods) for s in suites}
+    known = {m for s in suites for m in s.methods}
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise UnknownNameError(f"unknown method '{unknown[0]}' (valid for {', '.join(s.name for s in suites)}: "
+                               f"{', '.join(sorted(known))})")
+    chosen = {s.name: [m for m in s.methods if m in names] for s in suites}
+    for s in suites:
+        if not chosen[s.name]:
+            raise UnknownNameError(f"suite '{s.name}' has none of the methods {', '.join(names)} "
+                                   f"(it has: {', '.join(s.methods)})")
+    return chosen

@@ -1,0 +1,26 @@
+"""The same jobs on Ray (a local instance with 2 CPUs): same results, same directory layout."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tests.runner.helpers import cli, complete_markers
+
+pytest.importorskip("ray")
+
+
+def test_ray_executor_gives_the_local_results(smoke_run, tmp_path):
+    out = tmp_path / "ray-run"
+    proc = cli("run", "--suite", "urban", "--methods", "hrgl,greedy", "--profile", "smoke", "--seeds", "2",
+               "--executor", "ray", "--workers", "2", "--quiet", "--no-plots", "--out", str(out), timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "4 jobs to run" in proc.stderr
+    assert len(complete_markers(out)) == 4
+    ours = {r["method"]: r for r in json.loads((out / "report" / "urban.json").read_text())["rows"]}
+    local = {r["method"]: r for r in json.loads((smoke_run.out / "report" / "urban.json").read_text())["rows"]}
+    assert set(ours) == {"hrgl", "greedy"}
+    for method, row in ours.items():
+        assert row == local[method], method
+    assert (out / "urban" / "hrgl" / "seed1" / "checkpoint.pt").exists()
