@@ -77,6 +77,23 @@ same :class:`~hrgl_bench.envs.observation.ObservationBuilder` from the vehicle's
 float32 (13,), the free joint's position (3, world m), orientation quaternion (4, w x y z), linear velocity
 (3, world m/s) and angular velocity (3, body rad/s).
 
+Hooks
+-----
+Disturbances (wind, model errors, sensor noise; see :mod:`hrgl_bench.envs.quadrotor.disturbances`) plug in
+without touching the flight loop's code:
+
+* ``tick_hooks``: callables ``hook(task)`` run once per control tick, before the controller computes the rotor
+  thrusts (e.g. to write an external force into ``data.xfrc_applied``, or to move ``position_error``);
+* ``reset_hooks``: callables ``hook(task)`` run at every reset, after the vehicle is placed;
+* ``position_error`` (3,) m, zero by default: the error of the navigation position estimate (estimate = truth +
+  error; hooks write it in place). The waypoint follower, the arrival test, ``waypoint`` offsets and the cell
+  the agent observes (``pos``, and so the discrete move table) use the estimate; contacts, the camera, NFZ
+  entries, landing pads and the ``vehicle`` observation key use the truth. The follower gets the estimate by
+  being given the target shifted by ``-error`` (its position loop is then exactly that of a controller reading
+  the estimate; velocities stay true).
+
+With no hooks and a zero error the flight is exactly the unhooked one.
+
 Speed
 -----
 The flight controller runs once every ``control_period`` physics steps (a zero-order hold on the rotor thrusts
@@ -88,6 +105,7 @@ warnings and the world box, and integrates the energy; it casts rays only when t
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
 from enum import StrEnum
 from functools import lru_cache
@@ -121,6 +139,9 @@ NEAR_GROUND = 1.0
 ALL_WARNINGS = tuple(w for name, w in mujoco.mjtWarning.__members__.items() if name.startswith("mjWARN_"))
 # The simulated seconds a calibration flight may take before the configuration is declared unflyable.
 CALIBRATION_LIMIT_S = 60.0
+
+TaskHook = Callable[["QuadrotorCoverageTask"], None]
+"""A tick or reset hook (see the module docstring): called with the task."""
 
 
 class ActionMode(StrEnum):
@@ -436,6 +457,10 @@ class QuadrotorCoverageTask:
         self._renderer: mujoco.Renderer | None = None
         self._target_ids: np.ndarray | None = None
         self._vehicle_state = np.zeros(VEHICLE_STATE_SIZE, dtype=np.float32)
+        self.tick_hooks: list[TaskHook] = []
+        self.reset_hooks: list[TaskHook] = []
+        self.position_error = np.zeros(3)
+        self._nav_target = (0.0, 0.0, 0.0)
         self.seed(seed)
 
     # --- construction ---------------------------------------------------------------------------------
@@ -526,6 +551,9 @@ class QuadrotorCoverageTask:
         self.outcome, self.divergence = Outcome.RUNNING, ""
         self.energy_used = self.last_action_time = 0.0
         self._place_vehicle(*divmod(int(self.pos[0]), self.map.shape[1]))
+        for hook in self.reset_hooks:
+            hook(self)
+        self._sense_position()
         return self.observe() if observe else None
 
     def _place_vehicle(self, row: int, col: int) -> None:
@@ -535,6 +563,7 @@ class QuadrotorCoverageTask:
         self._qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
         self.follower.reset()
+        self._nav_target = tuple(self._xyz.tolist())
         self._start_cell = (row, col)
         self._cell = (row, col)
         self._rings = self._rings_at(self.quad.altitude)
@@ -622,6 +651,8 @@ class QuadrotorCoverageTask:
                 outcome, refused = self._fly_discrete(action)
         if outcome is None:
             outcome = self._finish_action()
+        if outcome is not Outcome.DIVERGED:
+            self._sense_position()
         self.last_action_time = float(self.data.time) - time_before if outcome is not Outcome.DIVERGED else 0.0
         return self._settle(outcome, refused)
 
@@ -634,7 +665,7 @@ class QuadrotorCoverageTask:
         if bool(self.moves.lands.flat[key]):
             return self._land(row, col), False
         x, y = self.frame.cell_to_xy(row, col)
-        self.follower.set_target((x, y, self.quad.altitude))
+        self._steer((x, y, self.quad.altitude))
         if refused or action == Action.HOVER:
             return self._fly(self.hold_ticks, arrive=False), refused
         return self._fly(self.timeout_ticks, arrive=True), False
@@ -642,7 +673,7 @@ class QuadrotorCoverageTask:
     def _land(self, row: int, col: int) -> Outcome | None:
         x, y = self.frame.cell_to_xy(row, col)
         self._landing = True
-        self.follower.set_target((x, y, self.quad.vehicle.rest_height - self.quad.landing_depth))
+        self._steer((x, y, self.quad.vehicle.rest_height - self.quad.landing_depth))
         outcome = self._fly(self.timeout_ticks, arrive=False)
         # A descent that has not touched down by the timeout leaves the vehicle low; the next action climbs.
         self._landing = False
@@ -650,14 +681,33 @@ class QuadrotorCoverageTask:
 
     def _fly_waypoint(self, offset: np.ndarray) -> Outcome | None:
         quad, cs = self.quad, self.map.cell_size
-        target = self._xyz + offset * (quad.waypoint_reach * cs, quad.waypoint_reach * cs, quad.climb)
+        reach = quad.waypoint_reach * cs
+        target = self._xyz + self.position_error + offset * (reach, reach, quad.climb)
         h, w = self.map.shape
         (x_lo, y_hi), (x_hi, y_lo) = self.frame.cell_to_xy(0, 0), self.frame.cell_to_xy(h - 1, w - 1)
         target[0] = min(max(target[0], x_lo), x_hi)
         target[1] = min(max(target[1], y_lo), y_hi)
         target[2] = min(max(target[2], 0.0), quad.ceiling)
-        self.follower.set_target(target)
+        self._steer(target)
         return self._fly(self.waypoint_ticks, arrive=True)
+
+    def _steer(self, target) -> None:
+        """Fly to ``target``, given in the navigation frame (the follower gets it shifted by -position_error)."""
+        x, y, z = (float(v) for v in target)
+        self._nav_target = (x, y, z)
+        ex, ey, ez = self.position_error.tolist()
+        self.follower.set_target((x - ex, y - ey, z - ez))
+
+    def _sense_position(self) -> None:
+        """With a position error, the cell the agent observes (``pos``) is the navigation estimate's."""
+        if not self.position_error.any():
+            return
+        x, y, _ = (self._xyz + self.position_error).tolist()
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return
+        row, col = self.frame.xy_to_cell(x, y)
+        h, w = self.map.shape
+        self.pos[0] = min(max(row, 0), h - 1) * w + min(max(col, 0), w - 1)
 
     # --- the flight loop (the hot path) ---------------------------------------------------------------
 
@@ -687,6 +737,7 @@ class QuadrotorCoverageTask:
         tol, speed_tol = self.quad.arrival_tolerance, self.quad.arrival_speed
         tol2 = tol * tol
         tx, ty, tz = follower.target.tolist()
+        hooks, (nav_x, nav_y, nav_z) = self.tick_hooks, self._nav_target
         xyz = self._xyz
         step, floor, sqrt = mujoco.mj_step, math.floor, math.sqrt
         (row, col), rings = self._cell, self._rings
@@ -696,6 +747,12 @@ class QuadrotorCoverageTask:
         near_ground = self.quad.vehicle.rest_height + NEAR_GROUND
         approach = math.hypot(*velocity.tolist())
         for _ in range(max_ticks):
+            if hooks:
+                for hook in hooks:
+                    hook(self)
+                ex, ey, ez = self.position_error.tolist()
+                tx, ty, tz = nav_x - ex, nav_y - ey, nav_z - ez
+                follower.set_target((tx, ty, tz))
             f0, f1, f2, f3 = follower.step()
             step(model, data, substeps)
             x, y, z = xyz.tolist()
@@ -871,6 +928,11 @@ class QuadrotorCoverageTask:
 
     def cell_of(self, env: int = 0) -> tuple[int, int]:
         return tuple(int(v) for v in divmod(int(self.pos[0]), self.map.shape[1]))
+
+    def estimated_position(self) -> np.ndarray:
+        """The navigation estimate of the vehicle's position (world m): the truth plus ``position_error``. What a
+        policy flying ``waypoint`` offsets should aim from (the offsets are taken from it)."""
+        return self._xyz + self.position_error
 
     # --- rendering ------------------------------------------------------------------------------------
 
