@@ -187,8 +187,9 @@ def _add_inspect(sub) -> None:
 def _subcommands() -> tuple[Callable[[argparse._SubParsersAction], None], ...]:
     """Each entry adds one subcommand (or a group of them) to the parser; append new ones here."""
     from hrgl_bench.runner.commands import RUNNER_COMMANDS
+    from hrgl_bench.transfer import TRANSFER_COMMANDS
 
-    return (*RUNNER_COMMANDS, _add_demo, _add_bench, _add_inspect, _add_export_scene)
+    return (*RUNNER_COMMANDS, *TRANSFER_COMMANDS, _add_demo, _add_bench, _add_inspect, _add_export_scene)
 
 
 def build_parser() -> argparse.ArgumentParser:

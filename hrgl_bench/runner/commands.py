@@ -69,6 +69,9 @@ def add_run_parser(sub: Subparsers) -> None:
                           "terminal)")
     run.add_argument("--no-plots", dest="plots", action="store_false",
                      help="write the tables but skip the PNG plots")
+    from hrgl_bench.transfer import add_run_transfer_arguments
+
+    add_run_transfer_arguments(run)
     run.set_defaults(handler=_run)
 
 
@@ -76,7 +79,13 @@ def _run(args: argparse.Namespace) -> int:
     options = RunOptions(suites=args.suite, methods=args.methods, seeds=args.seeds, profile=args.profile,
                          workers=args.workers, out=args.out, resume=args.resume, executor=args.executor,
                          quiet=args.quiet, threads=args.threads, plots=args.plots)
-    return run_benchmark(options)
+    code = run_benchmark(options)
+    if code != EXIT_OK or not (args.transfer or args.video):
+        return code
+    # The transfer evaluation and videos read the finished run directory, as `hrgl-bench transfer` would.
+    from hrgl_bench.transfer import run_after_benchmark
+
+    return run_after_benchmark(args)
 
 
 def add_report_parser(sub: Subparsers) -> None:
