@@ -4,7 +4,8 @@
 the current ``[table]`` / ``[[array]]`` header and records the line of every ``key = value`` under its
 full dotted path (dotted and quoted keys are split the TOML way). Multi-line strings are skipped so
 their contents never look like keys. Inline tables and multi-line arrays are recorded at the line of
-the key that opens them, which is where any key inside them is written, because a lookup falls back
+the key that opens them (the lines inside a multi-line array are skipped, so a nested ``[1, 2]`` is never
+taken for a header), which is where any key inside them is written, because a lookup falls back
 to the longest recorded prefix of the dotted path (``methods.x.params.lambda_adj`` finds the line of
 ``params = { lambda_adj = ... }``). List indices in a key (``seeds[2]``) are ignored for the lookup.
 """
@@ -54,6 +55,25 @@ def _key_part(line: str) -> str | None:
     return None
 
 
+def _bracket_balance(text: str) -> int:
+    """Open minus closed ``[`` and ``{`` outside strings and comments: > 0 while a value goes on."""
+    depth = 0
+    quote: str | None = None
+    for ch in text:
+        if quote:
+            if ch == quote:
+                quote = None
+        elif ch in "\"'":
+            quote = ch
+        elif ch == "#":
+            break
+        elif ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+    return depth
+
+
 def _opens_multiline_string(value: str) -> str | None:
     """The delimiter if ``value`` opens a multi-line string that it does not close."""
     for delim in ('"""', "'''"):
@@ -69,11 +89,15 @@ class KeyLines:
         self.lines: dict[str, int] = {}
         table: list[str] = []
         in_string: str | None = None
+        open_value = 0  # brackets still open in a multi-line array: its lines are neither keys nor headers
         for number, raw in enumerate(text.splitlines(), start=1):
             line = raw.strip()
             if in_string:
                 if in_string in line:
                     in_string = None
+                continue
+            if open_value > 0:
+                open_value += _bracket_balance(line)
                 continue
             if not line or line.startswith("#"):
                 continue
@@ -89,7 +113,10 @@ class KeyLines:
                 continue
             path = ".".join([*table, *split_dotted(key)])
             self.lines.setdefault(path, number)
-            in_string = _opens_multiline_string(line.split("=", 1)[1].strip())
+            value = line.split("=", 1)[1].strip()
+            in_string = _opens_multiline_string(value)
+            if in_string is None:
+                open_value = max(0, _bracket_balance(value))
 
     def line_of(self, dotted: str) -> int | None:
         """The line of ``dotted``, or of its longest recorded prefix; None when nothing matches."""

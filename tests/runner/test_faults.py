@@ -3,6 +3,7 @@ disk or an unwritable output is reported without losing finished jobs."""
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import io
 import json
@@ -108,7 +109,7 @@ def test_partial_and_corrupt_jobs_rerun(tmp_path):
 def run_in_process(tmp_path: Path, **changes) -> tuple[int, str, str]:
     options = RunOptions(suites=("urban",), methods=("flat", "greedy"), seeds=2, profile="smoke", workers=2,
                          out=tmp_path / "run", quiet=True, plots=False)
-    options = RunOptions(**{**options.__dict__, **changes})
+    options = dataclasses.replace(options, **changes)
     out, err = io.StringIO(), io.StringIO()
     code = run_benchmark(options, out, err)
     return code, out.getvalue(), err.getvalue()

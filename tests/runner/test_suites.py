@@ -337,6 +337,11 @@ def test_key_lines_handles_dotted_quoted_inline_and_multiline():
           1,
         ]
         inl = { y = { z = 1 } }
+        nested = [
+          [1, 2],
+          "a = b",
+        ]
+        after = 1
         ''')
     keys = KeyLines(text)
     assert keys.line_of("a.x") == 2
@@ -346,3 +351,5 @@ def test_key_lines_handles_dotted_quoted_inline_and_multiline():
     assert keys.line_of("a.t.arr[1]") == 9
     assert keys.line_of("a.t.inl.y.z") == 12
     assert keys.line_of("nowhere") is None
+    assert keys.line_of("a.t.after") == 17
+    assert "1, 2" not in keys.lines and "a.t.a" not in keys.lines
