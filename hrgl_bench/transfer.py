@@ -728,13 +728,13 @@ class TransferOptions:
     suite_dirs: tuple[Path, ...] | None = None
 
 
-@dataclass
+@dataclass(frozen=True)
 class TransferReport:
     out: Path
-    tables: list[SuiteTables]
-    units: list[UnitResult]
-    files: list[Path] = field(default_factory=list)
-    videos: list[RolloutReport] = field(default_factory=list)
+    tables: tuple[SuiteTables, ...]
+    units: tuple[UnitResult, ...]
+    files: tuple[Path, ...]
+    videos: tuple[RolloutReport, ...]
 
 
 def resolve_run_dir(options: TransferOptions) -> Path:
@@ -779,18 +779,7 @@ def run_transfer(options: TransferOptions, err: TextIO | None = None) -> Transfe
         raise TransferError(f"nothing to evaluate: mode(s) {', '.join(options.modes)} fit none of the jobs")
     print(f"hrgl-bench transfer: {len(units)} evaluations of {options.episodes} episodes, {options.workers} "
           f"workers, run {out}", file=err, flush=True)
-    counter = {"done": 0}
-
-    def progress(result: UnitResult) -> None:
-        counter["done"] += 1
-        coverage = np.mean([r["coverage"] for r in result.records])
-        print(f"  [{counter['done']}/{len(units)}] {result.unit.describe()}: coverage {coverage:.1%} "
-              f"({result.wall_time:.1f} s)", file=err, flush=True)
-
-    # MuJoCo units first: they are the long ones, so the pool ends on short grid units.
-    order = sorted(range(len(units)), key=lambda i: units[i].env == GRID)
-    done = run_parallel(evaluate_unit, [units[i] for i in order], options.workers, progress)
-    results = [r for _, r in sorted(zip(order, done, strict=True), key=lambda pair: pair[0])]
+    results = evaluate_units(units, options.workers, err)
     by_suite = {s.name: s for s in suites}
     metrics = {r.unit.key: job_metrics(r.records, by_suite[r.unit.job.suite].milestone,
                                        by_suite[r.unit.job.suite].max_steps) for r in results}
@@ -798,11 +787,25 @@ def run_transfer(options: TransferOptions, err: TextIO | None = None) -> Transfe
     settings = {"run": str(out), "episodes": options.episodes, "modes": list(options.modes),
                 "variants": list(options.variants), "eval_seed_base": EVAL_SEED_BASE,
                 "subgoal_reach_cells": SUBGOAL_REACH_CELLS, "statistic": "mean over seeds, 95% stratified bootstrap"}
-    report = TransferReport(out, tables, results)
-    report.files = write_outputs(out, tables, results, settings)
-    if options.video or options.mcap:
-        report.videos = render_showcases(out, suites, options, err)
-    return report
+    files = write_outputs(out, tables, results, settings)
+    videos = render_showcases(out, suites, options, err) if options.video or options.mcap else []
+    return TransferReport(out, tuple(tables), tuple(results), tuple(files), tuple(videos))
+
+
+def evaluate_units(units: Sequence[EvalUnit], workers: int, err: TextIO) -> list[UnitResult]:
+    """Every unit's episodes (in ``workers`` processes), in the units' order, with a progress line each."""
+    finished = []
+
+    def progress(result: UnitResult) -> None:
+        finished.append(result)
+        coverage = np.mean([r["coverage"] for r in result.records])
+        print(f"  [{len(finished)}/{len(units)}] {result.unit.describe()}: coverage {coverage:.1%} "
+              f"({result.wall_time:.1f} s)", file=err, flush=True)
+
+    # MuJoCo units first: they are the long ones, so the pool ends on short grid units.
+    order = sorted(range(len(units)), key=lambda i: units[i].env == GRID)
+    done = run_parallel(evaluate_unit, [units[i] for i in order], workers, progress)
+    return [result for _, result in sorted(zip(order, done, strict=True), key=lambda pair: pair[0])]
 
 
 def render_run_videos(options: TransferOptions, err: TextIO | None = None) -> list[RolloutReport]:
@@ -846,7 +849,7 @@ class VideoSettings:
         return self.speed / self.fps
 
 
-@dataclass
+@dataclass(frozen=True)
 class RolloutReport:
     """What :func:`render_rollout` wrote."""
 
@@ -931,6 +934,22 @@ class _McapStepLogger:
             self.logger.log_episode_summary(state)
 
 
+class _StepHandler:
+    """The per-action callback of a rendered rollout: the first and last frames, and the MCAP log."""
+
+    def __init__(self, recorder: _FrameRecorder | None, log_step: _McapStepLogger | None):
+        self.recorder, self.log_step = recorder, log_step
+
+    def __call__(self, task, action, step: int) -> None:
+        if self.recorder is not None and (step == 0 or task.done[0]):
+            # The first frame shows the start, the last one the end state, whatever the frame clock says.
+            if step == 0:
+                self.recorder.trail.clear()
+            self.recorder.capture()
+        if self.log_step is not None:
+            self.log_step(task, action, step)
+
+
 def render_rollout(policy, task_config: TaskConfig, *, video: Path | None, mcap: Path | None = None,
                    mode: str = "discrete", variant_name: str = NOMINAL, episode_seed: int = EVAL_SEED_BASE,
                    settings: VideoSettings | None = None, caption: str = "",
@@ -950,34 +969,21 @@ def render_rollout(policy, task_config: TaskConfig, *, video: Path | None, mcap:
     start = time.perf_counter()
     task = make_task(MUJOCO, task_config, mode, variant_name, episode_seed,
                      render_size=(settings.height, settings.width) if video is not None else None)
-    report = RolloutReport(metrics={}, video=video, mcap=mcap)
     renderer = writer = recorder = logger = None
+    gl_renderer = None
     try:
-        on_step = None
         if mcap is not None:
-            logger = RolloutLogger(mcap, task.map, targets=task.coverage.target_map(0),
-                                   altitude=task.quad.altitude)
-            on_step = _McapStepLogger(logger, policy)
+            logger = RolloutLogger(mcap, task.map, targets=task.coverage.target_map(0), altitude=task.quad.altitude)
         if video is not None:
             renderer = MujocoFrameRenderer(task.model, settings.width, settings.height,
                                            target_geom_ids=task.scene.target_geom_ids(task.model))
-            report.gl_renderer = renderer.gl_renderer
-            print(f"GL renderer: {report.gl_renderer}", file=err, flush=True)
+            gl_renderer = renderer.gl_renderer
+            print(f"GL renderer: {gl_renderer}", file=err, flush=True)
             writer = VideoWriter(video, settings.fps, renderer.size)
             recorder = _FrameRecorder(task, policy, renderer, writer, settings.frame_period, caption)
             task.tick_hooks.append(recorder.tick)
-        step_logger = on_step
-
-        def on_each(task_, action, step: int) -> None:
-            if recorder is not None and (step == 0 or task_.done[0]):
-                # The first frame shows the start; the last one the end state, whatever the frame clock says.
-                if step == 0:
-                    recorder.trail.clear()
-                recorder.capture()
-            if step_logger is not None:
-                step_logger(task_, action, step)
-
-        report.metrics = play_episodes(policy, task, 1, on_each)[0]
+        handler = _StepHandler(recorder, None if logger is None else _McapStepLogger(logger, policy))
+        metrics = play_episodes(policy, task, 1, handler)[0]
     except BaseException as exc:
         if logger is not None:
             logger.close(error=f"{type(exc).__name__}: {exc}")
@@ -985,14 +991,13 @@ def render_rollout(policy, task_config: TaskConfig, *, video: Path | None, mcap:
     finally:
         if writer is not None:
             writer.close()
-            report.frames, report.size, report.fps = writer.frames, writer.size, settings.fps
         if renderer is not None:
             renderer.close()
         task.close()
     if logger is not None:
         logger.close()
-    report.wall_time = time.perf_counter() - start
-    return report
+    return RolloutReport(metrics, video, writer.frames if writer else 0, writer.size if writer else (0, 0),
+                         settings.fps if video else 0.0, mcap, gl_renderer, time.perf_counter() - start)
 
 
 def render_grid(policy, task_config: TaskConfig, video: Path, *, mcap: Path | None = None,
@@ -1010,12 +1015,11 @@ def render_grid(policy, task_config: TaskConfig, video: Path, *, mcap: Path | No
 
     result = render_grid_rollout(policy, GridCore(task_config, 1, seed=episode_seed), video, fps=fps,
                                  overlay_fn=overlay)
-    report = RolloutReport(result.episodes[0] if result.episodes else {}, video, result.frames, result.size, fps)
     if mcap is not None:
+        # The same episode again (the core is seeded alike), logged instead of drawn.
         log_grid_rollout(policy, GridCore(task_config, 1, seed=episode_seed), mcap, overlay_fn=overlay)
-        report.mcap = Path(mcap)
-    report.wall_time = time.perf_counter() - start
-    return report
+    return RolloutReport(result.episodes[0] if result.episodes else {}, Path(video), result.frames, result.size, fps,
+                         None if mcap is None else Path(mcap), None, time.perf_counter() - start)
 
 
 @dataclass(frozen=True)

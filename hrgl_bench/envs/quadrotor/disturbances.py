@@ -73,21 +73,15 @@ class _NormalStream:
         return value
 
 
-@dataclass
 class _OrnsteinUhlenbeck2D:
     """Two independent stationary OU processes of standard deviation ``std`` and correlation time ``tau``,
     sampled every ``dt`` seconds (exact discretisation, so the statistics do not depend on ``dt``)."""
 
-    std: float
-    tau: float
-    dt: float
-    noise: _NormalStream
-    x: float = 0.0
-    y: float = 0.0
-
-    def __post_init__(self) -> None:
-        self._decay = math.exp(-self.dt / self.tau)
-        self._kick = self.std * math.sqrt(1.0 - self._decay * self._decay)
+    def __init__(self, std: float, tau: float, dt: float, noise: _NormalStream):
+        self.std, self.noise = std, noise
+        self.x = self.y = 0.0
+        self._decay = math.exp(-dt / tau)
+        self._kick = std * math.sqrt(1.0 - self._decay * self._decay)
 
     def restart(self) -> None:
         """Draw a new state from the stationary distribution (a fresh episode)."""
