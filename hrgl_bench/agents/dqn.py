@@ -266,7 +266,9 @@ class DoubleDQN:
         if due == 0:
             return None
         history = [self.update(self.sample_batch(), extra_loss_fn) for _ in range(due)]
-        averaged = {key: float(np.mean([m[key] for m in history])) for key in history[0]}
+        # An extra loss may report a metric on some updates only (e.g. when a batch holds no landmark).
+        keys = dict.fromkeys(key for m in history for key in m)
+        averaged = {key: float(np.mean([m[key] for m in history if key in m])) for key in keys}
         averaged["updates"] = float(due)
         return averaged
 

@@ -469,33 +469,43 @@ class HierarchicalAgent:
         eps = self.adjacency.epsilon
         with torch.no_grad():
             psi_s = self.adjacency.network(batch.obs["position"].float())
-        # Only the G subgoal columns are penalised; return-and-land (the last column) keeps its share of
-        # pi but is never "non-adjacent".
+        # pi is taken over the subgoals the high level may pick there: return-and-land and the subgoal
+        # under the UAV are left out of the softmax. Were return-and-land in it unpenalised, the loss
+        # would lower every subgoal's Q against it and the greedy policy would land at once.
         psi_g = self._psi_subgoals()
+        valid = self._loss_mask(batch.obs["position"])
         total, metrics = zero, {}
         if self.config.lambda_adj > 0 and self.config.adjacency_mode == "soft":
-            l_adj = adj.adjacency_loss(q_all, temperature, psi_s, psi_g, eps)
+            l_adj = adj.adjacency_loss(q_all, temperature, psi_s, psi_g, eps, valid)
             total = total + self.config.lambda_adj * l_adj
             metrics["loss_adj"] = float(l_adj.detach())
         if self.config.uses_landmarks and self.config.lambda_lm > 0:
             pseudo = torch.from_numpy(self._pseudo_side[batch.indices])
             has = ~torch.isnan(pseudo[:, 0])
             if has.any():
-                l_lm = self._landmark_loss(q_all[has], pseudo[has], psi_g, temperature, eps)
+                l_lm = self._landmark_loss(q_all[has], pseudo[has], psi_g, temperature, eps, valid[has])
                 total = total + self.config.lambda_lm * l_lm
                 metrics["loss_lm"] = float(l_lm.detach())
         return total, metrics
 
-    def _landmark_loss(self, q, pseudo_norm, psi_g, temperature, eps) -> torch.Tensor:
+    def _landmark_loss(self, q, pseudo_norm, psi_g, temperature, eps, valid) -> torch.Tensor:
         if self.config.landmarks.loss_space == "cell":
             # Squared cell distance: the margin is the pseudo-landmark step itself, squared.
             margin = float(self.config.landmarks.pseudo_step * self.subgoals.pool) ** 2
             pseudo_cells = pseudo_norm * torch.from_numpy(self._norm)
-            return lm.landmark_loss(q, temperature, None, None, margin, space="cell",
+            return lm.landmark_loss(q, temperature, None, None, margin, valid, space="cell",
                                     pseudo_cells=pseudo_cells, subgoal_cells=torch.from_numpy(self._subgoal_rc))
         with torch.no_grad():
             psi_pseudo = self.adjacency.network(pseudo_norm)
-        return lm.landmark_loss(q, temperature, psi_pseudo, psi_g, eps)
+        return lm.landmark_loss(q, temperature, psi_pseudo, psi_g, eps, valid)
+
+    def _loss_mask(self, position: torch.Tensor) -> torch.Tensor:
+        """(B, A) bool: the subgoals a state's policy may pick (see :meth:`_decision_mask`), land excluded."""
+        rc = torch.round(position.float() * torch.from_numpy(self._norm)).long()
+        cells = (rc[:, 0] * self.shape[1] + rc[:, 1]).numpy()
+        mask = self._decision_mask(cells)
+        mask[:, self.subgoals.land_action] = False
+        return torch.from_numpy(mask)
 
     # ------------------------------------------------------------------ HRGL
 
