@@ -28,6 +28,11 @@ Robustness: the MuJoCo evaluation is repeated under each variant of
 :data:`~hrgl_bench.envs.quadrotor.disturbances.VARIANTS` (wind gusts, mass +20%, thrust -15%, position noise), in
 the first chosen mode, and the table gives each variant's coverage and its paired change from the nominal flight.
 
+What can differ in discrete mode: each grid move is flown to the next cell's centre and the camera's footprint
+matches the grid's, so undisturbed flights visit the grid's cells and see the grid's targets. The battery is
+counted in grid action units from the flown energy (a hover costs about 0.92 of a move, a landing 0.7), so a
+policy that watches its battery may act differently, and a move that times out (gusts, model errors) costs more.
+
 Output: Markdown printed, and under ``OUT/transfer/``: ``<suite>_transfer.{md,csv}``, ``<suite>_robustness.{md,csv}``,
 ``episodes.csv`` (every episode) and ``transfer.json`` (everything, with the settings); videos in ``OUT/videos/``.
 """
@@ -111,6 +116,12 @@ class SubgoalWaypointPolicy:
     flies toward the subgoal cell's centre by at most the env's ``waypoint_reach`` (straight, at the nominal
     altitude: there is no low level to steer around buildings, so a straight leg through one is a collision);
     under "return and land" it flies to the landing cell and, once in it, descends to land.
+
+    Landing: ``waypoint`` mode has no LAND action. A waypoint's height is clamped to ``[0, ceiling]``, and a target
+    at height 0 descends until touchdown, which ends the episode as a landing on a landing cell (no faster than
+    ``landing_speed``; the position loop slows the descent near its target, so it touches down at a fraction of a
+    metre per second) and as a ground-contact crash anywhere else. Unlike the discrete LAND, the camera stays on
+    during the descent; its footprint only shrinks, so it sees nothing new.
 
     Drives a one-env :class:`~hrgl_bench.envs.quadrotor.env.QuadrotorCoverageTask` in ``waypoint`` mode.
     """
