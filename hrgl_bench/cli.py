@@ -193,8 +193,8 @@ def _subcommands() -> tuple[Callable[[argparse._SubParsersAction], None], ...]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hrgl-bench", description=__doc__.strip() + " " + (
-        "A benchmark for hierarchical RL on UAV coverage path planning."))
+    parser = argparse.ArgumentParser(prog="hrgl-bench", description=(
+        "hrgl-bench: a benchmark for hierarchical RL on UAV coverage path planning (grid and MuJoCo quadrotor)."))
     parser.add_argument("--version", action="version", version=f"hrgl-bench {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in _subcommands():
