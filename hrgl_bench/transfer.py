@@ -624,23 +624,23 @@ def transfer_markdown(table: SuiteTables) -> str:
 
 
 def robustness_markdown(table: SuiteTables) -> str:
-    headers = ["method", "mode", "seeds", *(f"{v} coverage %" if v == NOMINAL else f"{v} coverage % (change pp)"
+    headers = ["method", "mode", "seeds", *(f"{v}: coverage %{'' if v == NOMINAL else ' (change pp)'}; crashes %"
                                             for v in table.variants)]
-    rows = []
-    for r in table.robustness:
-        cells = []
-        for v in table.variants:
-            text = format_interval(r.cells[f"{v}:coverage"], "rate")
-            if v != NOMINAL:
-                change = r.cells[f"{v}:change"]
-                text += f" ({change.point * 100:+.1f})" if change.n else ""
-            cells.append(text)
-        rows.append([r.label, r.mode, str(r.seeds), *cells])
+    rows = [[r.label, r.mode, str(r.seeds), *(_robustness_cell(r, v) for v in table.variants)]
+            for r in table.robustness]
     from hrgl_bench.envs.quadrotor.disturbances import VARIANTS
 
     legend = "; ".join(f"{v}: {VARIANTS[v].label}" for v in table.variants if v != NOMINAL)
     title = f"### {table.suite}: robustness in MuJoCo, {table.robust_mode} mode (mean over seeds [95% CI])"
     return f"{title}\n\n{_markdown(headers, rows)}\n\nVariants: {legend}.\n"
+
+
+def _robustness_cell(row: TableRow, variant_name: str) -> str:
+    text = format_interval(row.cells[f"{variant_name}:coverage"], "rate")
+    change, crashed = row.cells[f"{variant_name}:change"], row.cells[f"{variant_name}:crashed"]
+    if variant_name != NOMINAL and change.n:
+        text += f" ({change.point * 100:+.1f})"
+    return text + (f"; {crashed.point * 100:.0f}" if crashed.n else "")
 
 
 def goal_line(table: SuiteTables) -> str:

@@ -153,7 +153,7 @@ def test_files_are_written(report):
     assert document["settings"]["episodes"] == EPISODES
     assert len(document["suites"]["tiny"]["transfer"]) == 3
     robust = (folder / "tiny_robustness.md").read_text()
-    assert "wind coverage % (change pp)" in robust and "noise: position noise sd 0.2 cells" in robust
+    assert "| wind: coverage % (change pp); crashes % |" in robust and "noise: position noise sd 0.2 cells" in robust
 
 
 def test_subgoal_mode_flies_to_a_subgoal_and_lands():
