@@ -32,6 +32,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from hrgl_bench.agents.networks import build_mlp
 from hrgl_bench.envs.gridmap import GridMap
 
 Shape = tuple[int, int]
@@ -128,17 +129,6 @@ def normalise_positions(positions: np.ndarray, shape: Shape) -> np.ndarray:
 def normalised_coordinates(flat_cells: np.ndarray | Sequence[int], shape: Shape) -> np.ndarray:
     """``(M, 2)`` float32 ``(row / (H - 1), col / (W - 1))`` of flat cell indices."""
     return normalise_positions(cell_positions(flat_cells, shape), shape)
-
-
-def build_mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
-    """A ReLU MLP with a linear output layer."""
-    layers: list[nn.Module] = []
-    width = in_dim
-    for size in hidden:
-        layers += [nn.Linear(width, size), nn.ReLU()]
-        width = size
-    layers.append(nn.Linear(width, out_dim))
-    return nn.Sequential(*layers)
 
 
 def seeded_mlp(in_dim: int, hidden: Sequence[int], out_dim: int, seed: int) -> nn.Sequential:

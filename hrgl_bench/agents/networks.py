@@ -184,7 +184,8 @@ def flatten_obs(obs: ObsLike, spec: ObsSpec, device: torch.device | str | None =
     return parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
 
 
-def _mlp(in_dim: int, hidden_sizes: Sequence[int], out_dim: int) -> nn.Sequential:
+def build_mlp(in_dim: int, hidden_sizes: Sequence[int], out_dim: int) -> nn.Sequential:
+    """A ReLU MLP with a linear output layer (Q-heads, the adjacency network, RND)."""
     layers: list[nn.Module] = []
     width = in_dim
     for hidden in hidden_sizes:
@@ -250,7 +251,7 @@ class QNetwork(nn.Module):
                         feature_dim += stack(torch.zeros(1, *key.shape)).shape[1]
                 else:
                     feature_dim += key.size
-        self.head = _mlp(feature_dim, hidden_sizes, num_actions)
+        self.head = build_mlp(feature_dim, hidden_sizes, num_actions)
 
     def forward(self, flat_obs: torch.Tensor) -> torch.Tensor:
         """(N, spec.flat_dim) float32 -> (N, num_actions) Q-values."""
