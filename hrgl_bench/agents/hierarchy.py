@@ -145,6 +145,7 @@ class _Episodes:
         self.hl_action = np.zeros(n, dtype=np.int64)
         self.returning = np.zeros(n, dtype=bool)
         self.option_steps = np.zeros(n, dtype=np.int32)
+        self.acted = np.zeros(n, dtype=np.int32)  # actions since the option began, counted by act()
         self.option_return = np.zeros(n, dtype=np.float64)
         self.needs_decision = np.ones(n, dtype=bool)
         self.pseudo = np.full((n, 2), np.nan, dtype=np.float32)
@@ -263,6 +264,10 @@ class HierarchicalAgent:
 
     def act(self, obs: dict[str, np.ndarray], state: GridState, explore: bool = False) -> np.ndarray:
         ctx = self._context(state)
+        # Options also expire here, not only in observe(): evaluation never calls observe(), and without
+        # this a greedy high level would pick one subgoal per episode.
+        ctx.needs_decision |= ~ctx.returning & ((state.pos == ctx.subgoal)
+                                                | (ctx.acted >= self.config.subgoal_horizon))
         rows = np.flatnonzero(ctx.needs_decision)
         if len(rows):
             high_obs = subset(obs, self.high_spec.names, rows)
@@ -279,6 +284,7 @@ class HierarchicalAgent:
         ctx.last_low_obs = {k: v.copy() for k, v in low_obs.items()}
         ctx.last_low_action = low_choice
         ctx.last_pos = state.pos.copy()
+        ctx.acted += 1
         return actions
 
     def _start_options(self, ctx: _Episodes, rows: np.ndarray, choice: np.ndarray,
@@ -290,6 +296,7 @@ class HierarchicalAgent:
         ctx.hl_action[rows] = choice
         ctx.returning[rows] = land
         ctx.option_steps[rows] = 0
+        ctx.acted[rows] = 0
         ctx.option_return[rows] = 0.0
         ctx.needs_decision[rows] = False
         for key, value in high_obs.items():

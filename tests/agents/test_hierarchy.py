@@ -274,3 +274,18 @@ def test_agents_do_not_care_which_env_produced_the_observation():
     assert agent.act(obs, core).shape == (2,)
     spec = ObsSpec.from_obs(obs)
     assert "vehicle" in spec.names and "vehicle" not in agent.high_spec.names + agent.low_spec.names
+
+
+def test_evaluation_re_decides_on_arrival_or_after_k_steps_without_observe():
+    agent = make_agent("hrl", subgoal_horizon=3)
+    calls = []
+    original = agent.high.act
+
+    def counting(obs, explore, mask=None):
+        calls.append(len(obs["position"]))
+        return original(obs, explore, mask)
+
+    agent.high.act = counting
+    log = run_episodes(agent, tiny_core(1), 1)
+    steps = int(log.records[0]["steps"])
+    assert sum(calls) >= steps // 3  # a decision at least every k = 3 steps
