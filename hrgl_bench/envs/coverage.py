@@ -120,9 +120,9 @@ class CoverageTracker:
         if not newly.any():
             return newly
         self.uncovered[self._rows, cells] = False
+        # Few cells are newly covered per step, so a scatter-subtract beats a bincount over every block.
         blocks = (self.block_ids[cells] + self._block_offsets)[seen]
-        self.block_uncovered.reshape(-1)[:] -= np.bincount(
-            blocks, minlength=self.block_uncovered.size).astype(np.int32)
+        np.subtract.at(self.block_uncovered.reshape(-1), blocks, 1)
         self.covered += newly
         self._record_milestones(steps)
         return newly

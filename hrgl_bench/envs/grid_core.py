@@ -22,6 +22,7 @@ import numpy as np
 
 from hrgl_bench.envs.config import MOVES, Action, TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker
+from hrgl_bench.envs.episodes import EpisodeStarts
 from hrgl_bench.envs.gridmap import GridMap, load_map, validate_map
 from hrgl_bench.envs.observation import ObservationBuilder, layout_for
 from hrgl_bench.envs.visibility import cached_visibility, footprint_offsets
@@ -100,7 +101,7 @@ class GridCore:
         self.landing_cells = np.flatnonzero(self.map.landing)
         self.max_steps = config.max_steps if config.max_steps is not None else np.iinfo(np.int32).max
         self._obs = self.observer.allocate(num_envs)
-        self._rngs = [np.random.default_rng() for _ in range(num_envs)]
+        self.starts = EpisodeStarts(config, self.map, num_envs)
         self.pos = np.zeros(num_envs, dtype=np.int64)
         self.battery = np.zeros(num_envs, dtype=np.int32)
         self.steps = np.zeros(num_envs, dtype=np.int32)
@@ -118,11 +119,7 @@ class GridCore:
 
     def seed(self, seed: int | None) -> None:
         """Env i draws from its own generator seeded ``seed + i``, as gymnasium vector envs do."""
-        if seed is None:
-            root = np.random.SeedSequence()
-            self._rngs = [np.random.default_rng(s) for s in root.spawn(self.num_envs)]
-        else:
-            self._rngs = [np.random.default_rng(seed + i) for i in range(self.num_envs)]
+        self.starts.seed(seed)
 
     @property
     def observation_shape(self):
@@ -132,28 +129,15 @@ class GridCore:
         """Start new episodes in ``envs`` (all when None); returns the observation buffers if asked."""
         envs = np.arange(self.num_envs) if envs is None else np.asarray(envs, dtype=np.int64).reshape(-1)
         if len(envs):
-            lo, hi = self.config.battery_range
-            draws = [(rng.integers(lo, hi + 1), rng.integers(len(self.landing_cells)))
-                     for rng in (self._rngs[i] for i in envs)]
-            battery, start = (np.array(col) for col in zip(*draws, strict=True))
-            self.battery[envs] = battery
-            self.pos[envs] = self.landing_cells[start]
+            self.battery[envs], self.pos[envs] = self.starts.draw(envs)
             self.steps[envs] = 0
             self.landed[envs] = False
             self.crashed[envs] = False
             self.done[envs] = False
             self.safety_activations[envs] = 0
             self.return_reward[envs] = 0.0
-            self.coverage.reset(envs, self._episode_targets(envs))
+            self.coverage.reset(envs, self.starts.targets(envs))
         return self.observe() if observe else None
-
-    def _episode_targets(self, envs: np.ndarray) -> np.ndarray:
-        if not self.config.random_targets:
-            return self.map.target
-        from hrgl_bench.envs.generator import sample_targets
-
-        return np.stack([sample_targets(self.map, self._rngs[i], self.config.target_fraction,
-                                        self.config.sensor_half_size) for i in envs])
 
     def observe(self) -> dict[str, np.ndarray]:
         return self.observer.build(self._obs, self.pos, self.coverage, self.battery)

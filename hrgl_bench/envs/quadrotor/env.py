@@ -118,7 +118,8 @@ from dm_control import mjcf
 
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker
-from hrgl_bench.envs.generator import sample_targets, target_eligible_cells
+from hrgl_bench.envs.episodes import EpisodeStarts
+from hrgl_bench.envs.generator import target_eligible_cells
 from hrgl_bench.envs.grid_core import StepResult, build_move_tables, milestone_key
 from hrgl_bench.envs.grid_env import make_task_config
 from hrgl_bench.envs.gridmap import GridMap, load_map, validate_map
@@ -439,7 +440,7 @@ class QuadrotorCoverageTask:
         self.world = self._world_box()
         self._obs = self.observer.allocate(1)
         self._obs["vehicle"] = np.zeros((1, VEHICLE_STATE_SIZE), dtype=np.float32)
-        self._rng = np.random.default_rng()
+        self.starts = EpisodeStarts(self.config, self.map, 1)
         self.pos = np.zeros(1, dtype=np.int64)
         self.battery = np.zeros(1, dtype=np.float64)
         self.steps = np.zeros(1, dtype=np.int32)
@@ -527,8 +528,9 @@ class QuadrotorCoverageTask:
     # --- episodes -------------------------------------------------------------------------------------
 
     def seed(self, seed: int | None) -> None:
-        """The grid core's env 0 generator for the same seed, so both variants draw the same episodes."""
-        self._rng = np.random.default_rng(seed)
+        """The grid core's env 0 draws for the same seed (:class:`EpisodeStarts`), so both variants start the
+        same episodes."""
+        self.starts.seed(seed)
 
     def reset(self, envs: np.ndarray | None = None, observe: bool = True) -> dict[str, np.ndarray] | None:
         """Start a new episode (``envs`` may only name env 0); returns the observation buffers if asked."""
@@ -537,14 +539,11 @@ class QuadrotorCoverageTask:
             raise ValueError(f"a quadrotor task holds one env (0); cannot reset envs {chosen}")
         if not chosen:
             return self.observe() if observe else None
-        lo, hi = self.config.battery_range
-        battery, start = self._rng.integers(lo, hi + 1), self._rng.integers(len(self.landing_cells))
-        targets = self.map.target
-        if self.config.random_targets:
-            targets = sample_targets(self.map, self._rng, self.config.target_fraction, self.config.sensor_half_size)
-        self.coverage.reset(np.zeros(1, dtype=np.int64), targets)
-        self.battery[0] = float(battery)
-        self.pos[0] = self.landing_cells[start]
+        env0 = np.zeros(1, dtype=np.int64)
+        battery, start = self.starts.draw(env0)
+        self.coverage.reset(env0, self.starts.targets(env0))
+        self.battery[0] = float(battery[0])
+        self.pos[0] = start[0]
         for array in (self.steps, self.safety_activations, self.nfz_entries, self.return_reward):
             array[0] = 0
         self.landed[0] = self.crashed[0] = self.done[0] = False
