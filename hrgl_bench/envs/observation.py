@@ -118,8 +118,10 @@ class ObservationBuilder:
         local[:, 3] = coverage.windows(self.local_size)[self._env_index(n), self._crop_row[pos], self._crop_col[pos]]
         glob = out["global"]
         gh, gw = self.shape.global_[1:]
-        glob[:, 3] = (coverage.block_uncovered[:, :-1] * self._inv_block_area).reshape(n, gh, gw)
+        # Written in place: at N = 1024 the temporaries cost as much as the arithmetic.
+        np.multiply(coverage.block_uncovered[:, :-1].reshape(n, gh, gw), self._inv_block_area, out=glob[:, 3],
+                    casting="unsafe")
         glob[:, 4] = self._uav_onehot[pos]
         np.multiply(battery, self.battery_scale, out=out["battery"][:, 0], casting="unsafe")
-        out["position"][:] = self._position[pos]
+        np.take(self._position, pos, axis=0, out=out["position"])
         return out
