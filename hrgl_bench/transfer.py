@@ -153,7 +153,7 @@ class SubgoalWaypointPolicy:
             context.needs_decision[0] = True
         if context.needs_decision[0]:
             self._since_decision = 0
-        self.agent.act(obs, state, explore=explore)  # its low-level action is not used
+        self.agent.act(obs, state, explore=explore, expire_options=False)  # its low-level action is not used
         self._since_decision += 1
         subgoal = int(context.subgoal[0])
         return waypoint_action(state, subgoal, land=bool(context.returning[0]) and pos == subgoal)

@@ -262,12 +262,16 @@ class HierarchicalAgent:
 
     # ------------------------------------------------------------------ acting
 
-    def act(self, obs: dict[str, np.ndarray], state: GridState, explore: bool = False) -> np.ndarray:
+    def act(self, obs: dict[str, np.ndarray], state: GridState, explore: bool = False, *,
+            expire_options: bool = True) -> np.ndarray:
+        """One action per env. ``expire_options=False`` leaves the re-decision rule to the caller (a
+        wrapper that flies subgoals itself sets ``needs_decision`` on its own schedule)."""
         ctx = self._context(state)
         # Options also expire here, not only in observe(): evaluation never calls observe(), and without
         # this a greedy high level would pick one subgoal per episode.
-        ctx.needs_decision |= ~ctx.returning & ((state.pos == ctx.subgoal)
-                                                | (ctx.acted >= self.config.subgoal_horizon))
+        if expire_options:
+            ctx.needs_decision |= ~ctx.returning & ((state.pos == ctx.subgoal)
+                                                    | (ctx.acted >= self.config.subgoal_horizon))
         rows = np.flatnonzero(ctx.needs_decision)
         if len(rows):
             high_obs = subset(obs, self.high_spec.names, rows)

@@ -67,7 +67,9 @@ def test_sigint_stops_the_run_cleanly_and_resume_finishes_it(smoke_run, tmp_path
     proc = start_cli("run", "--suite", "urban", *methods, "--workers", "2", "--out", str(out), *SMOKE,
                      stderr_path=log, new_session=True)
     try:
-        wait_for(lambda: len(complete_markers(out)) >= 1, 120, "a complete job")
+        # Smoke jobs take about a second, so interrupt as soon as the first job has started, not finished:
+        # waiting for a finished job let the whole run end before the signal arrived.
+        wait_for(lambda: log.exists() and "start urban/" in log.read_text(), 120, "a started job")
         os.killpg(proc.pid, signal.SIGINT)
         code = proc.wait(timeout=30)
     finally:
