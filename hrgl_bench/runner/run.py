@@ -83,12 +83,17 @@ def plan_jobs(suites: list[Suite], options: RunOptions, out: Path, origin: dict)
 
 @contextmanager
 def _sigterm_as_interrupt() -> Iterator[None]:
-    """``kill PID`` stops a run as cleanly as Ctrl-C: workers killed, finished jobs kept."""
+    """``kill PID`` stops a run as cleanly as Ctrl-C: workers killed, finished jobs kept.
+
+    SIGINT gets Python's default handler too: a process started in the background by a non-interactive shell
+    inherits SIGINT ignored, and Python then never raises KeyboardInterrupt, so Ctrl-C (or ``kill -INT``)
+    would silently be lost."""
     def handler(signum, frame):
         raise KeyboardInterrupt
 
     try:
         previous = signal.signal(signal.SIGTERM, handler)
+        previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     except ValueError:  # not the main thread: leave signals alone
         yield
         return
@@ -96,6 +101,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
 
 
 def _fail(message: str, code: int, err: TextIO) -> int:
