@@ -255,24 +255,21 @@ def validate_map(gmap: GridMap, *, sensor_half_size: int = 2, line_offset: int |
 
     if gmap.obstacle.ndim != 2 or min(gmap.shape) == 0:
         raise MapError(src, f"the map must be a non-empty 2-D grid, got shape {gmap.obstacle.shape}")
+    def reject_cells(bad: np.ndarray, message: str) -> None:
+        """Raise for the first (row-major) cell of ``bad``, if any."""
+        if bad.any():
+            r, c = map(int, np.argwhere(bad)[0])
+            raise MapError(src, message, line=where(r), row=r, col=c)
+
     if not gmap.landing.any():
         raise MapError(src, "the map has no landing zone ('L' or 'l')")
-    bad = np.argwhere(gmap.landing & gmap.blocked)
-    if len(bad):
-        r, c = map(int, bad[0])
-        raise MapError(src, "a landing zone lies on an obstacle or no-fly zone", line=where(r), row=r, col=c)
+    reject_cells(gmap.landing & gmap.blocked, "a landing zone lies on an obstacle or no-fly zone")
     if not gmap.target.any():
         raise MapError(src, "the map has no target cells ('T', 'n' or 'l')")
-    bad = np.argwhere(gmap.target & gmap.obstacle)
-    if len(bad):
-        r, c = map(int, bad[0])
-        raise MapError(src, "a target lies on an obstacle", line=where(r), row=r, col=c)
+    reject_cells(gmap.target & gmap.obstacle, "a target lies on an obstacle")
     unseen = gmap.target & ~seeable_cells(gmap, sensor_half_size)
-    if unseen.any():
-        r, c = map(int, np.argwhere(unseen)[0])
-        raise MapError(src, f"{int(unseen.sum())} target cell(s) cannot be seen from any cell reachable "
-                       f"from a landing zone with sensor half-size {sensor_half_size}; the first",
-                       line=where(r), row=r, col=c)
+    reject_cells(unseen, f"{int(unseen.sum())} target cell(s) cannot be seen from any cell reachable from a "
+                 f"landing zone with sensor half-size {sensor_half_size}; the first")
 
 
 def load_map_file(path: str | Path, *, sensor_half_size: int = 2) -> GridMap:
