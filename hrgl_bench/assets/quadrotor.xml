@@ -99,4 +99,10 @@
     <motor name="thrust_fl" class="quadrotor" site="rotor_fl" gear="0 0 1 0 0 0.016" ctrlrange="0 9"/>
     <motor name="thrust_rr" class="quadrotor" site="rotor_rr" gear="0 0 1 0 0 0.016" ctrlrange="0 9"/>
   </actuator>
+
+  <!-- Whether any of the airframe's geoms touches anything: read by the env's compiled flight loop after every
+       control tick, which cannot see mjData's contact count. -->
+  <sensor>
+    <contact name="airframe_contact" body1="airframe" num="1" data="found"/>
+  </sensor>
 </mujoco>

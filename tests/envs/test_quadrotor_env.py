@@ -1,6 +1,5 @@
 """The quadrotor coverage task: sensing against the grid, episode rules, energy, faults, interfaces, benchmark."""
 
-import math
 
 import gymnasium as gym
 import numpy as np
@@ -330,18 +329,13 @@ def test_hover_holds_the_nominal_altitude(urban_task):
     task = urban_task
     task.reset()
     heights = []
-    follower_step = task.follower.step
-
-    def recording() -> tuple[float, float, float, float]:
-        heights.append(float(task._xyz[2]))
-        return follower_step()
-
-    task.follower.step = recording
+    # A tick hook sees every control tick (a hooked flight is the unhooked one: test_quadrotor_disturbances).
+    task.tick_hooks.append(lambda t: heights.append(float(t._xyz[2])))
     try:
         for _ in range(3):
             task.step_one(Action.HOVER)
     finally:
-        del task.follower.step
+        task.tick_hooks.clear()
     assert len(heights) == 3 * task.hold_ticks
     assert np.abs(np.array(heights) - NOMINAL).max() < 0.05
     assert np.abs(task.observe()["vehicle"][0, 7:]).max() < 0.05  # at rest
@@ -399,18 +393,14 @@ def test_a_simulation_diverging_mid_flight_is_caught_at_the_next_control_tick():
     env = QuadrotorCoverageEnv(task_config_for_map("urban"))
     env.reset(seed=0)
     task = env.task
-    follower_step = task.follower.step
     calls = {"n": 0}
 
-    def poisoned() -> tuple[float, float, float, float]:
+    def poison(t) -> None:
         calls["n"] += 1
-        thrusts = follower_step()
-        if calls["n"] < 20:
-            return thrusts
-        task.data.ctrl[:] = np.nan
-        return (math.nan,) * 4
+        if calls["n"] == 20:
+            t.data.qvel[:] = np.nan  # the controller then commands NaN thrusts, and MuJoCo rejects the state
 
-    task.follower.step = poisoned
+    task.tick_hooks.append(poison)
     obs, _, terminated, truncated, info = env.step(Action.EAST)
     assert truncated and info["termination"] == "diverged" and "MuJoCo warning" in info["divergence"]
     assert calls["n"] == 20 and np.isfinite(info["battery"]) and np.isfinite(info["energy"])

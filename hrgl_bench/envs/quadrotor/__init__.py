@@ -15,7 +15,7 @@ if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
 _EXPORTS = {
-    "CascadedController": "controller", "ControllerParams": "controller", "Mixer": "controller",
+    "ControllerParams": "controller", "Mixer": "controller",
     "VehicleBinding": "controller", "WaypointFollower": "controller",
     "MapFrame": "scene", "Rect": "scene", "SceneModel": "scene", "SceneParams": "scene",
     "build_scene": "scene", "export_scene": "scene", "merge_obstacle_rectangles": "scene",

@@ -1,6 +1,6 @@
 """Cascaded flight controller for the quadrotor: position -> velocity -> attitude -> torque -> rotor thrusts.
 
-Structure (all loops run every physics step):
+Structure (all loops run at every controller update):
 
 1. Position loop (P): the position error becomes a velocity command, clipped to the horizontal speed limit
    (by norm, so diagonal moves are not faster) and to separate climb/descent limits.
@@ -20,9 +20,10 @@ State is read from the MuJoCo free joint (``qpos``: position and quaternion, ``q
 angular velocity), not from ``xpos``/``xmat``: after ``mj_step`` those still hold the previous state, one
 step stale.
 
-Speed: the per-step path reads ``qpos``/``qvel`` once with ``tolist()`` and then works on Python floats. For
-3-vectors and a 4-rotor mix that is several times faster than numpy, whose fixed cost per call (about 1 us,
-and tens of us for ``np.cross``) dominates at this size; numpy is used for the one-off setup.
+Speed: the controller is compiled with numba (``controller_thrusts``, ``mix_thrusts``) and reads its gains and
+state from small float64 vectors (the ``G_*`` and ``S_*`` slots), so the env's flight loop
+(:mod:`hrgl_bench.envs.quadrotor.flight`) can run it between physics steps without returning to Python. The same
+functions serve :class:`WaypointFollower` and :class:`Mixer` when called from Python, so there is one controller.
 """
 
 from __future__ import annotations
@@ -32,13 +33,14 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from hrgl_bench.envs.quadrotor.vehicle import AIRFRAME_BODY
 
 
 @dataclass(frozen=True)
 class ControllerParams:
-    """Gains and limits of :class:`CascadedController` and :class:`WaypointFollower`.
+    """Gains and limits of the cascaded controller (:func:`controller_thrusts`) and :class:`WaypointFollower`.
 
     Attributes:
         pos_gain_xy, pos_gain_z: position loop gains, (m/s) per m of error.
@@ -192,6 +194,21 @@ def _rotor_actuators(model: mujoco.MjModel, body_id: int) -> np.ndarray:
     return ids
 
 
+# --- packed parameters of the compiled controller ---------------------------------------------------------
+# The compiled functions read their constants from one float64 vector; these are its slots.
+MIX_TOP, MIX_ROLL, MIX_PITCH, MIX_YAW = 0, 1, 5, 9
+MIX_SIZE = 13
+"""Mixer coefficients: the top of the thrust range, then each rotor's share of roll, pitch and yaw torque."""
+(G_POS_XY, G_POS_Z, G_MAX_SPEED_XY, G_MAX_CLIMB, G_MAX_DESCENT, G_VEL_XY, G_VEL_Z, G_VEL_INT_XY, G_VEL_INT_Z,
+ G_INT_LIMIT_XY, G_INT_LIMIT_Z, G_MAX_ACCEL_XY, G_MIN_ACCEL_Z, G_TAN_TILT, G_MASS, G_GRAVITY, G_DT,
+ G_MAX_COLLECTIVE, G_MAX_YAW_STEP, G_JX, G_JY, G_JZ, G_KA_X, G_KA_Y, G_KA_Z, G_KR_X, G_KR_Y, G_KR_Z) = range(28)
+G_MIX = 28
+GAINS_SIZE = G_MIX + MIX_SIZE
+# The controller's state vector: the target, the heading target and ramped command, the velocity integrator.
+S_TX, S_TY, S_TZ, S_TARGET_YAW, S_YAW_CMD, S_IX, S_IY, S_IZ = range(8)
+STATE_SIZE = 8
+
+
 class Mixer:
     """Rotor thrusts from collective thrust and body torques, with saturation by priority.
 
@@ -211,11 +228,8 @@ class Mixer:
         inverse = np.linalg.inv(self.allocation)
         if not np.allclose(inverse[:, 0], 0.25):
             raise ValueError("the collective-thrust column must spread thrust evenly (a symmetric rotor layout)")
-        # Per-rotor columns of the inverse as Python floats: the mix runs on floats (see module docstring).
-        self._roll = tuple(inverse[:, 1].tolist())
-        self._pitch = tuple(inverse[:, 2].tolist())
-        self._yaw = tuple(inverse[:, 3].tolist())
         self.max_thrust = float(max_thrust)
+        self.coefficients = np.concatenate([[self.max_thrust], inverse[:, 1], inverse[:, 2], inverse[:, 3]])
 
     @classmethod
     def from_binding(cls, binding: VehicleBinding) -> Mixer:
@@ -227,49 +241,72 @@ class Mixer:
 
     def mix(self, thrust: float, tau_x: float, tau_y: float, tau_z: float) -> tuple[float, float, float, float]:
         """Rotor thrusts in ``[0, max_thrust]``, in actuator order, for a collective thrust and body torques."""
-        top = self.max_thrust
-        diff = [rx * tau_x + py * tau_y for rx, py in zip(self._roll, self._pitch, strict=True)]
-        low, high = min(diff), max(diff)
-        if high - low > top:
-            scale = top / (high - low)
-            diff = [d * scale for d in diff]
-            low, high = low * scale, high * scale
-        base = min(max(0.25 * thrust, -low), top - high)
-        rotors = [base + d for d in diff]
-        yaw = [y * tau_z for y in self._yaw]
-        share = _yaw_share(rotors, yaw, top)
-        return tuple(min(max(f + share * y, 0.0), top) for f, y in zip(rotors, yaw, strict=True))
+        return mix_thrusts(self.coefficients, 0, float(thrust), float(tau_x), float(tau_y), float(tau_z))
 
 
-def _yaw_share(thrusts: list[float], yaw: list[float], top: float) -> float:
-    """Largest fraction in [0, 1] of the yaw differential that keeps every rotor within [0, top]."""
-    share = 1.0
-    for f, y in zip(thrusts, yaw, strict=True):
-        if y > 1e-12:
-            share = min(share, (top - f) / y)
-        elif y < -1e-12:
-            share = min(share, f / -y)
-    return max(share, 0.0)
+@njit(cache=True)
+def mix_thrusts(c: np.ndarray, at: int, thrust: float, tau_x: float, tau_y: float,
+                tau_z: float) -> tuple[float, float, float, float]:
+    """:meth:`Mixer.mix` on the coefficient slots ``c[at:at + MIX_SIZE]``."""
+    top = c[at + MIX_TOP]
+    roll, pitch, yaw = at + MIX_ROLL, at + MIX_PITCH, at + MIX_YAW
+    d0 = c[roll] * tau_x + c[pitch] * tau_y
+    d1 = c[roll + 1] * tau_x + c[pitch + 1] * tau_y
+    d2 = c[roll + 2] * tau_x + c[pitch + 2] * tau_y
+    d3 = c[roll + 3] * tau_x + c[pitch + 3] * tau_y
+    low, high = min(d0, d1, d2, d3), max(d0, d1, d2, d3)
+    if high - low > top:
+        scale = top / (high - low)
+        d0, d1, d2, d3 = d0 * scale, d1 * scale, d2 * scale, d3 * scale
+        low, high = low * scale, high * scale
+    base = min(max(0.25 * thrust, -low), top - high)
+    f0, f1, f2, f3 = base + d0, base + d1, base + d2, base + d3
+    y0, y1, y2, y3 = c[yaw] * tau_z, c[yaw + 1] * tau_z, c[yaw + 2] * tau_z, c[yaw + 3] * tau_z
+    share = min(_yaw_room(f0, y0, top), _yaw_room(f1, y1, top), _yaw_room(f2, y2, top), _yaw_room(f3, y3, top))
+    share = max(share, 0.0)
+    return (min(max(f0 + share * y0, 0.0), top), min(max(f1 + share * y1, 0.0), top),
+            min(max(f2 + share * y2, 0.0), top), min(max(f3 + share * y3, 0.0), top))
 
 
-Vec3 = tuple[float, float, float]
+@njit(cache=True, inline="always")
+def _yaw_room(thrust: float, yaw: float, top: float) -> float:
+    """Largest fraction (capped at 1) of a rotor's yaw differential that keeps it within [0, top]."""
+    if yaw > 1e-12:
+        return min(1.0, (top - thrust) / yaw)
+    if yaw < -1e-12:
+        return min(1.0, thrust / -yaw)
+    return 1.0
 
 
-def quat_to_matrix(w: float, x: float, y: float, z: float) -> tuple[Vec3, Vec3, Vec3]:
-    """Columns (body x, y, z axes in world coordinates) of the rotation of a unit quaternion."""
-    return ((1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z), 2.0 * (x * z - w * y)),
-            (2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z + w * x)),
-            (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)))
+def pack_gains(binding: VehicleBinding, params: ControllerParams) -> np.ndarray:
+    """The controller's constants for :func:`controller_thrusts`, in the ``G_*`` slots.
+
+    Attitude gains are natural frequency and damping scaled by the inertia, so they do not depend on the
+    airframe; ``G_DT`` is the controller's sample period, the model's timestep when it binds.
+    """
+    p, dt = params, binding.timestep
+    jx, jy, jz = binding.inertia.tolist()
+    gains = np.zeros(GAINS_SIZE)
+    gains[:G_MIX] = (
+        p.pos_gain_xy, p.pos_gain_z, p.max_speed_xy, p.max_climb, p.max_descent, p.vel_gain_xy, p.vel_gain_z,
+        p.vel_int_gain_xy, p.vel_int_gain_z,
+        p.max_int_accel / p.vel_int_gain_xy if p.vel_int_gain_xy > 0 else 0.0,
+        p.max_int_accel / p.vel_int_gain_z if p.vel_int_gain_z > 0 else 0.0,
+        p.max_accel_xy, p.min_accel_z, math.tan(p.max_tilt), binding.mass, binding.gravity, dt,
+        p.max_collective * 4 * binding.max_thrust, p.max_yaw_rate * dt, jx, jy, jz,
+        p.att_freq ** 2 * jx, p.att_freq ** 2 * jy, p.yaw_freq ** 2 * jz,
+        2 * p.att_damping * p.att_freq * jx, 2 * p.att_damping * p.att_freq * jy, 2 * p.yaw_damping * p.yaw_freq * jz)
+    gains[G_MIX:] = Mixer.from_binding(binding).coefficients
+    return gains
 
 
-def _dot(a: Vec3, b: Vec3) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+@njit(cache=True)
+def wrap_angle(angle: float) -> float:
+    """``angle`` wrapped to [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def _cross(a: Vec3, b: Vec3) -> Vec3:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
+@njit(cache=True, inline="always")
 def _clip_norm2(x: float, y: float, limit: float) -> tuple[float, float]:
     norm = math.hypot(x, y)
     if norm > limit:
@@ -277,111 +314,62 @@ def _clip_norm2(x: float, y: float, limit: float) -> tuple[float, float]:
     return x, y
 
 
-class CascadedController:
-    """The position/velocity/attitude cascade of the module docstring for one bound vehicle."""
-
-    def __init__(self, binding: VehicleBinding, params: ControllerParams | None = None):
-        self.binding = binding
-        self.params = params or ControllerParams()
-        self.mixer = Mixer.from_binding(binding)
-        p = self.params
-        jx, jy, jz = binding.inertia.tolist()
-        self._inertia = (jx, jy, jz)
-        self._k_att = (p.att_freq ** 2 * jx, p.att_freq ** 2 * jy, p.yaw_freq ** 2 * jz)
-        self._k_rate = (2 * p.att_damping * p.att_freq * jx, 2 * p.att_damping * p.att_freq * jy,
-                        2 * p.yaw_damping * p.yaw_freq * jz)
-        self._int_limit_xy = p.max_int_accel / p.vel_int_gain_xy if p.vel_int_gain_xy > 0 else 0.0
-        self._int_limit_z = p.max_int_accel / p.vel_int_gain_z if p.vel_int_gain_z > 0 else 0.0
-        self._max_collective = p.max_collective * 4 * binding.max_thrust
-        self._tan_tilt = math.tan(p.max_tilt)
-        self._integral = (0.0, 0.0, 0.0)
-
-    @property
-    def integral(self) -> Vec3:
-        """The velocity loop's integrated velocity error (world frame, m)."""
-        return self._integral
-
-    def reset(self) -> None:
-        """Forget the integrator (call when the vehicle is placed or the episode restarts)."""
-        self._integral = (0.0, 0.0, 0.0)
-
-    def compute(self, qpos: np.ndarray, qvel: np.ndarray, target: Vec3, target_yaw: float,
-                yaw_rate: float = 0.0) -> tuple[float, float, float, float]:
-        """Rotor thrusts (actuator order) for the free-joint state ``qpos`` (7,) / ``qvel`` (6,).
-
-        ``target`` is the world position to reach, ``target_yaw`` the heading (rad, 0 = east, positive
-        counter-clockwise) and ``yaw_rate`` its rate of change (rad/s), fed forward so a turning heading is
-        tracked without lag.
-        """
-        px, py, pz, qw, qx, qy, qz = qpos.tolist()
-        vx, vy, vz, wx, wy, wz = qvel.tolist()
-        rot = quat_to_matrix(qw, qx, qy, qz)
-        vel_cmd = self._velocity_command(target[0] - px, target[1] - py, target[2] - pz)
-        force = self._thrust_vector(self._acceleration_command(vel_cmd, (vx, vy, vz)))
-        desired = _desired_attitude(force, target_yaw)
-        collective = min(max(_dot(force, rot[2]), 0.0), self._max_collective)
-        tau_x, tau_y, tau_z = self._attitude_torque(rot, desired, (wx, wy, wz), yaw_rate)
-        return self.mixer.mix(collective, tau_x, tau_y, tau_z)
-
-    def _velocity_command(self, ex: float, ey: float, ez: float) -> Vec3:
-        p = self.params
-        vx, vy = _clip_norm2(p.pos_gain_xy * ex, p.pos_gain_xy * ey, p.max_speed_xy)
-        return vx, vy, min(max(p.pos_gain_z * ez, -p.max_descent), p.max_climb)
-
-    def _acceleration_command(self, vel_cmd: Vec3, vel: Vec3) -> Vec3:
-        p, dt = self.params, self.binding.timestep
-        ex, ey, ez = vel_cmd[0] - vel[0], vel_cmd[1] - vel[1], vel_cmd[2] - vel[2]
-        ix, iy, iz = self._integral
-        lim_xy, lim_z = self._int_limit_xy, self._int_limit_z
-        ix = min(max(ix + ex * dt, -lim_xy), lim_xy)
-        iy = min(max(iy + ey * dt, -lim_xy), lim_xy)
-        iz = min(max(iz + ez * dt, -lim_z), lim_z)
-        self._integral = (ix, iy, iz)
-        ax, ay = _clip_norm2(p.vel_gain_xy * ex + p.vel_int_gain_xy * ix,
-                             p.vel_gain_xy * ey + p.vel_int_gain_xy * iy, p.max_accel_xy)
-        return ax, ay, max(p.vel_gain_z * ez + p.vel_int_gain_z * iz, p.min_accel_z)
-
-    def _thrust_vector(self, accel: Vec3) -> Vec3:
-        m = self.binding.mass
-        fz = m * (accel[2] + self.binding.gravity)
-        # Tilt limit: give up horizontal force, never vertical, so a hard turn does not cost altitude.
-        fx, fy = _clip_norm2(m * accel[0], m * accel[1], fz * self._tan_tilt)
-        return fx, fy, fz
-
-    def _attitude_torque(self, rot: tuple[Vec3, Vec3, Vec3], desired: tuple[Vec3, Vec3, Vec3],
-                         omega: Vec3, yaw_rate: float) -> Vec3:
-        (r0, r1, r2), (b1, b2, b3) = rot, desired
-        # e_R = vee(Rd^T R - R^T Rd) / 2, with (Rd^T R)_ij = b_i . r_j.
-        err = (0.5 * (_dot(b3, r1) - _dot(b2, r2)),
-               0.5 * (_dot(b1, r2) - _dot(b3, r0)),
-               0.5 * (_dot(b2, r0) - _dot(b1, r1)))
-        # The heading turns about world z; in body coordinates that rate is R^T e3 * yaw_rate.
-        rate_err = (omega[0] - r0[2] * yaw_rate, omega[1] - r1[2] * yaw_rate, omega[2] - r2[2] * yaw_rate)
-        jx, jy, jz = self._inertia
-        gyro = _cross(omega, (jx * omega[0], jy * omega[1], jz * omega[2]))
-        ka, kr = self._k_att, self._k_rate
-        return (-ka[0] * err[0] - kr[0] * rate_err[0] + gyro[0],
-                -ka[1] * err[1] - kr[1] * rate_err[1] + gyro[1],
-                -ka[2] * err[2] - kr[2] * rate_err[2] + gyro[2])
-
-
-def _desired_attitude(force: Vec3, yaw: float) -> tuple[Vec3, Vec3, Vec3]:
-    """Columns of the desired rotation: body z along the thrust vector, body x as near the heading as that
-    allows."""
-    norm = math.sqrt(_dot(force, force))
-    b3 = (force[0] / norm, force[1] / norm, force[2] / norm)
-    c, s = math.cos(yaw), math.sin(yaw)
-    # b2 = b3 x (cos yaw, sin yaw, 0), normalised; never degenerate since the tilt limit keeps b3 off the
-    # horizontal plane.
-    b2 = (-b3[2] * s, b3[2] * c, b3[0] * s - b3[1] * c)
-    n2 = math.sqrt(_dot(b2, b2))
-    b2 = (b2[0] / n2, b2[1] / n2, b2[2] / n2)
-    return _cross(b2, b3), b2, b3
-
-
-def wrap_angle(angle: float) -> float:
-    """``angle`` wrapped to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+@njit(cache=True)
+def controller_thrusts(g: np.ndarray, s: np.ndarray, qpos: np.ndarray,
+                       qvel: np.ndarray) -> tuple[float, float, float, float]:
+    """One controller update: rotor thrusts (actuator order) for the free-joint state ``qpos`` (7,) /
+    ``qvel`` (6,), advancing the heading ramp and the integrator held in ``s`` (the ``S_*`` slots)."""
+    # Heading: turn the command towards the target at the rate limit; the rate is fed forward.
+    delta = wrap_angle(s[S_TARGET_YAW] - s[S_YAW_CMD])
+    yaw_rate = 0.0
+    if delta != 0.0:
+        turn = min(max(delta, -g[G_MAX_YAW_STEP]), g[G_MAX_YAW_STEP])
+        s[S_YAW_CMD] = wrap_angle(s[S_YAW_CMD] + turn)
+        yaw_rate = turn / g[G_DT]
+    px, py, pz, qw, qx, qy, qz = qpos[0], qpos[1], qpos[2], qpos[3], qpos[4], qpos[5], qpos[6]
+    vx, vy, vz, wx, wy, wz = qvel[0], qvel[1], qvel[2], qvel[3], qvel[4], qvel[5]
+    # Body axes (columns of R) from the quaternion.
+    r0x, r0y, r0z = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy + qw * qz), 2.0 * (qx * qz - qw * qy)
+    r1x, r1y, r1z = 2.0 * (qx * qy - qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz + qw * qx)
+    r2x, r2y, r2z = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
+    # 1. Position loop.
+    cvx, cvy = _clip_norm2(g[G_POS_XY] * (s[S_TX] - px), g[G_POS_XY] * (s[S_TY] - py), g[G_MAX_SPEED_XY])
+    cvz = min(max(g[G_POS_Z] * (s[S_TZ] - pz), -g[G_MAX_DESCENT]), g[G_MAX_CLIMB])
+    # 2. Velocity loop with a clamped integrator.
+    ex, ey, ez = cvx - vx, cvy - vy, cvz - vz
+    dt, lim_xy, lim_z = g[G_DT], g[G_INT_LIMIT_XY], g[G_INT_LIMIT_Z]
+    s[S_IX] = min(max(s[S_IX] + ex * dt, -lim_xy), lim_xy)
+    s[S_IY] = min(max(s[S_IY] + ey * dt, -lim_xy), lim_xy)
+    s[S_IZ] = min(max(s[S_IZ] + ez * dt, -lim_z), lim_z)
+    ax, ay = _clip_norm2(g[G_VEL_XY] * ex + g[G_VEL_INT_XY] * s[S_IX],
+                         g[G_VEL_XY] * ey + g[G_VEL_INT_XY] * s[S_IY], g[G_MAX_ACCEL_XY])
+    az = max(g[G_VEL_Z] * ez + g[G_VEL_INT_Z] * s[S_IZ], g[G_MIN_ACCEL_Z])
+    # 3. Thrust vector; the tilt limit gives up horizontal force, never vertical, so a hard turn keeps altitude.
+    m = g[G_MASS]
+    fz = m * (az + g[G_GRAVITY])
+    fx, fy = _clip_norm2(m * ax, m * ay, fz * g[G_TAN_TILT])
+    # 4. Desired attitude: body z along the force, body x as near the heading as that allows. b2 = b3 x
+    # (cos yaw, sin yaw, 0) is never degenerate since the tilt limit keeps b3 off the horizontal plane.
+    norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+    b3x, b3y, b3z = fx / norm, fy / norm, fz / norm
+    c, sn = math.cos(s[S_YAW_CMD]), math.sin(s[S_YAW_CMD])
+    b2x, b2y, b2z = -b3z * sn, b3z * c, b3x * sn - b3y * c
+    n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
+    b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
+    b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
+    collective = min(max(fx * r2x + fy * r2y + fz * r2z, 0.0), g[G_MAX_COLLECTIVE])
+    # e_R = vee(Rd^T R - R^T Rd) / 2, with (Rd^T R)_ij = b_i . r_j.
+    er0 = 0.5 * ((b3x * r1x + b3y * r1y + b3z * r1z) - (b2x * r2x + b2y * r2y + b2z * r2z))
+    er1 = 0.5 * ((b1x * r2x + b1y * r2y + b1z * r2z) - (b3x * r0x + b3y * r0y + b3z * r0z))
+    er2 = 0.5 * ((b2x * r0x + b2y * r0y + b2z * r0z) - (b1x * r1x + b1y * r1y + b1z * r1z))
+    # The heading turns about world z; in body coordinates that rate is R^T e3 * yaw_rate.
+    ew0, ew1, ew2 = wx - r0z * yaw_rate, wy - r1z * yaw_rate, wz - r2z * yaw_rate
+    hx, hy, hz = g[G_JX] * wx, g[G_JY] * wy, g[G_JZ] * wz
+    tau_x = -g[G_KA_X] * er0 - g[G_KR_X] * ew0 + (wy * hz - wz * hy)
+    tau_y = -g[G_KA_Y] * er1 - g[G_KR_Y] * ew1 + (wz * hx - wx * hz)
+    tau_z = -g[G_KA_Z] * er2 - g[G_KR_Z] * ew2 + (wx * hy - wy * hx)
+    # 5. Mixer.
+    return mix_thrusts(g, G_MIX, collective, tau_x, tau_y, tau_z)
 
 
 class WaypointFollower:
@@ -391,30 +379,35 @@ class WaypointFollower:
     the rotor thrusts into ``data.ctrl``. The heading command turns towards the target heading at
     ``max_yaw_rate``; the speed limit is ``ControllerParams.max_speed_xy``. For a dm_control Physics pass
     ``physics.model.ptr`` and ``physics.data.ptr``.
+
+    The controller itself is :func:`controller_thrusts`; this class holds its packed constants (``gains``)
+    and state (``state``), which the env's compiled flight loop drives directly.
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, params: ControllerParams | None = None,
                  body: str = AIRFRAME_BODY):
-        self.binding = VehicleBinding.from_model(model, body)
-        self.controller = CascadedController(self.binding, params)
-        self.params = self.controller.params
+        self.binding = b = VehicleBinding.from_model(model, body)
+        self.params = params or ControllerParams()
+        self.gains = pack_gains(b, self.params)
+        self.state = np.zeros(STATE_SIZE)
         self._data = data
-        b = self.binding
         self._qpos = data.qpos[b.qpos_adr:b.qpos_adr + 7]
         self._qvel = data.qvel[b.qvel_adr:b.qvel_adr + 6]
-        first = int(b.actuator_ids[0])
-        contiguous = np.array_equal(b.actuator_ids, np.arange(first, first + 4))
-        # A view when the rotors are consecutive actuators (the usual case) avoids a scatter every step.
-        self._ctrl_view = data.ctrl[first:first + 4] if contiguous else None
-        self._target: Vec3 = (0.0, 0.0, 0.0)
-        self.target_yaw = 0.0
-        self._yaw_cmd = 0.0
         self.reset()
 
     @property
     def target(self) -> np.ndarray:
         """The position being flown to (world, m)."""
-        return np.array(self._target)
+        return self.state[S_TX:S_TZ + 1].copy()
+
+    @property
+    def target_yaw(self) -> float:
+        return float(self.state[S_TARGET_YAW])
+
+    @property
+    def integral(self) -> np.ndarray:
+        """The velocity loop's integrated velocity error (world frame, m)."""
+        return self.state[S_IX:S_IZ + 1].copy()
 
     @property
     def position(self) -> np.ndarray:
@@ -433,30 +426,28 @@ class WaypointFollower:
     @property
     def heading_command(self) -> float:
         """The heading the attitude loop is currently asked for (it ramps towards ``target_yaw``)."""
-        return self._yaw_cmd
+        return float(self.state[S_YAW_CMD])
 
     def reset(self) -> None:
         """Hold the current pose: target = current position and heading, integrator cleared. Call after
         placing the vehicle (writing ``qpos``)."""
-        self.controller.reset()
-        self._target = tuple(self._qpos[:3].tolist())
-        self.target_yaw = self._yaw_cmd = self.yaw
+        yaw = self.yaw
+        self.state[:] = 0.0
+        self.state[S_TX:S_TZ + 1] = self._qpos[:3]
+        self.state[S_TARGET_YAW] = self.state[S_YAW_CMD] = yaw
 
-    def set_target(self, position: np.ndarray, yaw: float | None = None) -> None:
+    def set_target(self, position, yaw: float | None = None) -> None:
         """Fly to ``position`` (world x, y, z in metres); turn to ``yaw`` (rad) if given, else keep heading."""
         x, y, z = (float(v) for v in position)
-        self._target = (x, y, z)
+        state = self.state
+        state[S_TX], state[S_TY], state[S_TZ] = x, y, z
         if yaw is not None:
-            self.target_yaw = wrap_angle(float(yaw))
+            state[S_TARGET_YAW] = wrap_angle(float(yaw))
 
     def step(self) -> tuple[float, float, float, float]:
         """Compute the rotor thrusts for the current state, write them to ``data.ctrl`` and return them."""
-        yaw_rate = self._advance_heading()
-        thrusts = self.controller.compute(self._qpos, self._qvel, self._target, self._yaw_cmd, yaw_rate)
-        if self._ctrl_view is not None:
-            self._ctrl_view[:] = thrusts
-        else:
-            self._data.ctrl[self.binding.actuator_ids] = thrusts
+        thrusts = controller_thrusts(self.gains, self.state, self._qpos, self._qvel)
+        self._data.ctrl[self.binding.actuator_ids] = thrusts
         return thrusts
 
     def arrived(self, tol_pos: float = 0.25, tol_vel: float = 0.25, tol_yaw: float | None = None) -> bool:
@@ -464,18 +455,9 @@ class WaypointFollower:
         given, within ``tol_yaw`` rad of the target heading."""
         px, py, pz = self._qpos[:3].tolist()
         vx, vy, vz = self._qvel[:3].tolist()
-        tx, ty, tz = self._target
+        tx, ty, tz = self.state[S_TX:S_TZ + 1].tolist()
         if (px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2 > tol_pos * tol_pos:
             return False
         if vx * vx + vy * vy + vz * vz > tol_vel * tol_vel:
             return False
         return tol_yaw is None or abs(wrap_angle(self.yaw - self.target_yaw)) <= tol_yaw
-
-    def _advance_heading(self) -> float:
-        step_max = self.params.max_yaw_rate * self.binding.timestep
-        delta = wrap_angle(self.target_yaw - self._yaw_cmd)
-        if delta == 0.0:
-            return 0.0
-        turn = min(max(delta, -step_max), step_max)
-        self._yaw_cmd = wrap_angle(self._yaw_cmd + turn)
-        return turn / self.binding.timestep

@@ -97,9 +97,12 @@ With no hooks and a zero error the flight is exactly the unhooked one.
 Speed
 -----
 The flight controller runs once every ``control_period`` physics steps (a zero-order hold on the rotor thrusts
-between updates, with its integrator and heading ramp told the true period), and the physics advances those
-steps in one ``mj_step`` call. Per control tick the env reads the position, checks contacts, MuJoCo's bad-state
-warnings and the world box, and integrates the energy; it casts rays only when the view changes.
+between updates, with its integrator and heading ramp told the true period). Controller, physics and the
+per-tick checks (MuJoCo's bad-state warnings, the world box, energy, the airframe's contact sensor, the cell and
+footprint under the vehicle, battery, arrival) run compiled in :mod:`~hrgl_bench.envs.quadrotor.flight`, which
+calls MuJoCo's C ``mj_step`` directly; Python sees only the ticks that raise an event (a new cell or footprint
+size, a contact, an empty battery, arrival, divergence), or every tick while tick hooks are installed. Rays are
+cast only when the view changes.
 """
 
 from __future__ import annotations
@@ -124,6 +127,7 @@ from hrgl_bench.envs.grid_core import StepResult, build_move_tables, milestone_k
 from hrgl_bench.envs.grid_env import make_task_config
 from hrgl_bench.envs.gridmap import GridMap, load_map, validate_map
 from hrgl_bench.envs.observation import ObservationBuilder, layout_for
+from hrgl_bench.envs.quadrotor import flight
 from hrgl_bench.envs.quadrotor.controller import ControllerParams, WaypointFollower
 from hrgl_bench.envs.quadrotor.scene import SceneModel, SceneParams, build_scene, set_geom_rgba
 from hrgl_bench.envs.quadrotor.sensing import CameraModel, CameraSensor
@@ -438,6 +442,7 @@ class QuadrotorCoverageTask:
         self.calibration = calibrate_flight(quad, float(self.map.cell_size))
         self._timing()
         self.world = self._world_box()
+        self._set_loop_limits()
         self._obs = self.observer.allocate(1)
         self._obs["vehicle"] = np.zeros((1, VEHICLE_STATE_SIZE), dtype=np.float32)
         self.starts = EpisodeStarts(self.config, self.map, 1)
@@ -487,7 +492,7 @@ class QuadrotorCoverageTask:
         self._xyz = data.qpos[binding.qpos_adr:binding.qpos_adr + 3]
         self._vehicle_geoms = frozenset(np.flatnonzero(model.geom_bodyid == self._body).tolist())
         self._ground = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
-        self._warnings = tuple(data.warning[int(w)] for w in BAD_STATE_WARNINGS)
+        self._loop = flight.FlightLoop.bind(model, data, self.follower, self.quad.control_period, BAD_STATE_WARNINGS)
 
     def _timing(self) -> None:
         quad, cal = self.quad, self.calibration
@@ -498,6 +503,14 @@ class QuadrotorCoverageTask:
                                                    * max(1.0, quad.waypoint_reach) / self.tick)))
         self.unit_energy = cal.unit_energy
         self._rings_scale = self.camera.rings_scale()
+
+    def _set_loop_limits(self) -> None:
+        quad = self.quad
+        self._loop.set_limits(
+            self.world, self.frame, joules_per_tick=(self.energy.base_power * self.tick,
+                                                     self.energy.rotor_coef * self.tick),
+            unit_energy=self.unit_energy, rings_scale=self._rings_scale, max_rings=self.sensor.max_rings,
+            arrival=(quad.arrival_tolerance, quad.arrival_speed), near_ground=quad.vehicle.rest_height + NEAR_GROUND)
 
     def _world_box(self) -> WorldBox:
         half_x, half_y = self.frame.half_extent
@@ -722,64 +735,49 @@ class QuadrotorCoverageTask:
 
     def _ticks(self, max_ticks: int, arrive: bool, battery: float,
                used: float) -> tuple[float, float, Outcome | None]:
-        # Everything the loop touches is bound to a local first: at a few microseconds per control tick,
-        # attribute lookups and numpy scalar access would cost as much as the checks themselves.
-        model, data, follower = self.model, self.data, self.follower
-        substeps, tick = self.quad.control_period, self.tick
-        base, coef = self.energy.base_power * tick, self.energy.rotor_coef * tick
-        inv_unit = 1.0 / self.unit_energy
-        bx, by, z_low, z_high = self.world.x, self.world.y, self.world.z_low, self.world.z_high
-        bad_qpos, bad_qvel, bad_qacc, bad_ctrl = self._warnings
-        frame = self.frame
-        inv_cs, half_cols, half_rows = 1.0 / frame.cell_size, frame.n_cols / 2.0, frame.n_rows / 2.0
-        rings_scale, max_rings = self._rings_scale, self.sensor.max_rings
-        tol, speed_tol = self.quad.arrival_tolerance, self.quad.arrival_speed
-        tol2 = tol * tol
-        tx, ty, tz = follower.target.tolist()
-        hooks, (nav_x, nav_y, nav_z) = self.tick_hooks, self._nav_target
-        xyz = self._xyz
-        step, floor, sqrt = mujoco.mj_step, math.floor, math.sqrt
+        # The ticks run compiled (flight.fly_ticks); Python sees only the ticks that raise an event, and every
+        # tick when hooks must run between ticks.
+        loop, hooks = self._loop, self.tick_hooks
+        state = loop.state
         (row, col), rings = self._cell, self._rings
-        velocity = self._qvel[:3]
-        # A touchdown is judged by the speed at the last tick before the contact: by the end of the tick that
-        # makes the contact, the impact has already been absorbed. Only ticks near the ground read it.
-        near_ground = self.quad.vehicle.rest_height + NEAR_GROUND
-        approach = math.hypot(*velocity.tolist())
-        for _ in range(max_ticks):
+        state[flight.F_BATTERY], state[flight.F_USED] = battery, used
+        state[flight.F_ROW], state[flight.F_COL], state[flight.F_RINGS] = row, col, rings
+        state[flight.F_APPROACH] = math.hypot(*self._qvel[:3].tolist())
+        left = max_ticks
+        while left > 0:
             if hooks:
                 for hook in hooks:
                     hook(self)
                 ex, ey, ez = self.position_error.tolist()
-                tx, ty, tz = nav_x - ex, nav_y - ey, nav_z - ez
-                follower.set_target((tx, ty, tz))
-            f0, f1, f2, f3 = follower.step()
-            step(model, data, substeps)
-            x, y, z = xyz.tolist()
-            if bad_qpos.number or bad_qvel.number or bad_qacc.number or bad_ctrl.number or not (
-                    -bx < x < bx and -by < y < by and z_low < z < z_high):
-                return battery, used, self._diverged(self._divergence_reason())
-            joules = base + coef * (f0 * sqrt(f0) + f1 * sqrt(f1) + f2 * sqrt(f2) + f3 * sqrt(f3))
-            used += joules
-            battery -= joules * inv_unit
-            if data.ncon:
-                outcome = self._contact_outcome(approach)
-                if outcome is not None:
-                    return battery, used, outcome
-            if z < near_ground:
-                vx, vy, vz = velocity.tolist()
-                approach = sqrt(vx * vx + vy * vy + vz * vz)
-            new_row, new_col = floor(half_rows - y * inv_cs), floor(x * inv_cs + half_cols)
-            new_rings = min(max(floor(z * rings_scale), 0), max_rings)
-            if new_row != row or new_col != col or new_rings != rings:
-                row, col, rings = new_row, new_col, new_rings
-                outcome = self._enter((row, col), rings, x, y, z)
-                if outcome is not None:
-                    return battery, used, outcome
-            if battery <= 0.0:
-                return battery, used, Outcome.BATTERY
-            if arrive and (x - tx) ** 2 + (y - ty) ** 2 + (z - tz) ** 2 <= tol2 and follower.arrived(tol, speed_tol):
-                return battery, used, None
-        return battery, used, None
+                nav_x, nav_y, nav_z = self._nav_target
+                self.follower.set_target((nav_x - ex, nav_y - ey, nav_z - ez))
+            ticks, events = loop.run(1 if hooks else left, arrive)
+            left -= ticks
+            if events:
+                outcome, stop = self._tick_events(events)
+                if stop:
+                    return float(state[flight.F_BATTERY]), float(state[flight.F_USED]), outcome
+        return float(state[flight.F_BATTERY]), float(state[flight.F_USED]), None
+
+    def _tick_events(self, events: int) -> tuple[Outcome | None, bool]:
+        """Handle the events of one tick, in :mod:`~hrgl_bench.envs.quadrotor.flight`'s order; returns the
+        outcome and whether the flight stops (an episode end, or arrival)."""
+        state = self._loop.state
+        if events & flight.EV_DIVERGED:
+            return self._diverged(self._divergence_reason()), True
+        if events & flight.EV_CONTACT:
+            outcome = self._contact_outcome(float(state[flight.F_CONTACT_APPROACH]))
+            if outcome is not None:
+                return outcome, True
+        if events & flight.EV_VIEW:
+            x, y, z = self._xyz.tolist()
+            cell = (int(state[flight.F_ROW]), int(state[flight.F_COL]))
+            outcome = self._enter(cell, int(state[flight.F_RINGS]), x, y, z)
+            if outcome is not None:
+                return outcome, True
+        if events & flight.EV_BATTERY:
+            return Outcome.BATTERY, True
+        return None, bool(events & flight.EV_ARRIVED)
 
     def _enter(self, cell: tuple[int, int], rings: int, x: float, y: float, z: float) -> Outcome | None:
         """The view changed: a new cell (NFZ bookkeeping, position) and/or a new footprint size."""
@@ -849,8 +847,9 @@ class QuadrotorCoverageTask:
 
     def _divergence_reason(self) -> str:
         """Empty if the state is sound, else why not (the checks every control tick cannot afford)."""
-        raised = [warning.name for warning in ALL_WARNINGS if self.data.warning[int(warning)].number]
-        if raised:
+        counts = self._loop.warning_counts
+        if counts.any():
+            raised = [warning.name for warning in ALL_WARNINGS if counts[int(warning)]]
             return f"MuJoCo warning(s) {', '.join(raised)}"
         if not (np.isfinite(self._qpos).all() and np.isfinite(self._qvel).all()):
             return "non-finite position or velocity"
