@@ -59,7 +59,7 @@ def _bench(args: argparse.Namespace) -> int:
     if args.target == "quadrotor":
         return _bench_quadrotor(args)
     if args.target != "env":
-        print(f"unknown benchmark '{args.target}' (available: env, render, mcap)", file=sys.stderr)
+        print(f"unknown benchmark '{args.target}' (available: env, render, mcap, train, quadrotor)", file=sys.stderr)
         return 2
     rates = run_env_benchmark(tuple((args.maps or "urban,mahan").split(",")),
                               tuple(int(n) for n in args.sizes.split(",")), args.seconds)
@@ -70,9 +70,16 @@ def _bench(args: argparse.Namespace) -> int:
 def _bench_quadrotor(args: argparse.Namespace) -> int:
     from hrgl_bench.envs.gridmap import SHIPPED_MAPS
     from hrgl_bench.envs.quadrotor.bench import format_quadrotor_rates, run_quadrotor_benchmark
+    from hrgl_bench.envs.quadrotor.env import QuadrotorConfig
 
     maps = tuple(args.maps.split(",")) if args.maps else SHIPPED_MAPS
-    print(format_quadrotor_rates(run_quadrotor_benchmark(maps, args.seconds)))
+    try:
+        quad = (QuadrotorConfig() if args.control_period is None
+                else QuadrotorConfig(control_period=args.control_period))
+    except ValueError as error:
+        print(f"--control-period {args.control_period}: {error}", file=sys.stderr)
+        return 2
+    print(format_quadrotor_rates(run_quadrotor_benchmark(maps, args.seconds, quad)))
     return 0
 
 
@@ -175,6 +182,8 @@ def _add_bench(sub) -> None:
     bench.add_argument("--methods", default="hrl,achmp,hrgl,flat", help="train: methods (default: %(default)s)")
     bench.add_argument("--env-steps", type=int, default=20_000, help="train: env steps per method (default: 20000)")
     bench.add_argument("--profile", default=None, metavar="METHOD", help="train: also profile one short run")
+    bench.add_argument("--control-period", type=int, default=None,
+                       help="quadrotor: physics steps per controller update (default: QuadrotorConfig.control_period)")
     bench.set_defaults(handler=_bench)
 
 

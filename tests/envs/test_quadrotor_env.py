@@ -495,6 +495,16 @@ def test_render_hides_the_cells_that_are_not_this_episodes_random_targets():
 
 
 def test_benchmark_reports_rates():
-    rate = measure_map("urban", seconds=0.05)
-    assert rate.raw_steps_per_s > 0 and rate.env_real_time > 0 and rate.raw_real_time > rate.env_real_time
-    assert "urban" in format_quadrotor_rates([rate])
+    rate = measure_map("urban", seconds=0.05, quadrotor=QuadrotorConfig(control_period=2))
+    # No ordering between env and raw is asserted: at this size they differ by less than the machine's noise.
+    assert rate.raw_steps_per_s > 0 and rate.env_real_time > 0 and rate.raw_batched_step > 0
+    assert rate.control_period == 2
+    table = format_quadrotor_rates([rate])
+    assert "| urban |" in table and "controller every 2 physics steps" in table
+
+
+def test_benchmark_cli_rejects_a_bad_control_period(capsys):
+    from hrgl_bench.cli import main
+
+    assert main(["bench", "quadrotor", "--maps", "urban", "--control-period", "0"]) == 2
+    assert "--control-period 0: control_period must be >= 1" in capsys.readouterr().err

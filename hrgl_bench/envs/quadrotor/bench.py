@@ -8,7 +8,8 @@ For each map's scene, as the env builds it when it does not render (no target ge
   with no Python between steps;
 * ``env``: :class:`~hrgl_bench.envs.quadrotor.env.QuadrotorCoverageTask` flying uniformly random discrete actions
   (controller, energy, contacts, fault checks, coverage ray casts and episode resets included), counted in
-  simulated physics steps.
+  simulated physics steps. Its flight loop is compiled and calls MuJoCo's C ``mj_step`` itself, so it pays no
+  Python per physics step, while ``raw`` pays one Python call per step; ``raw_batched`` is the fairer floor.
 
 The real-time factor is simulated seconds per wall-clock second on one core; the overhead is the env's wall time
 per physics step over the raw one, minus 1. The machines this runs on are shared, so measurements alternate in
