@@ -189,7 +189,7 @@ class DoubleDQN:
             amsgrad=self.config.amsgrad,
             fused=self.device.type in ("cpu", "cuda"),
         )
-        self.replay = ReplayBuffer(spec, self.config.buffer_size)
+        self.replay = ReplayBuffer(spec, self.config.buffer_size, self.num_actions)
         self.explore_generator = torch.Generator(device=self.device).manual_seed(explore_seed)
         self.sample_rng = np.random.default_rng(sample_seed)
         self.epsilon_schedule = LinearSchedule(
@@ -242,14 +242,21 @@ class DoubleDQN:
         next_obs: Mapping[str, np.ndarray],
         done: np.ndarray,
         discount: np.ndarray | float | None = None,
+        *,
+        next_mask: np.ndarray | None = None,
+        env_steps: int | None = None,
     ) -> None:
-        """Stores N transitions and advances the env-step counter by N.
+        """Stores N transitions and advances the env-step counter by ``env_steps`` (default N).
 
         ``done`` must be termination only (not time-limit truncation). ``discount`` defaults to
-        gamma; an SMDP transition that lasted k steps passes ``gamma ** k``.
+        gamma; an SMDP transition that lasted k steps passes ``gamma ** k``. ``next_mask`` (N, A) bool
+        are the actions allowed in each next state: the target's argmax is taken over those only.
+        Transitions that are not new experience (hindsight relabels) pass ``env_steps=0``, so the
+        schedules that count env steps (``learning_starts``, ``train_every``, epsilon) see real steps only.
         """
-        self.replay.add_batch(obs, action, reward, next_obs, done, self.config.gamma if discount is None else discount)
-        self.env_steps += int(np.shape(action)[0])
+        self.replay.add_batch(obs, action, reward, next_obs, done, self.config.gamma if discount is None else discount,
+                              next_mask)
+        self.env_steps += int(np.shape(action)[0]) if env_steps is None else int(env_steps)
 
     def updates_due(self) -> int:
         """Gradient updates the schedule owes now (train_every counts transitions, not calls)."""
@@ -280,10 +287,14 @@ class DoubleDQN:
     # ---------------------------------------------------------------- learning
 
     def td_target(self, batch: Batch) -> torch.Tensor:
-        """r + discount * (1 - done) * Q_target(s', argmax_a Q_online(s', a)), without grad."""
+        """r + discount * (1 - done) * Q_target(s', argmax_a Q_online(s', a)), without grad; the argmax
+        runs over the actions allowed in s' (``batch.next_mask``), the ones the policy could take there."""
         with torch.no_grad():
             next_x = flatten_obs(batch.next_obs, self.spec, self.device)
-            best = self.online(next_x).argmax(dim=1, keepdim=True)
+            next_q = self.online(next_x)
+            if batch.next_mask is not None:
+                next_q = next_q.masked_fill(~batch.next_mask, float("-inf"))
+            best = next_q.argmax(dim=1, keepdim=True)
             next_value = self.target(next_x).gather(1, best).squeeze(1)
             return batch.reward + batch.discount * (1.0 - batch.done) * next_value
 

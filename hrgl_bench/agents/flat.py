@@ -22,6 +22,13 @@ def subset(obs: dict[str, np.ndarray], keys: tuple[str, ...], rows: np.ndarray |
     return {k: obs[k][rows] for k in keys}
 
 
+def task_mask(state: GridState) -> np.ndarray | None:
+    """(N, A) bool: the task's action mask now (:mod:`hrgl_bench.envs.masks`); None when it masks nothing."""
+    if state.config.action_mask == "none":
+        return None
+    return state.action_masks()
+
+
 class FlatDQNAgent:
     """One DDQN that sees every map and picks primitive actions directly."""
 
@@ -36,12 +43,12 @@ class FlatDQNAgent:
         return None
 
     def act(self, obs: dict[str, np.ndarray], state: GridState, explore: bool = False) -> np.ndarray:
-        return self.dqn.act(subset(obs, self.spec.names), explore)
+        return self.dqn.act(subset(obs, self.spec.names), explore, task_mask(state))
 
     def observe(self, obs: dict[str, np.ndarray], actions: np.ndarray, result: StepResult,
                 next_obs: dict[str, np.ndarray], state: GridState) -> None:
         self.dqn.observe(subset(obs, self.spec.names), actions, result.reward, subset(next_obs, self.spec.names),
-                         result.terminated)
+                         result.terminated, next_mask=task_mask(state))
 
     def update(self) -> dict[str, float] | None:
         return self.dqn.maybe_update()

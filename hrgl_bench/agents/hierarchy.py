@@ -39,12 +39,21 @@ from hrgl_bench.agents.subgoals import SubgoalSpace, build_subgoal_space
 from hrgl_bench.envs.config import Action
 from hrgl_bench.envs.grid_core import StepResult
 from hrgl_bench.envs.gridmap import GridMap
+from hrgl_bench.envs.masks import ActionMasker, distance_field
 
 Method = Literal["hrl", "achmp", "hrgl"]
 METHODS: tuple[str, ...] = ("hrl", "achmp", "hrgl")
 HIGH_KEYS = ("global", "battery", "position")
 LOW_KEYS = ("local", "battery", "goal")
 GOAL_FEATURES = 7
+
+LEVEL_DEFAULTS: dict[str, dict[str, Any]] = {
+    "high": {"hidden_sizes": (256, 256), "learning_starts": 200, "train_every": 2},
+    "low": {"hidden_sizes": (256, 256), "lr": 3e-4},
+}
+"""Each level's own DQN settings. They sit above a suite's shared ``[learner]`` table (the suite changes a
+level's own setting in ``[hierarchy.high]`` / ``[hierarchy.low]``), so the shared table cannot silently
+replace them."""
 
 
 @dataclass(frozen=True)
@@ -90,9 +99,19 @@ class HierarchyConfig:
     hindsight: bool = True
     """Also store each option's low-level transitions relabelled with the cell it actually ended in. On urban
     this lifted the low level's arrival rate at 12.8k env steps from 49% to 84% (random subgoals, k = 25)."""
-    high: DQNConfig = field(default_factory=lambda: DQNConfig(hidden_sizes=(256, 256), learning_starts=200,
-                                                              train_every=2))
-    low: DQNConfig = field(default_factory=lambda: DQNConfig(hidden_sizes=(256, 256), lr=3e-4))
+    high: DQNConfig = field(default_factory=lambda: DQNConfig(**LEVEL_DEFAULTS["high"]))
+    low: DQNConfig = field(default_factory=lambda: DQNConfig(**LEVEL_DEFAULTS["low"]))
+    random_subgoal_steps: int = 0
+    """Prefill: for this many env steps of training the high level picks uniformly among the subgoals it may
+    pick (its transitions still train it), so its replay starts with options spread over the map."""
+    voluntary_return: bool = True
+    """Whether the high level may choose return-and-land while a subgoal still fits the battery. Under the
+    task's ``return`` mask rule an option ends with the flight home whenever the budget demands it, so
+    choosing to land early can only lose coverage; False removes that choice (it stays the only action
+    when no subgoal fits)."""
+    scripted_return: bool = True
+    """Fly return-and-land down the map's home-distance field (the shortest path, as the planners do)
+    instead of by the learned low level."""
     adjacency: adj.AdjacencyConfig = field(default_factory=adj.AdjacencyConfig)
     lambda_adj: float = 1.0
     """Weight of the adjacency loss (ACHMP, HRGL); 0 turns it off (the paper's Fig. 10 sweep)."""
@@ -110,6 +129,8 @@ class HierarchyConfig:
             raise ValueError(f"subgoal_horizon must be >= 1, got {self.subgoal_horizon}")
         if self.lambda_adj < 0 or self.lambda_lm < 0:
             raise ValueError("lambda_adj and lambda_lm must be >= 0")
+        if self.random_subgoal_steps < 0:
+            raise ValueError(f"random_subgoal_steps must be >= 0, got {self.random_subgoal_steps}")
 
     @property
     def uses_adjacency(self) -> bool:
@@ -148,6 +169,7 @@ class _Episodes:
         self.acted = np.zeros(n, dtype=np.int32)  # actions since the option began, counted by act()
         self.option_return = np.zeros(n, dtype=np.float64)
         self.needs_decision = np.ones(n, dtype=bool)
+        self.decided = np.zeros(n, dtype=bool)  # the episode's current option came from a high-level decision
         self.pseudo = np.full((n, 2), np.nan, dtype=np.float32)
         self.hl_obs = {k.name: np.zeros((n, *k.shape), dtype=k.dtype) for k in self.hl_spec.keys}
         self.trajectory = np.zeros((n, self.max_len), dtype=np.int64)
@@ -156,6 +178,7 @@ class _Episodes:
         self.last_low_obs: dict[str, np.ndarray] | None = None
         self.last_low_action = np.zeros(n, dtype=np.int64)
         self.scripted = np.zeros(n, dtype=bool)
+        self.last_low_mask: np.ndarray | None = None
         self.hindsight: _OptionHistory | None = None
 
 
@@ -170,18 +193,19 @@ class _OptionHistory:
     pos: np.ndarray
     next_pos: np.ndarray
     action: np.ndarray
+    next_mask: np.ndarray
     count: np.ndarray
 
     @classmethod
-    def allocate(cls, n: int, horizon: int, local_shape: tuple[int, ...]) -> _OptionHistory:
+    def allocate(cls, n: int, horizon: int, local_shape: tuple[int, ...], num_actions: int) -> _OptionHistory:
         local = np.zeros((n, horizon, *local_shape), dtype=np.uint8)
         battery = np.zeros((n, horizon, 1), dtype=np.float32)
         cells = np.zeros((n, horizon), dtype=np.int64)
         return cls(local, local.copy(), battery, battery.copy(), cells, cells.copy(), cells.copy(),
-                   np.zeros(n, dtype=np.int64))
+                   np.ones((n, horizon, num_actions), dtype=bool), np.zeros(n, dtype=np.int64))
 
     def record(self, rows: np.ndarray, obs: dict, next_obs: dict, pos: np.ndarray, next_pos: np.ndarray,
-               action: np.ndarray) -> None:
+               action: np.ndarray, next_mask: np.ndarray) -> None:
         keep = self.count[rows] < self.local.shape[1]
         rows, slot = rows[keep], self.count[rows[keep]]
         self.local[rows, slot] = obs["local"][keep]
@@ -191,7 +215,20 @@ class _OptionHistory:
         self.pos[rows, slot] = pos[keep]
         self.next_pos[rows, slot] = next_pos[keep]
         self.action[rows, slot] = action[keep]
+        self.next_mask[rows, slot] = next_mask[keep]
         self.count[rows] += 1
+
+
+def _live_envs(state: GridState) -> np.ndarray:
+    """(N,) bool: envs whose episode is running (states without a ``done`` flag: all)."""
+    done = getattr(state, "done", None)
+    return np.ones(state.num_envs, dtype=bool) if done is None else ~np.asarray(done, dtype=bool)
+
+
+def _budget(state: GridState) -> np.ndarray:
+    """(N,) actions each env may still take (the battery, or fewer before ``max_steps``)."""
+    budget = getattr(state, "budget", None)
+    return np.asarray(budget() if budget is not None else state.battery)
 
 
 class HierarchicalAgent:
@@ -222,6 +259,15 @@ class HierarchicalAgent:
         self._norm = np.array([max(h - 1, 1), max(w - 1, 1)], dtype=np.float32)
         self._subgoal_rc = np.stack(np.divmod(self.subgoals.cells, w), axis=1).astype(np.float32)
         self._contexts: dict[int, _Episodes] = {}
+        # The return rule's tables: the home-distance field and, per subgoal, its distance field, so a
+        # decision can check that a subgoal's round trip fits the battery.
+        self.masker = ActionMasker.for_map(gmap, actions, "return")
+        self._subgoal_dist = np.stack([distance_field(gmap, np.array([c])) for c in self.subgoals.cells])
+        self._subgoal_reserve = self.masker.reserve(self.subgoals.cells)
+        # Under the return rule the losses' pi ranges over the subgoals that fit the battery; the battery
+        # observation is the battery over the largest budget, set when a task is first seen.
+        self._loss_battery_scale: float | None = None
+        self._prefill_rng = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(7,)))
         self._pseudo_side = np.full((config.high.buffer_size, 2), np.nan, dtype=np.float32)
         self.adjacency = (adj.AdjacencyTrainer(self.shape, dataclasses.replace(config.adjacency,
                                                                                seed=config.seed + 3))
@@ -244,11 +290,14 @@ class HierarchicalAgent:
                 ctx.queues = [lm.TargetLandmarkQueue(self.config.landmarks.queue_size)
                               for _ in range(state.num_envs)]
             self._contexts[key] = ctx
+            if self._return_rule(state):
+                self._loss_battery_scale = float(state.config.battery_range[1])
         return ctx
 
     def begin_episodes(self, state: GridState, envs: np.ndarray) -> None:
         ctx = self._context(state)
         ctx.needs_decision[envs] = True
+        ctx.decided[envs] = False
         ctx.returning[envs] = False
         ctx.option_steps[envs] = 0
         ctx.option_return[envs] = 0.0
@@ -267,29 +316,58 @@ class HierarchicalAgent:
         """One action per env. ``expire_options=False`` leaves the re-decision rule to the caller (a
         wrapper that flies subgoals itself sets ``needs_decision`` on its own schedule)."""
         ctx = self._context(state)
+        live = _live_envs(state)
+        budget = _budget(state)
+        returns = self._return_rule(state)
         # Options also expire here, not only in observe(): evaluation never calls observe(), and without
         # this a greedy high level would pick one subgoal per episode.
         if expire_options:
             ctx.needs_decision |= ~ctx.returning & ((state.pos == ctx.subgoal)
                                                     | (ctx.acted >= self.config.subgoal_horizon))
-        rows = np.flatnonzero(ctx.needs_decision)
+        if returns:
+            # An option that reaches the return threshold ends with the flight home (and so does the episode).
+            forced = ~ctx.returning & live & self.masker.must_return(state.pos, budget)
+            if forced.any():
+                self._begin_return(ctx, np.flatnonzero(forced), state.pos)
+        # Envs whose episode has ended (evaluation leaves them idle) make no decisions.
+        rows = np.flatnonzero(ctx.needs_decision & live)
         if len(rows):
             high_obs = subset(obs, self.high_spec.names, rows)
-            mask = self._decision_mask(state.pos[rows])
+            mask = self.decision_mask(state.pos[rows], budget[rows], returns)
             if self._hard_adjacency():
                 mask &= self._hard_mask(high_obs)
-            choice = self.high.act(high_obs, explore, mask)
+            if explore and self.low.env_steps < self.config.random_subgoal_steps:
+                choice = self._random_choice(mask)
+            else:
+                choice = self.high.act(high_obs, explore, mask)
             self._start_options(ctx, rows, choice, high_obs, state)
         low_obs = self._low_obs(obs, state.pos, ctx)
-        low_choice = self.low.act(low_obs, explore)
+        low_mask = self._low_mask(state)
+        low_choice = self.low.act(low_obs, explore, low_mask)
         actions = self.low_actions[low_choice]
         ctx.scripted = ctx.returning & (state.pos == ctx.subgoal)
-        actions[ctx.scripted] = self.land_index
+        if self.config.scripted_return:
+            ctx.scripted = ctx.returning.copy()
+            if ctx.scripted.any():
+                home = np.flatnonzero(ctx.scripted)
+                actions[home] = self.masker.home_step(state.pos[home])
+        actions[ctx.returning & (state.pos == ctx.subgoal)] = self.land_index
         ctx.last_low_obs = {k: v.copy() for k, v in low_obs.items()}
         ctx.last_low_action = low_choice
         ctx.last_pos = state.pos.copy()
         ctx.acted += 1
         return actions
+
+    def _random_choice(self, mask: np.ndarray) -> np.ndarray:
+        """A uniform pick among each row's allowed high-level actions (the prefill's exploration)."""
+        scores = self._prefill_rng.random(mask.shape) * mask
+        return np.argmax(scores, axis=1).astype(np.int64)
+
+    def _begin_return(self, ctx: _Episodes, rows: np.ndarray, pos: np.ndarray) -> None:
+        """Switch ``rows`` to the flight home inside their current option (no new high-level decision)."""
+        ctx.returning[rows] = True
+        ctx.subgoal[rows] = self.subgoals.nearest_landing[pos[rows]]
+        ctx.needs_decision[rows] = False
 
     def _start_options(self, ctx: _Episodes, rows: np.ndarray, choice: np.ndarray,
                        high_obs: dict[str, np.ndarray], state: GridState) -> None:
@@ -303,18 +381,43 @@ class HierarchicalAgent:
         ctx.acted[rows] = 0
         ctx.option_return[rows] = 0.0
         ctx.needs_decision[rows] = False
+        ctx.decided[rows] = True
         for key, value in high_obs.items():
             ctx.hl_obs[key][rows] = value
         if self.config.uses_landmarks:
             ctx.pseudo[rows] = self._pseudo_landmarks(rows, pos, high_obs, state, ctx)
 
-    def _decision_mask(self, pos: np.ndarray) -> np.ndarray:
+    def _return_rule(self, state: GridState) -> bool:
+        """Whether the task masks by return feasibility: then subgoals must fit the battery and options end
+        with the flight home when the budget demands it."""
+        return state.config.action_mask == "return"
+
+    def decision_mask(self, pos: np.ndarray, budget: np.ndarray | None = None, returns: bool = False) -> np.ndarray:
         """Valid high-level actions: every subgoal but the cell the UAV stands on, and return-and-land.
 
-        Without it a greedy high level can pick the subgoal it already reached again and again, each
-        option ending after one step, and the UAV stays put for the rest of the episode."""
+        Without the first rule a greedy high level can pick the subgoal it already reached again and again,
+        each option ending after one step, and the UAV stays put for the rest of the episode. With
+        ``returns`` (the task's ``return`` mask rule) a subgoal must also fit the battery: flying there and
+        then home and landing, with the return threshold not yet reached on arrival
+        (``budget - dist(pos, g) >= reserve(g) + 2``, :meth:`ActionMasker.must_return`); without
+        ``voluntary_return``, return-and-land is left only where no subgoal fits."""
+        n = self.subgoals.num_subgoals
         mask = np.ones((len(pos), self.subgoals.num_actions), dtype=bool)
-        mask[:, : self.subgoals.num_subgoals] = self.subgoals.cells[None, :] != pos[:, None]
+        mask[:, :n] = self.subgoals.cells[None, :] != pos[:, None]
+        if returns and budget is not None:
+            left = np.floor(np.asarray(budget, dtype=np.float64)).astype(np.int64)[:, None]
+            trip = self._subgoal_dist[:, pos].T.astype(np.int64)  # (N, n): moves from pos to each subgoal
+            mask[:, :n] &= left - trip >= self._subgoal_reserve[None, :] + 2
+            if not self.config.voluntary_return:
+                mask[:, n] = ~mask[:, :n].any(axis=1)
+        return mask
+
+    def _low_mask(self, state: GridState) -> np.ndarray | None:
+        """The task's action mask over the low level's actions (None when the task masks nothing)."""
+        if state.config.action_mask == "none":
+            return None
+        mask = state.action_masks()[:, self.low_actions]
+        mask[~mask.any(axis=1)] = True  # only LAND allowed: the hierarchy lands or flies home itself
         return mask
 
     def _low_obs(self, obs: dict[str, np.ndarray], pos: np.ndarray, ctx: _Episodes) -> dict[str, np.ndarray]:
@@ -353,11 +456,14 @@ class HierarchicalAgent:
         if len(rows):
             before = subset(ctx.last_low_obs, LOW_KEYS, rows)
             after = subset(next_low, LOW_KEYS, rows)
+            next_mask = self._low_mask(state)
+            next_mask = None if next_mask is None else next_mask[rows]
             self.low.observe(before, ctx.last_low_action[rows], intrinsic[rows], after,
-                             (arrived | result.terminated)[rows])
+                             (arrived | result.terminated)[rows], next_mask=next_mask)
             if self.config.hindsight:
+                recorded = next_mask if next_mask is not None else np.ones((len(rows), len(self.low_actions)), bool)
                 self._history(ctx).record(rows, before, after, ctx.last_pos[rows], pos[rows],
-                                          ctx.last_low_action[rows])
+                                          ctx.last_low_action[rows], recorded)
         gamma = self.high.config.gamma
         ctx.option_return += (gamma ** ctx.option_steps) * result.reward
         ctx.option_steps += 1
@@ -370,12 +476,13 @@ class HierarchicalAgent:
             finished = np.flatnonzero(ended)
             if self.config.hindsight:
                 self._relabel(ctx, finished, pos, result)
-            self._finish_options(ctx, finished, next_obs, result)
+            self._finish_options(ctx, finished, next_obs, result, state)
 
     def _history(self, ctx: _Episodes) -> _OptionHistory:
         if ctx.hindsight is None:
             local_shape = self.low_spec["local"].shape
-            ctx.hindsight = _OptionHistory.allocate(ctx.n, self.config.subgoal_horizon, local_shape)
+            ctx.hindsight = _OptionHistory.allocate(ctx.n, self.config.subgoal_horizon, local_shape,
+                                                    len(self.low_actions))
         return ctx.hindsight
 
     def _relabel(self, ctx: _Episodes, rows: np.ndarray, pos: np.ndarray, result: StepResult) -> None:
@@ -398,7 +505,9 @@ class HierarchicalAgent:
         after = {"local": history.next_local[rows][valid], "battery": history.next_battery[rows][valid],
                  "goal": self.goal_features(after_pos, goal, False)}
         reward = self._intrinsic(after_pos, goal, reached)
-        self.low.observe(before, history.action[rows][valid], reward, after, reached)
+        # Relabels are not new experience: they do not advance the env-step count the schedules read.
+        self.low.observe(before, history.action[rows][valid], reward, after, reached,
+                         next_mask=history.next_mask[rows][valid], env_steps=0)
 
     def _intrinsic(self, pos: np.ndarray, subgoal: np.ndarray, arrived: np.ndarray) -> np.ndarray:
         w = self.shape[1]
@@ -408,14 +517,19 @@ class HierarchicalAgent:
         return (-distance + self.config.arrival_bonus * arrived).astype(np.float32)
 
     def _finish_options(self, ctx: _Episodes, rows: np.ndarray, next_obs: dict[str, np.ndarray],
-                        result: StepResult) -> None:
+                        result: StepResult, state: GridState) -> None:
+        ctx.needs_decision[rows] = True
+        rows = rows[ctx.decided[rows]]  # a flight home begun before any decision is no high-level option
+        if not len(rows):
+            return
         gamma = self.high.config.gamma
         write = (self.high.replay.pos + np.arange(len(rows))) % self.high.replay.capacity
         self._pseudo_side[write] = ctx.pseudo[rows]
+        next_mask = self.decision_mask(state.pos[rows], _budget(state)[rows], self._return_rule(state))
         self.high.observe(subset(ctx.hl_obs, self.high_spec.names, rows), ctx.hl_action[rows],
                           ctx.option_return[rows], subset(next_obs, self.high_spec.names, rows),
-                          result.terminated[rows], discount=gamma ** ctx.option_steps[rows].astype(np.float64))
-        ctx.needs_decision[rows] = True
+                          result.terminated[rows], discount=gamma ** ctx.option_steps[rows].astype(np.float64),
+                          next_mask=next_mask)
 
     def _record_trajectories(self, ctx: _Episodes, pos: np.ndarray, result: StepResult) -> None:
         if self.adjacency is None:
@@ -484,7 +598,7 @@ class HierarchicalAgent:
         # under the UAV are left out of the softmax. Were return-and-land in it unpenalised, the loss
         # would lower every subgoal's Q against it and the greedy policy would land at once.
         psi_g = self._psi_subgoals()
-        valid = self._loss_mask(batch.obs["position"])
+        valid = self._loss_mask(batch.obs["position"], batch.obs.get("battery"))
         total, metrics = zero, {}
         if self.config.lambda_adj > 0 and self.config.adjacency_mode == "soft":
             l_adj = adj.adjacency_loss(q_all, temperature, psi_s, psi_g, eps, valid)
@@ -510,11 +624,14 @@ class HierarchicalAgent:
             psi_pseudo = self.adjacency.network(pseudo_norm)
         return lm.landmark_loss(q, temperature, psi_pseudo, psi_g, eps, valid)
 
-    def _loss_mask(self, position: torch.Tensor) -> torch.Tensor:
+    def _loss_mask(self, position: torch.Tensor, battery: torch.Tensor | None = None) -> torch.Tensor:
         """(B, A) bool: the subgoals a state's policy may pick (see :meth:`_decision_mask`), land excluded."""
         rc = torch.round(position.float() * torch.from_numpy(self._norm)).long()
         cells = (rc[:, 0] * self.shape[1] + rc[:, 1]).numpy()
-        mask = self._decision_mask(cells)
+        budget = None
+        if self._loss_battery_scale is not None and battery is not None:
+            budget = np.rint(battery.reshape(-1).numpy() * self._loss_battery_scale)
+        mask = self.decision_mask(cells, budget, budget is not None)
         mask[:, self.subgoals.land_action] = False
         return torch.from_numpy(mask)
 

@@ -29,7 +29,9 @@ fewer (a truncated episode never lands). ``reserve(c) = home_dist(c) + 1 + safet
 the nearest landing cell, the LAND action and a margin. A planner moves to cell ``n`` only while
 ``budget - 1 >= reserve(n)``; otherwise it flies home for the rest of the episode and lands. Every step
 home lowers ``home_dist`` by one, so ``budget >= reserve(pos)`` holds at every step and the UAV always
-lands. Because neighbouring cells' home distances differ by at most one, a UAV sent home by its budget
+lands. This is the ``return`` action-mask rule of :mod:`hrgl_bench.envs.masks` with the margin, computed by
+the same :class:`~hrgl_bench.envs.masks.ActionMasker`. Because neighbouring cells' home distances differ by
+at most one, a UAV sent home by its budget
 lands with ``safety_margin`` or ``safety_margin + 1`` units left. An episode that starts with less than
 ``1 + safety_margin`` lands at once.
 """
@@ -41,16 +43,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import breadth_first_order, dijkstra
+from scipy.sparse.csgraph import breadth_first_order
 
 from hrgl_bench.agents.base import GridState
 from hrgl_bench.envs.config import MOVES, Action
 from hrgl_bench.envs.grid_core import sensor_cells
 from hrgl_bench.envs.gridmap import GridMap
+from hrgl_bench.envs.masks import UNREACHABLE, ActionMasker
 from hrgl_bench.envs.visibility import cached_visibility, footprint_offsets
-
-UNREACHABLE = np.iinfo(np.int32).max
-"""Distance of a cell with no path to the field's source."""
 
 COMPASS = (Action.NORTH, Action.EAST, Action.SOUTH, Action.WEST)
 """Move order of the neighbour table, and so the final tie-break between equally good next cells."""
@@ -108,12 +108,6 @@ def bfs_distances(graph: csr_matrix, source: int) -> np.ndarray:
     return dist
 
 
-def home_distances(graph: csr_matrix, landing_cells: np.ndarray) -> np.ndarray:
-    """``(H*W,)`` int32 moves to the nearest landing cell, ``UNREACHABLE`` where none can be reached."""
-    dist = dijkstra(graph, directed=True, indices=landing_cells, unweighted=True, min_only=True)
-    return np.where(np.isfinite(dist), dist, UNREACHABLE).astype(np.int32)
-
-
 @dataclass(frozen=True, eq=False)
 class PlannerTables:
     """What both planners precompute once per (map, config, coverage layout)."""
@@ -122,8 +116,8 @@ class PlannerTables:
     graph: csr_matrix
     neighbours: np.ndarray
     """(H*W, 4) free neighbour in each :data:`COMPASS` direction, -1 if none."""
-    home_dist: np.ndarray
-    """(H*W,) int32 distance field of the landing cells."""
+    returns: ActionMasker
+    """The task's return rule (:mod:`hrgl_bench.envs.masks`) with the planner's safety margin."""
     landing: np.ndarray
     """(H*W,) bool landing cells."""
     sensor: np.ndarray
@@ -133,13 +127,14 @@ class PlannerTables:
     land_action: int
 
 
-def build_tables(state: GridState) -> PlannerTables:
+def build_tables(state: GridState, safety_margin: int) -> PlannerTables:
     gmap, config = state.map, state.config
     graph = grid_graph(gmap.blocked)
     index = {action: k for k, action in enumerate(config.actions)}
     return PlannerTables(
         width=gmap.shape[1], graph=graph, neighbours=neighbour_table(gmap.blocked),
-        home_dist=home_distances(graph, np.flatnonzero(gmap.landing)), landing=gmap.landing.reshape(-1),
+        returns=ActionMasker.for_map(gmap, config.actions, "return", safety_margin),
+        landing=gmap.landing.reshape(-1),
         sensor=sensor_cells(gmap, config, state.coverage), move_action={MOVES[a]: index[a] for a in COMPASS},
         land_action=index[Action.LAND],
     )
@@ -174,7 +169,7 @@ class _ReferencePlanner(ABC):
         key = (state.config, state.coverage.layout, state.num_envs)
         if state.map is not self._map or key != self._key:
             self._map, self._key = state.map, key
-            self.tables = build_tables(state)
+            self.tables = build_tables(state, self.safety_margin)
             self._build_map_plan(state)
             self._allocate(state.num_envs)
 
@@ -219,7 +214,7 @@ class _ReferencePlanner(ABC):
         return self._home_action(pos, uncovered)
 
     def _reserve(self, cell: int) -> int:
-        return int(self.tables.home_dist[cell]) + 1 + self.safety_margin
+        return int(self.tables.returns.reserve(cell))
 
     def _move_action(self, pos: int, nxt: int) -> int:
         (r0, c0), (r1, c1) = divmod(pos, self.tables.width), divmod(nxt, self.tables.width)
@@ -228,7 +223,7 @@ class _ReferencePlanner(ABC):
     def _home_action(self, pos: int, uncovered: np.ndarray) -> int:
         if self.tables.landing[pos]:
             return self.tables.land_action
-        nxt = self._step_down(pos, self.tables.home_dist, uncovered)
+        nxt = self._step_down(pos, self.tables.returns.home_dist, uncovered)
         # Cut off from every landing cell (a start never is): landing where it stands is all that is left.
         return self.tables.land_action if nxt is None else self._move_action(pos, nxt)
 
@@ -326,7 +321,7 @@ class GreedyFrontierPlanner(_ReferencePlanner):
         dist = self._search(pos)
         cells = np.flatnonzero(dist <= limit)
         gain = uncovered[tables.sensor[cells]].sum(axis=1)
-        reserve = tables.home_dist[cells] + 1 + self.safety_margin
+        reserve = tables.returns.reserve(cells)
         goal = best_goal(dist[cells], gain, cells, budget, reserve)
         if goal is None:
             return False

@@ -34,6 +34,7 @@ class Batch:
     done: torch.Tensor  # float32 (B,), 1.0 where the transition ended in a true termination
     discount: torch.Tensor  # float32 (B,), the bootstrap factor (gamma ** duration)
     indices: np.ndarray  # int64 (B,), buffer rows, for callers that relabel or look up extra data
+    next_mask: torch.Tensor | None = None  # bool (B, A): actions allowed in next_obs (None: all)
 
     def __len__(self) -> int:
         return int(self.action.shape[0])
@@ -50,6 +51,7 @@ class Batch:
             done=self.done.to(device),
             discount=self.discount.to(device),
             indices=self.indices,
+            next_mask=None if self.next_mask is None else self.next_mask.to(device),
         )
 
 
@@ -67,7 +69,7 @@ def _column(value: np.ndarray | float | bool, rows: int, dtype: type, name: str)
 class ReplayBuffer:
     """Circular buffer of (obs, action, reward, next_obs, done, discount) for a fixed :class:`ObsSpec`."""
 
-    def __init__(self, spec: ObsSpec, capacity: int) -> None:
+    def __init__(self, spec: ObsSpec, capacity: int, num_actions: int | None = None) -> None:
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
         self.spec = spec
@@ -78,6 +80,8 @@ class ReplayBuffer:
         self.reward = np.zeros(self.capacity, dtype=np.float32)
         self.done = np.zeros(self.capacity, dtype=bool)
         self.discount = np.zeros(self.capacity, dtype=np.float32)
+        # The actions allowed in each next state, so a Double-DQN target maximises over those only.
+        self.next_mask = None if num_actions is None else np.ones((self.capacity, int(num_actions)), dtype=bool)
         self.pos = 0  # next row to write
         self.size = 0  # rows holding data
 
@@ -88,6 +92,8 @@ class ReplayBuffer:
     def nbytes(self) -> int:
         """Memory held by the preallocated arrays (it is all allocated up front)."""
         arrays = [*self.obs.values(), *self.next_obs.values(), self.action, self.reward, self.done, self.discount]
+        if self.next_mask is not None:
+            arrays.append(self.next_mask)
         return sum(a.nbytes for a in arrays)
 
     def _checked_obs(self, obs: Mapping[str, np.ndarray], rows: int, what: str) -> dict[str, np.ndarray]:
@@ -112,11 +118,14 @@ class ReplayBuffer:
         next_obs: Mapping[str, np.ndarray],
         done: np.ndarray,
         discount: np.ndarray | float,
+        next_mask: np.ndarray | None = None,
     ) -> None:
         """Appends N transitions (row i of every argument is one transition), overwriting the oldest.
 
         ``done`` is termination only: a time-limit truncation must be stored with ``done=False`` so
         the value bootstraps. ``discount`` may be a scalar (e.g. gamma) or one value per row.
+        ``next_mask`` (N, A) bool are the actions allowed in each next state (all when None); it needs a
+        buffer made with ``num_actions``.
         """
         rows = int(np.shape(action)[0])
         if rows == 0:
@@ -127,6 +136,13 @@ class ReplayBuffer:
             "done": _column(done, rows, bool, "done"),
             "discount": _column(discount, rows, np.float32, "discount"),
         }
+        if next_mask is not None:
+            if self.next_mask is None:
+                raise ValueError("this replay buffer keeps no action masks (made without num_actions)")
+            next_mask = np.asarray(next_mask, dtype=bool)
+            if next_mask.shape != (rows, self.next_mask.shape[1]):
+                raise ValueError(f"next_mask: expected shape {(rows, self.next_mask.shape[1])}, "
+                                 f"got {next_mask.shape}")
         obs_in = self._checked_obs(obs, rows, "obs")
         next_in = self._checked_obs(next_obs, rows, "next_obs")
         # More rows than capacity: only the newest `capacity` survive, exactly as if added one by one.
@@ -147,6 +163,8 @@ class ReplayBuffer:
             self.reward[window] = columns["reward"][source]
             self.done[window] = columns["done"][source]
             self.discount[window] = columns["discount"][source]
+            if self.next_mask is not None:
+                self.next_mask[window] = True if next_mask is None else next_mask[source]
         self.pos = (self.pos + kept) % self.capacity
         self.size = min(self.size + kept, self.capacity)
 
@@ -167,6 +185,7 @@ class ReplayBuffer:
             done=torch.from_numpy(self.done[idx].astype(np.float32)),
             discount=torch.from_numpy(self.discount[idx]),
             indices=idx,
+            next_mask=None if self.next_mask is None else torch.from_numpy(self.next_mask[idx]),
         )
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
@@ -190,6 +209,7 @@ class ReplayBuffer:
             "reward": rows(self.reward),
             "done": rows(self.done),
             "discount": rows(self.discount),
+            **({} if self.next_mask is None else {"next_mask": rows(self.next_mask)}),
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -207,5 +227,7 @@ class ReplayBuffer:
         self.reward[:size] = state["reward"].numpy()
         self.done[:size] = state["done"].numpy()
         self.discount[:size] = state["discount"].numpy()
+        if self.next_mask is not None and "next_mask" in state:
+            self.next_mask[:size] = state["next_mask"].numpy()
         self.pos = int(state["pos"])
         self.size = size

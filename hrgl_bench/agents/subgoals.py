@@ -9,28 +9,6 @@ import numpy as np
 from hrgl_bench.envs.gridmap import GridMap
 
 
-def multi_source_distances(gmap: GridMap, sources: np.ndarray) -> np.ndarray:
-    """4-connected shortest-path steps from the nearest of ``sources`` (flat cells) over free cells;
-    unreachable cells get -1. Frontier expansion in numpy, one iteration per distance level."""
-    h, w = gmap.shape
-    free = ~gmap.blocked
-    dist = np.full((h, w), -1, dtype=np.int32)
-    frontier = np.zeros((h, w), dtype=bool)
-    frontier.reshape(-1)[sources] = True
-    frontier &= free
-    level = 0
-    while frontier.any():
-        dist[frontier] = level
-        grown = np.zeros_like(frontier)
-        grown[1:] |= frontier[:-1]
-        grown[:-1] |= frontier[1:]
-        grown[:, 1:] |= frontier[:, :-1]
-        grown[:, :-1] |= frontier[:, 1:]
-        frontier = grown & free & (dist < 0)
-        level += 1
-    return dist
-
-
 @dataclass(frozen=True)
 class SubgoalSpace:
     """``cells[i]`` is the flat cell subgoal ``i`` aims at; action ``land_action`` is return-and-land."""

@@ -70,6 +70,11 @@ class TaskConfig:
     """Truncate episodes after this many steps; None means the battery alone ends them."""
     milestones: tuple[float, ...] = (0.55, 0.65)
     """Coverage rates whose first-arrival step is reported in ``info``."""
+    action_mask: str = "refused"
+    """Which actions ``info["action_mask"]`` / ``action_masks()`` allow (:mod:`hrgl_bench.envs.masks`):
+    ``"none"``, ``"refused"`` (moves the safety controller would refuse are masked) or ``"return"`` (also
+    every action after which no landing cell stays reachable on the budget left). Masks advise; they never
+    change the dynamics. Agents and planners act within them."""
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
@@ -83,6 +88,8 @@ class TaskConfig:
         _require(0.0 < flo <= fhi <= 1.0, f"target_fraction must satisfy 0 < low <= high <= 1, got "
                  f"{self.target_fraction}")
         _require(self.max_steps is None or self.max_steps >= 1, f"max_steps must be >= 1, got {self.max_steps}")
+        _require(self.action_mask in ("none", "refused", "return"),
+                 f"action_mask must be 'none', 'refused' or 'return', got {self.action_mask!r}")
         _require(all(0.0 < m <= 1.0 for m in self.milestones),
                  f"milestones must lie in (0, 1], got {self.milestones}")
 

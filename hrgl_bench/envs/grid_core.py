@@ -20,10 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hrgl_bench.envs.config import MOVES, Action, TaskConfig
+from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker
 from hrgl_bench.envs.episodes import EpisodeStarts
 from hrgl_bench.envs.gridmap import GridMap, load_map, validate_map
+from hrgl_bench.envs.masks import ActionMasker, home_distances, move_tables
 from hrgl_bench.envs.observation import ObservationBuilder, layout_for
 from hrgl_bench.envs.visibility import cached_visibility, footprint_offsets
 
@@ -38,26 +39,12 @@ class MoveTables:
 
 
 def build_move_tables(gmap: GridMap, actions: tuple[Action, ...]) -> MoveTables:
-    h, w = gmap.shape
-    rows, cols = np.divmod(np.arange(h * w), w)
-    blocked = gmap.blocked
-    next_cell = np.empty((h * w, len(actions)), dtype=np.int64)
-    refused = np.zeros((h * w, len(actions)), dtype=bool)
-    lands = np.zeros((h * w, len(actions)), dtype=bool)
-    landing = gmap.landing.reshape(-1)
-    for k, action in enumerate(actions):
-        dr, dc = MOVES[action]
-        nr, nc = rows + dr, cols + dc
-        inside = (nr >= 0) & (nr < h) & (nc >= 0) & (nc < w)
-        ok = inside.copy()
-        ok[inside] = ~blocked[nr[inside], nc[inside]]
-        next_cell[:, k] = np.where(ok, nr * w + nc, rows * w + cols)
-        if action == Action.LAND:
-            lands[:, k] = landing
-            refused[:, k] = ~landing
-        elif action != Action.HOVER:
-            refused[:, k] = ~ok
-    return MoveTables(next_cell, refused, lands)
+    return MoveTables(*move_tables(gmap, actions))
+
+
+def task_masker(config: TaskConfig, gmap: GridMap, moves: MoveTables) -> ActionMasker:
+    """The task's action-mask rule over its move tables (the grid core and the MuJoCo task both use it)."""
+    return ActionMasker(config.action_mask, moves.next_cell, moves.refused, moves.lands, home_distances(gmap))
 
 
 def sensor_cells(gmap: GridMap, config: TaskConfig, coverage: CoverageTracker) -> np.ndarray:
@@ -94,6 +81,7 @@ class GridCore:
         self.actions = config.actions
         self.num_actions = len(self.actions)
         self.moves = build_move_tables(self.map, self.actions)
+        self.masker = task_masker(config, self.map, self.moves)
         self.coverage = CoverageTracker(layout_for(self.map, config), num_envs, config.global_pool,
                                         config.milestones)
         self.observer = ObservationBuilder(self.map, config, self.coverage.layout)
@@ -141,6 +129,14 @@ class GridCore:
 
     def observe(self) -> dict[str, np.ndarray]:
         return self.observer.build(self._obs, self.pos, self.coverage, self.battery)
+
+    def budget(self) -> np.ndarray:
+        """(N,) actions each env may still take: its battery, or the steps left before ``max_steps``."""
+        return np.minimum(self.battery, self.max_steps - self.steps)
+
+    def action_masks(self) -> np.ndarray:
+        """(N, A) bool: the actions allowed now under the task's ``action_mask`` rule (:mod:`.masks`)."""
+        return self.masker(self.pos, self.budget())
 
     def check_actions(self, actions) -> np.ndarray:
         actions = np.asarray(actions)

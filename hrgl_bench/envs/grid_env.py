@@ -36,8 +36,10 @@ class GridCoverageEnv(gym.Env):
     * Observation: ``Dict(local, global, battery, position)``; see :mod:`hrgl_bench.envs.observation`.
     * Reward: uavSim's constants (see :class:`~hrgl_bench.envs.config.RewardConfig`).
     * Termination: landing, or an empty battery (a crash unless landed). Truncation: ``max_steps``.
-    * ``info``: coverage, landed, crashed, cral, steps, battery, safety_activations, return and
-      ``steps_to_<milestone>`` (-1 until reached).
+    * ``info``: coverage, landed, crashed, cral, steps, battery, safety_activations, return,
+      ``steps_to_<milestone>`` (-1 until reached) and ``action_mask``, the (A,) bool actions allowed next
+      under ``TaskConfig.action_mask`` (also :meth:`action_masks`, the method sb3-contrib's MaskablePPO
+      reads).
 
     Keyword arguments are :class:`~hrgl_bench.envs.config.TaskConfig` fields, e.g. ``map="mahan"``.
     """
@@ -83,7 +85,13 @@ class GridCoverageEnv(gym.Env):
         return action
 
     def _info(self) -> dict[str, Any]:
-        return self.core.metrics_of(0)
+        info = self.core.metrics_of(0)
+        info["action_mask"] = self.action_masks()
+        return info
+
+    def action_masks(self) -> np.ndarray:
+        """(A,) bool: the actions allowed in the current state (see :mod:`hrgl_bench.envs.masks`)."""
+        return self.core.action_masks()[0]
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -154,7 +162,14 @@ class GridCoverageVectorEnv(VectorEnv):
         for key, value in self.core.metrics().items():
             info[key] = value
             info[f"_{key}"] = mask
+        info["action_mask"] = self.action_masks()
+        info["_action_mask"] = mask
         return info
+
+    def action_masks(self) -> np.ndarray:
+        """(N, A) bool: the actions allowed in each env's current state (an env about to autoreset shows its
+        finished state's mask; its next action is ignored)."""
+        return self.core.action_masks()
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -9,10 +9,11 @@ import torch
 from hrgl_bench.agents.base import RandomPolicy
 from hrgl_bench.agents.hierarchy import HierarchicalAgent, HierarchyConfig
 from hrgl_bench.agents.networks import ObsSpec
-from hrgl_bench.agents.subgoals import build_subgoal_space, multi_source_distances
+from hrgl_bench.agents.subgoals import build_subgoal_space
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.grid_core import GridCore
 from hrgl_bench.envs.gridmap import parse_map_text
+from hrgl_bench.envs.masks import distance_field
 from hrgl_bench.evaluation import run_episodes
 from hrgl_bench.jobs import CheckpointLayoutError, JobSpec, load_agent, save_agent
 from hrgl_bench.methods import ConfigError, build_agent, method_config
@@ -78,7 +79,7 @@ def test_subgoals_aim_at_block_centres_or_the_nearest_free_cell():
 def test_nearest_landing_follows_paths_not_straight_lines():
     gmap = parse_map_text("L.#.L\n..#..\n..T..\n")
     space = build_subgoal_space(gmap, 1)
-    dist_left = multi_source_distances(gmap, np.array([0]))
+    dist_left = distance_field(gmap, np.array([0])).reshape(gmap.shape)
     assert space.nearest_landing[1] == 0 and space.nearest_landing[3] == 4
     assert dist_left[0, 3] == 7  # around the wall
 

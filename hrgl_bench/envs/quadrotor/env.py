@@ -123,7 +123,7 @@ from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker
 from hrgl_bench.envs.episodes import EpisodeStarts
 from hrgl_bench.envs.generator import target_eligible_cells
-from hrgl_bench.envs.grid_core import StepResult, build_move_tables, milestone_key
+from hrgl_bench.envs.grid_core import StepResult, build_move_tables, milestone_key, task_masker
 from hrgl_bench.envs.grid_env import make_task_config
 from hrgl_bench.envs.gridmap import GridMap, load_map, validate_map
 from hrgl_bench.envs.observation import ObservationBuilder, layout_for
@@ -420,6 +420,9 @@ class QuadrotorCoverageTask:
         self.actions = config.actions
         self.num_actions = len(self.actions)
         self.moves = build_move_tables(self.map, self.actions)
+        # The grid's mask rule over the grid's action set, on the cell the vehicle is in and its battery in
+        # grid action units: one implementation for both variants.
+        self.masker = task_masker(config, self.map, self.moves)
         self.coverage = CoverageTracker(layout_for(self.map, config), 1, config.global_pool, config.milestones)
         self.observer = ObservationBuilder(self.map, config, self.coverage.layout)
         self.landing_cells = np.flatnonzero(self.map.landing)
@@ -591,6 +594,14 @@ class QuadrotorCoverageTask:
         return self._obs
 
     # --- actions --------------------------------------------------------------------------------------
+
+    def budget(self) -> np.ndarray:
+        """(1,) whole grid actions the battery (or ``max_steps``) still allows."""
+        return np.minimum(np.floor(self.battery), self.max_steps - self.steps)
+
+    def action_masks(self) -> np.ndarray:
+        """(1, A) bool: the grid's allowed discrete actions now (:mod:`hrgl_bench.envs.masks`)."""
+        return self.masker(self.pos, self.budget())
 
     def check_action(self, action) -> int | np.ndarray:
         """The action as an int (discrete) or a float64 (3,) array (waypoint); ValueError if it is not one."""
@@ -994,13 +1005,25 @@ class QuadrotorCoverageEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             self.task.seed(seed)
-        return first_observation(self.task.reset()), self.task.metrics_of(0)
+        return first_observation(self.task.reset()), self._info()
 
     def step(self, action):
         if self.task.done[0]:
             raise RuntimeError("step() called after the episode ended; call reset() first")
         reward, terminated, truncated = self.task.step_one(action)
-        return first_observation(self.task.observe()), reward, terminated, truncated, self.task.metrics_of(0)
+        return first_observation(self.task.observe()), reward, terminated, truncated, self._info()
+
+    def _info(self) -> dict[str, Any]:
+        info = self.task.metrics_of(0)
+        if self.task.mode is ActionMode.DISCRETE:
+            info["action_mask"] = self.action_masks()
+        return info
+
+    def action_masks(self) -> np.ndarray:
+        """(A,) bool allowed discrete actions (the grid's rule; discrete action mode only)."""
+        if self.task.mode is not ActionMode.DISCRETE:
+            raise ValueError("action masks exist for the discrete action mode only")
+        return self.task.action_masks()[0]
 
     def render(self):
         if self.render_mode != "rgb_array":
