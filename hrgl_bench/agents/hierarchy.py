@@ -633,6 +633,12 @@ class HierarchicalAgent:
             budget = np.rint(battery.reshape(-1).numpy() * self._loss_battery_scale)
         mask = self.decision_mask(cells, budget, budget is not None)
         mask[:, self.subgoals.land_action] = False
+        # A state whose budget fits no subgoal (the flight home) still needs a policy to weigh: the
+        # position-only rule's subgoals.
+        none = ~mask.any(axis=1)
+        if none.any():
+            mask[none] = self.decision_mask(cells[none])
+            mask[none, self.subgoals.land_action] = False
         return torch.from_numpy(mask)
 
     # ------------------------------------------------------------------ HRGL

@@ -233,14 +233,22 @@ def deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
 
 def resolved_params(base: str, learner: dict[str, Any], hierarchy: dict[str, Any], k: int,
                     budget: ProfileBudget, own: dict[str, Any]) -> dict[str, Any]:
-    """Layering: shared learner, shared hierarchy (with k), profile overrides, then the method's own."""
+    """Layering: shared learner, each level's own defaults (:data:`LEVEL_DEFAULTS`), shared hierarchy (with k),
+    profile overrides, then the method's own. A level's own default (the low level's learning rate) sits
+    above the shared ``[learner]`` table; a suite changes it in ``[hierarchy.high]`` / ``[hierarchy.low]``."""
+    from hrgl_bench.agents.hierarchy import LEVEL_DEFAULTS
+
     if base not in LEARNED:
         return copy.deepcopy(own)
     shared_learner = deep_merge(learner, budget.learner)
     if base == "flat":
         return deep_merge(shared_learner, own)
+    own_defaults = {name: {key: list(v) if isinstance(v, tuple) else v for key, v in LEVEL_DEFAULTS[name].items()}
+                    for name in ("high", "low")}
+    # A profile's learner overrides (budgets) still reach every level.
+    levels = {name: deep_merge(deep_merge(learner, own_defaults[name]), budget.learner) for name in ("high", "low")}
     # k is both the subgoal horizon and the adjacency horizon, as in HRAC.
-    layered = {"high": shared_learner, "low": shared_learner, "subgoal_horizon": k, "adjacency": {"k_steps": k}}
+    layered = {**levels, "subgoal_horizon": k, "adjacency": {"k_steps": k}}
     layered = deep_merge(layered, hierarchy)
     layered = deep_merge(layered, budget.hierarchy)
     return deep_merge(layered, own)

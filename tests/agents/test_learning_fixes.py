@@ -1,0 +1,103 @@
+"""Regression tests for the learning fixes of issue 10: each fails on the code before its fix."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from hrgl_bench.agents.dqn import DoubleDQN, DQNConfig
+from hrgl_bench.agents.networks import KeySpec, ObsSpec
+from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.envs.grid_core import GridCore
+from hrgl_bench.envs.gridmap import parse_map_text
+from hrgl_bench.evaluation import run_episodes
+from hrgl_bench.methods import build_agent, method_config
+from hrgl_bench.runner.suites import load_suites
+from tests.agents.test_hierarchy import TINY, TINY_TASK, make_agent, tiny_core
+
+
+def test_hindsight_relabels_do_not_count_as_env_steps():
+    agent = make_agent("hrl", subgoal_horizon=4)
+    core = tiny_core()
+    obs = core.reset()
+    agent.begin_episodes(core, np.arange(1))
+    for _ in range(12):
+        actions = agent.act(obs, core, explore=True)
+        before = {k: v.copy() for k, v in obs.items()}
+        result = core.step(actions)
+        agent.observe(before, actions, result, core.observe(), core)
+        obs = core.observe()
+        if result.terminated[0]:
+            break
+    stepped = int(core.steps[0])
+    assert agent.low.replay.size > stepped  # relabelled copies were stored ...
+    assert agent.low.env_steps == stepped  # ... but only real steps were counted
+
+
+def test_the_suites_shared_learner_table_keeps_the_low_levels_own_learning_rate():
+    suite = load_suites(["urban"])[0]
+    params = suite.method_params("hrgl", "quick")
+    assert params["low"]["lr"] == 3e-4  # the low level's own rate (HierarchyConfig's default)
+    assert params["high"]["lr"] == 1e-4  # the suite's [learner] rate
+    assert suite.method_params("flat", "quick")["lr"] == 1e-4
+
+
+def test_double_dqn_target_maximises_over_the_allowed_next_actions_only():
+    spec = ObsSpec((KeySpec("s", (2,), "float32"),))
+    agent = DoubleDQN(spec, 2, DQNConfig(hidden_sizes=(), gamma=0.9, buffer_size=8, seed=0))
+    with torch.no_grad():
+        agent.online.head[0].weight.copy_(torch.tensor([[1.0, 0.0], [0.0, 2.0]]))
+        agent.online.head[0].bias.zero_()
+        agent.target.head[0].weight.copy_(torch.tensor([[5.0, 0.0], [0.0, 1.0]]))
+        agent.target.head[0].bias.copy_(torch.tensor([0.0, 0.5]))
+    next_s = np.array([[1.0, 1.0], [1.0, 1.0]], np.float32)
+    # online Q(s') = [1, 2]: unmasked the argmax is 1 (target 1.5); with action 1 forbidden it is 0 (target 5).
+    agent.observe({"s": np.zeros_like(next_s)}, [0, 0], np.zeros(2, np.float32), {"s": next_s},
+                  np.zeros(2, bool), next_mask=np.array([[True, True], [True, False]]))
+    target = agent.td_target(agent.replay.get(np.arange(2)))
+    assert torch.allclose(target, torch.tensor([0.9 * 1.5, 0.9 * 5.0]))
+
+
+def test_evaluation_makes_no_high_level_decisions_for_envs_whose_episode_has_ended():
+    agent = make_agent("hrl", subgoal_horizon=3)
+    rows_per_call = []
+    original = agent.high.act
+
+    def counting(obs, explore, mask=None):
+        rows_per_call.append(len(obs["position"]))
+        return original(obs, explore, mask)
+
+    agent.high.act = counting
+    run_episodes(agent, tiny_core(3), 1)  # only env 0 has an episode to play
+    assert rows_per_call and max(rows_per_call) == 1
+
+
+RETURN_TASK = TaskConfig(map="tiny", battery_range=(25, 35), local_size=9, global_pool=2, action_mask="return")
+
+
+def test_under_the_return_rule_every_hierarchical_episode_lands_even_untrained():
+    gmap = parse_map_text(TINY)
+    core = GridCore(RETURN_TASK, 4, seed=1, gmap=gmap)
+    for base in ("hrl", "hrgl"):
+        config = method_config(base, {"subgoal_horizon": 4, "voluntary_return": False}, 0)
+        agent = build_agent(base, config, RETURN_TASK, 0, core=core)
+        log = run_episodes(agent, core, 12)
+        assert log.column("landed").all() and not log.column("crashed").any()
+        flat = build_agent("flat", method_config("flat", {}, 0), RETURN_TASK, 0, core=core)
+        assert run_episodes(flat, core, 8).column("landed").all()
+
+
+def test_subgoals_whose_round_trip_does_not_fit_the_battery_are_masked():
+    agent = make_agent("hrl", voluntary_return=False)
+    home = agent.masker.home_dist
+    pos = np.array([0, 0])
+    budget = np.array([10, 1000])
+    mask = agent.decision_mask(pos, budget, returns=True)
+    cells = agent.subgoals.cells
+    trip = np.array([abs(c // 10) + abs(c % 10) for c in cells])  # from (0, 0); TINY's blocks are off-path
+    dist = agent._subgoal_dist[:, 0]
+    assert (dist >= trip).all()
+    fits = 10 - dist >= home[cells] + 1 + 2
+    np.testing.assert_array_equal(mask[0, :-1], fits & (cells != 0))
+    assert mask[1, :-1].sum() == (cells != 0).sum()  # a full battery fits every subgoal
+    assert not mask[1, -1] and mask[0, -1] == (not fits.any())  # no voluntary return-and-land
