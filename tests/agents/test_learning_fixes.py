@@ -13,7 +13,7 @@ from hrgl_bench.envs.gridmap import parse_map_text
 from hrgl_bench.evaluation import run_episodes
 from hrgl_bench.methods import build_agent, method_config
 from hrgl_bench.runner.suites import load_suites
-from tests.agents.test_hierarchy import TINY, TINY_TASK, make_agent, tiny_core
+from tests.agents.test_hierarchy import TINY, make_agent, tiny_core
 
 
 def test_hindsight_relabels_do_not_count_as_env_steps():
