@@ -48,7 +48,7 @@ def run_episodes(policy: Policy, core: GridCore, episodes: int, *, explore: bool
         if len(finished):
             metrics = core.metrics()
             for i in finished:
-                log.records.append({k: float(v[i]) for k, v in metrics.items()})
+                log.records.append({"env": float(i), **{k: float(v[i]) for k, v in metrics.items()}})
                 if paths is not None:
                     log.trajectories.append(paths[i])
             quota[finished] -= 1

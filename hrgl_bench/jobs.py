@@ -20,9 +20,10 @@ import numpy as np
 import torch
 
 from hrgl_bench.envs.config import TaskConfig
-from hrgl_bench.envs.grid_core import GridCore
+from hrgl_bench.envs.grid_core import GridCore, milestone_key
 from hrgl_bench.evaluation import run_episodes
 from hrgl_bench.methods import LEARNED, build_agent, method_config
+from hrgl_bench.seeding import stream
 from hrgl_bench.training import CurvePoint, TrainConfig, summarise, train
 
 CHECKPOINT_FORMAT = "hrgl-bench-agent"
@@ -57,6 +58,8 @@ class JobOutcome:
     env_steps: int
     gradient_updates: int
     trajectory: list[tuple[int, int]]
+    episodes: list[dict[str, Any]] = field(default_factory=list)
+    """Every final-evaluation episode (see :func:`episode_rows`), so anyone can recompute a table."""
 
 
 def run_job(spec: JobSpec, checkpoint_path: Path | None = None,
@@ -74,13 +77,40 @@ def run_job(spec: JobSpec, checkpoint_path: Path | None = None,
         if checkpoint_path is not None:
             save_agent(checkpoint_path, agent, spec)
     eval_task = spec.eval_task or spec.task
-    core = GridCore(eval_task, min(10, spec.final_episodes), seed=50_000 + spec.seed)
+    # The final episodes depend on the seed alone: paired across methods, disjoint across seeds.
+    core = GridCore(eval_task, min(10, spec.final_episodes), seed=stream(spec.seed, "final-eval"))
     log = run_episodes(agent, core, spec.final_episodes, record_trajectories=True)
     final = summarise(log, eval_task.milestones, eval_task.max_steps or eval_task.battery_range[1])
     if not curve:
         # Classical references do not learn: their curve is flat at their final performance.
         curve = [CurvePoint(0, 0.0, final), CurvePoint(spec.train.total_env_steps, 0.0, final)]
-    return JobOutcome(final, curve, time.perf_counter() - start, env_steps, updates, log.trajectories[0])
+    return JobOutcome(final, curve, time.perf_counter() - start, env_steps, updates, log.trajectories[0],
+                      episode_rows(log.records, spec.seed, core.map.shape[1], eval_task.milestones))
+
+
+EPISODE_COLUMNS = ("seed", "episode", "env", "start_row", "start_col", "start_battery", "coverage", "landed",
+                   "crashed", "steps", "battery", "safety_activations", "return")
+"""The columns of a job's ``episodes.csv``, then one ``steps_to_<m>`` column per milestone (-1: not reached)."""
+
+
+def episode_rows(records: list[dict[str, float]], seed: int, width: int,
+                 milestones: tuple[float, ...]) -> list[dict[str, Any]]:
+    """The final episodes as table rows, ordered by env and then by each env's episode order, so that row i of
+    two methods of one seed is the same episode start (env i's stream is the seed's, whatever the method)."""
+    rows = []
+    ordered = sorted(range(len(records)), key=lambda i: (int(records[i]["env"]), i))
+    for index, record in enumerate(records[i] for i in ordered):
+        row, col = divmod(int(record["start_cell"]), width)
+        out: dict[str, Any] = {"seed": seed, "episode": index, "env": int(record["env"]), "start_row": row,
+                               "start_col": col, "start_battery": int(record["start_battery"]),
+                               "coverage": record["coverage"], "landed": bool(record["landed"]),
+                               "crashed": bool(record["crashed"]), "steps": int(record["steps"]),
+                               "battery": record["battery"], "safety_activations": int(record["safety_activations"]),
+                               "return": record["return"]}
+        for m in milestones:
+            out[milestone_key(m)] = int(record[milestone_key(m)])
+        rows.append(out)
+    return rows
 
 
 def _layout(task: TaskConfig) -> dict[str, Any]:
@@ -158,6 +188,7 @@ def outcome_to_dict(outcome: JobOutcome) -> dict[str, Any]:
         "env_steps": outcome.env_steps,
         "gradient_updates": outcome.gradient_updates,
         "trajectory": [list(map(int, rc)) for rc in outcome.trajectory],
+        "episodes": outcome.episodes,
     }
 
 

@@ -14,6 +14,7 @@ from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid_core import GridCore, StepResult
 from hrgl_bench.envs.gridmap import GridMap
 from hrgl_bench.evaluation import EpisodeLog, run_episodes
+from hrgl_bench.seeding import stream
 
 
 class LearningAgent(Protocol):
@@ -75,7 +76,7 @@ def summarise(log: EpisodeLog, milestones: tuple[float, ...], max_steps: int) ->
     return out
 
 
-def evaluate(agent, config: TaskConfig, episodes: int, num_envs: int, seed: int,
+def evaluate(agent, config: TaskConfig, episodes: int, num_envs: int, seed: int | np.random.SeedSequence,
              gmap: GridMap | None = None) -> dict[str, float]:
     core = GridCore(config, min(num_envs, episodes), seed=seed, gmap=gmap)
     log = run_episodes(agent, core, episodes, explore=False)
@@ -83,12 +84,14 @@ def evaluate(agent, config: TaskConfig, episodes: int, num_envs: int, seed: int,
 
 
 def train(agent: LearningAgent, config: TaskConfig, train_config: TrainConfig,
-          on_point: Callable[[CurvePoint], None] | None = None, eval_seed: int = 10_000,
-          gmap: GridMap | None = None) -> TrainResult:
+          on_point: Callable[[CurvePoint], None] | None = None, gmap: GridMap | None = None) -> TrainResult:
     """Train ``agent`` for ``train_config.total_env_steps`` transitions, evaluating along the way.
 
-    ``gmap`` overrides ``config.map`` with a ready map (tests and generated maps)."""
-    core = GridCore(config, train_config.num_envs, seed=train_config.seed, gmap=gmap)
+    The training envs and the learning-curve episodes draw from the seed's own streams
+    (:mod:`hrgl_bench.seeding`): disjoint across seeds, and the same curve episodes for every method of a
+    seed. ``gmap`` overrides ``config.map`` with a ready map (tests and generated maps)."""
+    core = GridCore(config, train_config.num_envs, seed=stream(train_config.seed, "train-envs"), gmap=gmap)
+    eval_seed = stream(train_config.seed, "curve-eval")
     obs = core.reset()
     agent.begin_episodes(core, np.arange(core.num_envs))
     result = TrainResult()

@@ -40,6 +40,7 @@ from hrgl_bench.envs.config import Action
 from hrgl_bench.envs.grid_core import StepResult
 from hrgl_bench.envs.gridmap import GridMap
 from hrgl_bench.envs.masks import ActionMasker, distance_field
+from hrgl_bench.seeding import derived_seed, stream
 
 Method = Literal["hrl", "achmp", "hrgl"]
 METHODS: tuple[str, ...] = ("hrl", "achmp", "hrgl")
@@ -251,10 +252,12 @@ class HierarchicalAgent:
         low_base = ObsSpec(tuple(k for k in obs_spec.keys if k.name in ("local", "battery")))
         self.low_spec = low_base.with_key("goal", (GOAL_FEATURES,), "float32")
         self._near = np.float32(1.0 / max(1, self.low_spec["local"].shape[-1] // 2))
-        self.high = DoubleDQN(self.high_spec, self.subgoals.num_actions, dataclasses.replace(config.high,
-                                                                                           seed=config.seed))
-        self.low = DoubleDQN(self.low_spec, len(self.low_actions), dataclasses.replace(config.low,
-                                                                                      seed=config.seed + 1))
+        # Every component draws from its own stream of the seed (hrgl_bench.seeding): seed s's low level
+        # shares nothing with seed s + 1's high level, as it did with seed + 1 offsets.
+        self.high = DoubleDQN(self.high_spec, self.subgoals.num_actions,
+                              dataclasses.replace(config.high, seed=derived_seed(config.seed, "high")))
+        self.low = DoubleDQN(self.low_spec, len(self.low_actions),
+                             dataclasses.replace(config.low, seed=derived_seed(config.seed, "low")))
         self._scale = np.float32(1.0 / max(h, w))
         self._norm = np.array([max(h - 1, 1), max(w - 1, 1)], dtype=np.float32)
         self._subgoal_rc = np.stack(np.divmod(self.subgoals.cells, w), axis=1).astype(np.float32)
@@ -267,13 +270,12 @@ class HierarchicalAgent:
         # Under the return rule the losses' pi ranges over the subgoals that fit the battery; the battery
         # observation is the battery over the largest budget, set when a task is first seen.
         self._loss_battery_scale: float | None = None
-        self._prefill_rng = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(7,)))
+        self._prefill_rng = np.random.default_rng(stream(config.seed, "prefill"))
         self._pseudo_side = np.full((config.high.buffer_size, 2), np.nan, dtype=np.float32)
-        self.adjacency = (adj.AdjacencyTrainer(self.shape, dataclasses.replace(config.adjacency,
-                                                                               seed=config.seed + 3))
-                          if config.uses_adjacency else None)
+        adjacency = dataclasses.replace(config.adjacency, seed=derived_seed(config.seed, "adjacency"))
+        self.adjacency = adj.AdjacencyTrainer(self.shape, adjacency) if config.uses_adjacency else None
         self.rnd = (lm.RandomNetworkDistillation(self.shape, lm.RNDConfig(lr=config.landmarks.rnd_lr,
-                                                                          seed=config.seed + 2))
+                                                                          seed=derived_seed(config.seed, "rnd")))
                     if config.uses_landmarks else None)
         self._coverage_landmarks = np.empty(0, dtype=np.int64)
         self._landmarks_at = -1

@@ -30,9 +30,16 @@ class EpisodeStarts:
         self._used = np.full(num_envs, BANK, dtype=np.int64)
         self.rngs = [np.random.default_rng() for _ in range(num_envs)]
 
-    def seed(self, seed: int | None) -> None:
+    def seed(self, seed: int | np.random.SeedSequence | None) -> None:
+        """An int seeds env i with ``seed + i`` (gymnasium's vector-env convention, so a single env seeded
+        ``seed + i`` replays env i of a batch); a ``SeedSequence`` gives env i its i-th spawned child (the
+        benchmark's independent streams, :mod:`hrgl_bench.seeding`); None draws fresh entropy."""
         if seed is None:
-            self.rngs = [np.random.default_rng(s) for s in np.random.SeedSequence().spawn(self.num_envs)]
+            seed = np.random.SeedSequence()
+        if isinstance(seed, np.random.SeedSequence):
+            # The i-th child by its key, not by seed.spawn(), so reseeding with the same sequence replays.
+            self.rngs = [np.random.default_rng(np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, i)))
+                         for i in range(self.num_envs)]
         else:
             self.rngs = [np.random.default_rng(seed + i) for i in range(self.num_envs)]
         self._used[:] = BANK

@@ -69,7 +69,7 @@ class StepResult:
 class GridCore:
     """N coverage environments on one map. Arrays are indexed by env; positions are flat cells."""
 
-    def __init__(self, config: TaskConfig, num_envs: int, seed: int | None = None,
+    def __init__(self, config: TaskConfig, num_envs: int, seed: int | np.random.SeedSequence | None = None,
                  gmap: GridMap | None = None):
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
@@ -98,6 +98,8 @@ class GridCore:
         self.done = np.ones(num_envs, dtype=bool)
         self.safety_activations = np.zeros(num_envs, dtype=np.int32)
         self.return_reward = np.zeros(num_envs, dtype=np.float64)
+        self.start_cell = np.zeros(num_envs, dtype=np.int64)
+        self.start_battery = np.zeros(num_envs, dtype=np.int32)
         self._reward = config.reward
         # Reward terms fixed by (cell, action): the step cost unless landing, and the safety penalty.
         self._action_reward = (config.reward.step * ~self.moves.lands
@@ -105,8 +107,9 @@ class GridCore:
         self._milestone_keys = [milestone_key(m) for m in config.milestones]
         self.seed(seed)
 
-    def seed(self, seed: int | None) -> None:
-        """Env i draws from its own generator seeded ``seed + i``, as gymnasium vector envs do."""
+    def seed(self, seed: int | np.random.SeedSequence | None) -> None:
+        """Env i draws from its own generator: seeded ``seed + i`` for an int, as gymnasium vector envs do,
+        or the i-th child of a ``SeedSequence`` (see :meth:`EpisodeStarts.seed`)."""
         self.starts.seed(seed)
 
     @property
@@ -118,6 +121,7 @@ class GridCore:
         envs = np.arange(self.num_envs) if envs is None else np.asarray(envs, dtype=np.int64).reshape(-1)
         if len(envs):
             self.battery[envs], self.pos[envs] = self.starts.draw(envs)
+            self.start_battery[envs], self.start_cell[envs] = self.battery[envs], self.pos[envs]
             self.steps[envs] = 0
             self.landed[envs] = False
             self.crashed[envs] = False
@@ -248,6 +252,8 @@ class GridCore:
             "battery": self.battery.copy(),
             "safety_activations": self.safety_activations.copy(),
             "return": self.return_reward.copy(),
+            "start_cell": self.start_cell.copy(),
+            "start_battery": self.start_battery.copy(),
         }
         for k, key in enumerate(self._milestone_keys):
             out[key] = self.coverage.milestone_step[:, k].copy()
@@ -262,6 +268,7 @@ class GridCore:
             "coverage": coverage, "landed": landed, "crashed": bool(self.crashed[env]),
             "cral": coverage * landed, "steps": int(self.steps[env]), "battery": int(self.battery[env]),
             "safety_activations": int(self.safety_activations[env]), "return": float(self.return_reward[env]),
+            "start_cell": int(self.start_cell[env]), "start_battery": int(self.start_battery[env]),
         }
         for key, step in zip(self._milestone_keys, cov.milestone_step[env].tolist(), strict=True):
             out[key] = step

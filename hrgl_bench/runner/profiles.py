@@ -17,8 +17,10 @@ class ProfileInfo:
 
 PROFILES: dict[str, ProfileInfo] = {
     "smoke": ProfileInfo("smoke", "seconds", "the tests: every code path runs, the numbers mean nothing"),
-    "quick": ProfileInfo("quick", "a few minutes per suite on 2 cores",
-                         "large enough to show the methods' ordering"),
+    "quick": ProfileInfo("quick", "Urban in under 20 minutes on 2 cores",
+                         "the main job: every method, 5 seeds, enough for the learned methods to land and cover"),
+    "standard": ProfileInfo("standard", "hours on 2 cores (far less with --workers on a bigger machine)",
+                            "a budget at which the methods have converged on Urban and Mahan"),
     "paper": ProfileInfo("paper", "paper scale (hours to days per suite)", "the published-scale run"),
 }
 DEFAULT_PROFILE = "quick"
@@ -44,11 +46,13 @@ class ProfileBudget:
     """Budget-dependent DDQN settings for every learner (e.g. ``learning_starts``), on top of ``[learner]``."""
     hierarchy: dict[str, Any] = field(default_factory=dict)
     """Budget-dependent hierarchy settings (e.g. adjacency schedule), on top of ``[hierarchy]``."""
+    seeds: int | None = None
+    """How many seeds this profile runs: the suite's list, continued with the next integers (None: the list)."""
 
     def __post_init__(self) -> None:
         positive = {"total_env_steps": self.total_env_steps, "eval_every": self.eval_every,
                     "num_envs": self.num_envs, "eval_episodes": self.eval_episodes, "eval_envs": self.eval_envs,
-                    "final_episodes": self.final_episodes}
+                    "final_episodes": self.final_episodes, "seeds": 1 if self.seeds is None else self.seeds}
         for name, value in positive.items():
             if value < 1:
                 raise ValueError(f"{name} must be >= 1, got {value}")

@@ -23,9 +23,11 @@ from typing import Any
 import numpy as np
 
 from hrgl_bench.runner import results as res
-from hrgl_bench.runner.stats import Interval, bootstrap_interval, iqm
+from hrgl_bench.runner.stats import TRIM, Interval, bootstrap_interval, iqm
 
 CLASSICAL = ("greedy", "boustrophedon")
+MIN_TRIMMED_RUNS = int(np.ceil(1 / TRIM))
+"""Seeds the interquartile mean needs before it trims a run from each end (4: floor(0.25 n) >= 1)."""
 REPORT_DIR = "report"
 PLOTS_DIR = "plots"
 
@@ -42,6 +44,8 @@ class Metric:
 
 def suite_metrics(milestone: float) -> list[Metric]:
     return [Metric("coverage", "Final coverage", "coverage rate", True),
+            Metric("landed", "Landed", "landing rate", True),
+            Metric("crashed", "Crashed", "crash rate", True),
             Metric(f"arrival_{milestone:.2f}", f"Arrival at {milestone:.0%}", f"arrival rate at {milestone:.0%}", True),
             Metric(f"steps_to_{milestone:.2f}", f"Steps to {milestone:.0%}", f"steps to {milestone:.0%}", False)]
 
@@ -183,6 +187,10 @@ def table_markdown(table: SuiteTable) -> str:
               f"over its final-evaluation episodes. Steps to {milestone:.0%}: an episode that never reaches "
               f"{milestone:.0%} coverage counts as the max steps ({meta['max_steps']}).{ceiling}",
               paper_line(meta)]
+    few = [r.label for r in table.rows if 0 < len(r.seeds) < MIN_TRIMMED_RUNS]
+    if few:
+        lines.append(f"With fewer than {MIN_TRIMMED_RUNS} seeds the interquartile mean trims nothing and is the plain "
+                     f"mean ({', '.join(few)}).")
     if meta.get("generalisation"):
         gen = meta["generalisation"]
         lines.append(f"Generalisation: trained on {', '.join(gen['train_maps'])}; final evaluation on the unseen "

@@ -211,6 +211,10 @@ class JobPaths:
         return self.root / "final.json"
 
     @property
+    def episodes(self) -> Path:
+        return self.root / "episodes.csv"
+
+    @property
     def trajectory(self) -> Path:
         return self.root / "trajectory.json"
 
@@ -281,9 +285,15 @@ def curve_rows(outcome: JobOutcome) -> list[dict[str, Any]]:
 
 
 def _curve_csv(rows: list[dict[str, Any]]) -> str:
+    return _csv(rows, first=("env_steps", "wall_time"), sort_rest=True)
+
+
+def _csv(rows: list[dict[str, Any]], first: tuple[str, ...], sort_rest: bool = False) -> str:
+    """Rows of dicts as CSV: the ``first`` columns, then the rest (sorted, or in the rows' own order)."""
     if not rows:
         return ""
-    keys = ["env_steps", "wall_time", *sorted(k for k in rows[0] if k not in ("env_steps", "wall_time"))]
+    rest = [k for k in rows[0] if k not in first]
+    keys = [*first, *(sorted(rest) if sort_rest else rest)]
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=keys, lineterminator="\n")
     writer.writeheader()
@@ -300,7 +310,8 @@ def write_job_outcome(paths: JobPaths, spec: JobSpec, outcome: JobOutcome) -> No
                                     "env_steps": outcome.env_steps, "gradient_updates": outcome.gradient_updates,
                                     "episodes": spec.final_episodes})
     atomic_write_json(paths.trajectory, [list(map(int, rc)) for rc in outcome.trajectory])
-    names = ["config.json", "curve.json", "curve.csv", "final.json", "trajectory.json"]
+    atomic_write_text(paths.episodes, _csv(outcome.episodes, first=()))
+    names = ["config.json", "curve.json", "curve.csv", "final.json", "trajectory.json", "episodes.csv"]
     if paths.checkpoint.exists():
         names.append(CHECKPOINT)
     files = {name: file_sha256(paths.root / name) for name in names}

@@ -23,7 +23,7 @@ import numpy as np
 Statistic = Callable[[np.ndarray], np.ndarray]
 """Maps ``(..., samples)`` to ``(...)``: one value per replicate row."""
 
-DEFAULT_REPS = 5_000
+DEFAULT_REPS = 50_000
 DEFAULT_CONFIDENCE = 0.95
 TRIM = 0.25
 

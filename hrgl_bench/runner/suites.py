@@ -191,7 +191,7 @@ class Suite:
         budget = self.profiles[profile]
         chosen = list(self.methods) if methods is None else methods
         specs = []
-        for index, seed in enumerate(self.seeds(seeds)):
+        for index, seed in enumerate(self.seeds(seeds if seeds is not None else budget.seeds)):
             train_task, eval_task = self.tasks_for(index)
             for name in chosen:
                 entry = self.methods[name]

@@ -18,7 +18,7 @@ from hrgl_bench.runner.suites import load_suite
 from tests.runner.helpers import ROOT, cli
 
 SUITES = ("urban", "mahan")
-JOB_FILES = {"config.json", "curve.json", "curve.csv", "final.json", "trajectory.json", "COMPLETE"}
+JOB_FILES = {"config.json", "curve.json", "curve.csv", "final.json", "trajectory.json", "episodes.csv", "COMPLETE"}
 
 
 def methods_of(suite: str) -> dict[str, str]:
@@ -40,7 +40,9 @@ def test_run_succeeds(smoke_run):
 @pytest.mark.parametrize("suite,milestone,max_steps", [("urban", "65%", 100), ("mahan", "55%", 350)])
 def test_printed_table(smoke_run, suite, milestone, max_steps):
     table = markdown_table(smoke_run.proc.stdout, suite)
-    assert f"| Method | Seeds | Final coverage | Arrival at {milestone} | Steps to {milestone} |" in table
+    assert (f"| Method | Seeds | Final coverage | Landed | Crashed | Arrival at {milestone} | Steps to {milestone} |"
+            in table)
+    assert "With fewer than 4 seeds the interquartile mean trims nothing and is the plain mean" in table
     rows = [line for line in table.splitlines() if line.startswith("| ") and not line.startswith("| Method")]
     assert len(rows) == 7
     for label in methods_of(suite).values():
@@ -84,6 +86,30 @@ def test_job_directories(smoke_run, suite):
             assert 0.0 <= final["final"]["coverage"] <= 1.0
             marker = json.loads((root / "COMPLETE").read_text())
             assert set(marker["files"]) == files - {"COMPLETE"}
+
+
+def episodes_of(out, suite: str, method: str, seed: int) -> list[dict[str, str]]:
+    return list(csv.DictReader(io.StringIO((out / suite / method / f"seed{seed}" / "episodes.csv").read_text())))
+
+
+@pytest.mark.parametrize("suite", SUITES)
+def test_episode_files_recompute_the_final_metrics_and_pair_methods(smoke_run, suite):
+    milestone = "0.65" if suite == "urban" else "0.55"
+    for method in methods_of(suite):
+        for seed in (0, 1):
+            rows = episodes_of(smoke_run.out, suite, method, seed)
+            final = json.loads((smoke_run.out / suite / method / f"seed{seed}" / "final.json").read_text())["final"]
+            assert len(rows) >= 1
+            coverage = sum(float(r["coverage"]) for r in rows) / len(rows)
+            landed = sum(r["landed"] == "True" for r in rows) / len(rows)
+            assert coverage == pytest.approx(final["coverage"]) and landed == pytest.approx(final["landed"])
+            assert {int(r["seed"]) for r in rows} == {seed} and f"steps_to_{milestone}" in rows[0]
+    # Paired across methods (the same starts and batteries for one seed), different across seeds.
+    starts = {m: [(r["start_row"], r["start_col"], r["start_battery"]) for r in episodes_of(smoke_run.out, suite, m, 0)]
+              for m in ("hrl", "greedy", "random")}
+    assert starts["hrl"] == starts["greedy"] == starts["random"]
+    other = [(r["start_row"], r["start_col"], r["start_battery"]) for r in episodes_of(smoke_run.out, suite, "hrl", 1)]
+    assert other != starts["hrl"]
 
 
 def test_report_files(smoke_run):

@@ -59,6 +59,11 @@ eval_every = 200
 total_env_steps = 4000
 eval_every = 2000
 
+[profiles.standard]
+total_env_steps = 8000
+eval_every = 4000
+seeds = 4
+
 [profiles.paper]
 total_env_steps = 40000
 eval_every = 20000
@@ -105,7 +110,9 @@ def test_shipped_suite_loads_and_expands_for_every_profile(name):
     assert set(suite.profiles) == set(PROFILES)
     for profile in PROFILES:
         jobs = suite.jobs(profile)
-        assert len(jobs) == len(suite.methods) * len(suite.header.seeds)
+        seeds = suite.profiles[profile].seeds or len(suite.header.seeds)
+        assert len(jobs) == len(suite.methods) * seeds
+        assert sorted({j.seed for j in jobs}) == list(range(seeds))
         assert {j.task.milestones for j in jobs} == {(suite.milestone,)}
 
 
@@ -157,7 +164,7 @@ def test_k_reaches_subgoal_horizon_and_adjacency(tmp_path):
     params = suite.method_params("hrgl-no-target", "quick")
     assert params["subgoal_horizon"] == 10 and params["adjacency"]["k_steps"] == 10
     assert params["landmarks"] == {"use_target": False}
-    assert params["high"]["lr"] == params["low"]["lr"] == 1e-4
+    assert params["high"]["lr"] == 1e-4 and params["low"]["lr"] == 3e-4  # the low level keeps its own rate
     assert suite.method_params("flat", "quick") == {"lr": 1e-4}
     assert suite.method_params("greedy", "quick") == {}
 
@@ -167,6 +174,10 @@ def test_seeds_extend_past_the_list(tmp_path):
     assert suite.seeds() == (0, 1)
     assert suite.seeds(1) == (0,)
     assert suite.seeds(4) == (0, 1, 2, 3)
+    # A profile's seed count extends the list the same way; --seeds still wins.
+    assert sorted({j.seed for j in suite.jobs("standard")}) == [0, 1, 2, 3]
+    assert sorted({j.seed for j in suite.jobs("standard", seeds=1)}) == [0]
+    assert sorted({j.seed for j in suite.jobs("quick")}) == [0, 1]
 
 
 # --- errors: file, line and key -------------------------------------------------------------------------------
@@ -246,7 +257,7 @@ def test_missing_profile(tmp_path):
 
 def test_unknown_profile(tmp_path):
     expect_error(tmp_path, MINIMAL + "\n[profiles.huge]\ntotal_env_steps = 1\neval_every = 1\n",
-                 "profiles.huge", "[profiles.huge]", "valid keys: smoke, quick, paper")
+                 "profiles.huge", "[profiles.huge]", "valid keys: smoke, quick, standard, paper")
 
 
 def test_bad_profile_value(tmp_path):

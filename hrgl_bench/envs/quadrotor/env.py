@@ -458,6 +458,7 @@ class QuadrotorCoverageTask:
         self.safety_activations = np.zeros(1, dtype=np.int32)
         self.nfz_entries = np.zeros(1, dtype=np.int32)
         self.return_reward = np.zeros(1, dtype=np.float64)
+        self.start_cell = self.start_battery = 0
         self.outcome = Outcome.RUNNING
         self.divergence = ""
         self.energy_used = 0.0
@@ -560,6 +561,7 @@ class QuadrotorCoverageTask:
         self.coverage.reset(env0, self.starts.targets(env0))
         self.battery[0] = float(battery[0])
         self.pos[0] = start[0]
+        self.start_cell, self.start_battery = int(start[0]), int(battery[0])
         for array in (self.steps, self.safety_activations, self.nfz_entries, self.return_reward):
             array[0] = 0
         self.landed[0] = self.crashed[0] = self.done[0] = False
@@ -927,6 +929,7 @@ class QuadrotorCoverageTask:
             "coverage": coverage, "landed": landed, "crashed": bool(self.crashed[0]), "cral": coverage * landed,
             "steps": int(self.steps[0]), "battery": float(self.battery[0]),
             "safety_activations": int(self.safety_activations[0]), "return": float(self.return_reward[0]),
+            "start_cell": self.start_cell, "start_battery": self.start_battery,
         }
         for key, step in zip(self._milestone_keys, cov.milestone_step[0].tolist(), strict=True):
             out[key] = step
