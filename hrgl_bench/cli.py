@@ -107,7 +107,9 @@ def _bench_train(args: argparse.Namespace) -> int:
     from hrgl_bench.bench import format_training_rates, profile_training, training_rates
 
     map_name = (args.maps or "urban").split(",")[0]
-    print(format_training_rates(training_rates(tuple(args.methods.split(",")), map_name, args.env_steps)))
+    rates = training_rates(tuple(args.methods.split(",")), map_name, args.env_steps, device=args.device,
+                           floor_seconds=max(args.seconds, 1.0))
+    print(format_training_rates(rates))
     if args.profile:
         print(profile_training(args.profile, map_name))
     return 0
@@ -182,6 +184,8 @@ def _add_bench(sub) -> None:
     bench.add_argument("--methods", default="hrl,achmp,hrgl,flat", help="train: methods (default: %(default)s)")
     bench.add_argument("--env-steps", type=int, default=20_000, help="train: env steps per method (default: 20000)")
     bench.add_argument("--profile", default=None, metavar="METHOD", help="train: also profile one short run")
+    bench.add_argument("--device", choices=["auto", "cpu", "cuda"], default="auto",
+                       help="train: torch device of the learners (default: %(default)s)")
     bench.add_argument("--control-period", type=int, default=None,
                        help="quadrotor: physics steps per controller update (default: QuadrotorConfig.control_period)")
     bench.set_defaults(handler=_bench)

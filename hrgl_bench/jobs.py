@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from hrgl_bench.agents.dqn import resolve_device
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid_core import GridCore, milestone_key
 from hrgl_bench.evaluation import run_episodes
@@ -63,11 +64,12 @@ class JobOutcome:
 
 
 def run_job(spec: JobSpec, checkpoint_path: Path | None = None,
-            on_point=None) -> JobOutcome:
-    """Train and evaluate; writes the checkpoint (learned methods) to ``checkpoint_path`` if given."""
+            on_point=None, device: str = "cpu") -> JobOutcome:
+    """Train and evaluate; writes the checkpoint (learned methods) to ``checkpoint_path`` if given.
+    ``device`` is the learners' torch device (``auto``, ``cpu`` or ``cuda``)."""
     torch.manual_seed(spec.seed)
     config = method_config(spec.base, spec.params, spec.seed, prefix=f"methods.{spec.method}")
-    agent = build_agent(spec.base, config, spec.task, spec.seed)
+    agent = build_agent(spec.base, config, spec.task, spec.seed, device=resolve_device(device))
     start = time.perf_counter()
     curve: list[CurvePoint] = []
     env_steps = updates = 0

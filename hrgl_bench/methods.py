@@ -116,8 +116,10 @@ def method_config(base: str, params: dict[str, Any], seed: int, prefix: str = "m
     return None
 
 
-def build_agent(base: str, config, task: TaskConfig, seed: int, core: GridCore | None = None):
-    """An agent for ``task``: learned agents read their layout off the task's observation."""
+def build_agent(base: str, config, task: TaskConfig, seed: int, core: GridCore | None = None,
+                device: str = "cpu"):
+    """An agent for ``task``: learned agents read their layout off the task's observation. ``device`` is a
+    torch device for the learners' networks (``resolve_device`` turns ``auto`` into one)."""
     if base in REFERENCE_POLICIES:
         return make_reference_policy(base, seed=seed)
     from hrgl_bench.agents.flat import FlatDQNAgent
@@ -127,5 +129,5 @@ def build_agent(base: str, config, task: TaskConfig, seed: int, core: GridCore |
     core = core or GridCore(task, 1, seed=seed)
     spec = ObsSpec.from_space(core.observation_shape.space())
     if base == "flat":
-        return FlatDQNAgent(spec, core.num_actions, config)
-    return HierarchicalAgent(core.map, spec, core.actions, task.global_pool, config)
+        return FlatDQNAgent(spec, core.num_actions, config, device)
+    return HierarchicalAgent(core.map, spec, core.actions, task.global_pool, config, device)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import random
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -142,6 +143,21 @@ def configure_torch_threads(n: int | None = None) -> int:
     return torch.get_num_threads()
 
 
+DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda")
+
+
+def resolve_device(name: str) -> str:
+    """``auto`` -> ``cuda`` where torch sees a GPU, else ``cpu``; ``cuda`` without one is an error."""
+    if name not in DEVICES:
+        raise ValueError(f"device must be one of {', '.join(DEVICES)}, got {name!r}")
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device 'cuda' was asked for, but torch sees no CUDA GPU (this torch build: "
+                         f"{torch.__version__}); use --device cpu or auto")
+    return name
+
+
 def seed_everything(seed: int) -> None:
     """Seeds python's, numpy's and torch's global RNGs, for runner code that draws from them.
 
@@ -197,6 +213,9 @@ class DoubleDQN:
         )
         self.env_steps = 0  # transitions passed to observe(), over all envs
         self.updates = 0  # gradient updates performed
+        self.update_seconds = 0.0  # wall time inside maybe_update's updates (sampling included): the update path
+        self._online_params = list(self.online.parameters())
+        self._target_params = list(self.target.parameters())
         # Training rounds already accounted for; starting at learning_starts' round means the first
         # round fires at the first train_every boundary after learning starts, not a burst of backlog.
         self._train_rounds = self.config.learning_starts // self.config.train_every
@@ -272,7 +291,9 @@ class DoubleDQN:
             self._train_rounds = max(self._train_rounds, self.env_steps // self.config.train_every)
         if due == 0:
             return None
+        start = time.perf_counter()
         history = [self.update(self.sample_batch(), extra_loss_fn) for _ in range(due)]
+        self.update_seconds += time.perf_counter() - start
         # An extra loss may report a metric on some updates only (e.g. when a batch holds no landmark).
         keys = dict.fromkeys(key for m in history for key in m)
         averaged = {key: float(np.mean([m[key] for m in history if key in m])) for key in keys}
@@ -336,8 +357,8 @@ class DoubleDQN:
         """target <- target + tau (online - target), i.e. (1 - tau) target + tau online."""
         rate = self.config.tau if tau is None else tau
         with torch.no_grad():
-            for target_param, online_param in zip(self.target.parameters(), self.online.parameters(), strict=True):
-                target_param.lerp_(online_param, rate)
+            # One fused pass over all parameters instead of one lerp per tensor.
+            torch._foreach_lerp_(self._target_params, self._online_params, rate)
 
     # ---------------------------------------------------------------- state
 

@@ -35,9 +35,10 @@ class FlatDQNAgent:
     name = "flat"
     learns = True
 
-    def __init__(self, obs_spec: ObsSpec, num_actions: int, config: DQNConfig | None = None):
+    def __init__(self, obs_spec: ObsSpec, num_actions: int, config: DQNConfig | None = None,
+                 device: str = "cpu"):
         self.spec = ObsSpec(tuple(k for k in obs_spec.keys if k.name in FLAT_KEYS))
-        self.dqn = DoubleDQN(self.spec, num_actions, config or DQNConfig())
+        self.dqn = DoubleDQN(self.spec, num_actions, config or DQNConfig(), device)
 
     def begin_episodes(self, state: GridState, envs: np.ndarray) -> None:
         return None

@@ -238,7 +238,7 @@ class HierarchicalAgent:
     learns = True
 
     def __init__(self, gmap: GridMap, obs_spec: ObsSpec, actions: tuple[Action, ...], pool: int,
-                 config: HierarchyConfig | None = None):
+                 config: HierarchyConfig | None = None, device: torch.device | str = "cpu"):
         self.config = config = config or HierarchyConfig()
         self.name = config.method
         self.map = gmap
@@ -255,9 +255,9 @@ class HierarchicalAgent:
         # Every component draws from its own stream of the seed (hrgl_bench.seeding): seed s's low level
         # shares nothing with seed s + 1's high level, as it did with seed + 1 offsets.
         self.high = DoubleDQN(self.high_spec, self.subgoals.num_actions,
-                              dataclasses.replace(config.high, seed=derived_seed(config.seed, "high")))
+                              dataclasses.replace(config.high, seed=derived_seed(config.seed, "high")), device)
         self.low = DoubleDQN(self.low_spec, len(self.low_actions),
-                             dataclasses.replace(config.low, seed=derived_seed(config.seed, "low")))
+                             dataclasses.replace(config.low, seed=derived_seed(config.seed, "low")), device)
         self._scale = np.float32(1.0 / max(h, w))
         self._norm = np.array([max(h - 1, 1), max(w - 1, 1)], dtype=np.float32)
         self._subgoal_rc = np.stack(np.divmod(self.subgoals.cells, w), axis=1).astype(np.float32)
@@ -592,16 +592,22 @@ class HierarchicalAgent:
         zero = q_all.sum() * 0.0
         if not self._psi_ready():
             return zero, {}
+        # psi, RND and the landmark tables live on the CPU; the loss is built there (.cpu() is differentiable)
+        # and handed back on the Q-network's device.
+        device = q_all.device
+        q_all = q_all.cpu()
+        position = batch.obs["position"].cpu()
+        battery = batch.obs["battery"].cpu() if "battery" in batch.obs else None
         temperature = self.high.config.temperature
         eps = self.adjacency.epsilon
         with torch.no_grad():
-            psi_s = self.adjacency.network(batch.obs["position"].float())
+            psi_s = self.adjacency.network(position.float())
         # pi is taken over the subgoals the high level may pick there: return-and-land and the subgoal
         # under the UAV are left out of the softmax. Were return-and-land in it unpenalised, the loss
         # would lower every subgoal's Q against it and the greedy policy would land at once.
         psi_g = self._psi_subgoals()
-        valid = self._loss_mask(batch.obs["position"], batch.obs.get("battery"))
-        total, metrics = zero, {}
+        valid = self._loss_mask(position, battery)
+        total, metrics = zero.cpu(), {}
         if self.config.lambda_adj > 0 and self.config.adjacency_mode == "soft":
             l_adj = adj.adjacency_loss(q_all, temperature, psi_s, psi_g, eps, valid)
             total = total + self.config.lambda_adj * l_adj
@@ -613,7 +619,7 @@ class HierarchicalAgent:
                 l_lm = self._landmark_loss(q_all[has], pseudo[has], psi_g, temperature, eps, valid[has])
                 total = total + self.config.lambda_lm * l_lm
                 metrics["loss_lm"] = float(l_lm.detach())
-        return total, metrics
+        return total.to(device), metrics
 
     def _landmark_loss(self, q, pseudo_norm, psi_g, temperature, eps, valid) -> torch.Tensor:
         if self.config.landmarks.loss_space == "cell":

@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from hrgl_bench.agents.dqn import DEVICES
 from hrgl_bench.runner.profiles import DEFAULT_PROFILE, PROFILES
 from hrgl_bench.runner.run import EXIT_OK, EXIT_OUTPUT, EXIT_USAGE, RunOptions, run_benchmark
 
@@ -57,6 +58,9 @@ def add_run_parser(sub: Subparsers) -> None:
                           "jobs one by one in this process (default: %(default)s)")
     run.add_argument("--threads", type=_positive, default=1, metavar="N",
                      help="torch threads per job (default: %(default)s, single-threaded jobs)")
+    run.add_argument("--device", choices=list(DEVICES), default="auto",
+                     help="torch device of the learners: auto uses a CUDA GPU where torch sees one (default: "
+                          "%(default)s)")
     run.add_argument("--out", type=Path, default=None, metavar="DIR",
                      help="output directory (default: runs/<suites>-<profile>)")
     run.add_argument("--resume", action="store_true",
@@ -78,7 +82,7 @@ def add_run_parser(sub: Subparsers) -> None:
 def _run(args: argparse.Namespace) -> int:
     options = RunOptions(suites=args.suite, methods=args.methods, seeds=args.seeds, profile=args.profile,
                          workers=args.workers, out=args.out, resume=args.resume, executor=args.executor,
-                         quiet=args.quiet, threads=args.threads, plots=args.plots)
+                         quiet=args.quiet, threads=args.threads, device=args.device, plots=args.plots)
     code = run_benchmark(options)
     if code != EXIT_OK or not (args.transfer or args.video):
         return code

@@ -44,6 +44,8 @@ class JobTask:
     """``module:function`` with run_job's signature; tests swap in one that raises."""
     threads: int = 1
     """torch threads of the job."""
+    device: str = "cpu"
+    """torch device of the job's learners (already resolved from ``auto``)."""
 
     @property
     def job_id(self) -> str:
@@ -105,7 +107,7 @@ def execute_job(task: JobTask, emit: Emit) -> JobResult:
     emit(JobStarted(task.job_id, f"pid {os.getpid()}"))
     try:
         res.clear_job(paths)
-        res.write_job_config(paths, spec, task.origin)
+        res.write_job_config(paths, spec, {**task.origin, "device": task.device})
     except OSError as exc:
         return JobResult(task.job_id, "unwritable", message=f"{paths.root}: {exc.strerror or exc}")
     try:
@@ -117,7 +119,7 @@ def execute_job(task: JobTask, emit: Emit) -> JobResult:
             emit(JobProgress(task.job_id, point.env_steps, total, dict(point.metrics)))
 
         checkpoint = paths.checkpoint
-        outcome = job(spec, checkpoint, on_point)
+        outcome = job(spec, checkpoint, on_point, device=task.device)
         res.write_job_outcome(paths, spec, outcome)
     except Exception as exc:  # a job's failure is data: record it and let the other jobs go on
         trace = traceback.format_exc()

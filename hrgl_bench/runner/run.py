@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
+from hrgl_bench.agents.dqn import resolve_device
 from hrgl_bench.methods import LEARNED
 from hrgl_bench.runner import results as res
 from hrgl_bench.runner.executor import DEFAULT_JOB_FUNCTION, Executor, JobFinished, JobTask, make_executor
@@ -42,6 +43,8 @@ class RunOptions:
     executor: str = "local"
     quiet: bool = False
     threads: int = 1
+    device: str = "auto"
+    """torch device of the learners: auto (a CUDA GPU where torch sees one), cpu or cuda."""
     plots: bool = True
     job_function: str = DEFAULT_JOB_FUNCTION
     suite_dirs: tuple[Path, ...] | None = None
@@ -75,7 +78,8 @@ def plan_jobs(suites: list[Suite], options: RunOptions, out: Path, origin: dict)
             if state is res.JobState.COMPLETE:
                 skipped.append(spec.job_id)
                 continue
-            todo.append(JobTask(spec, str(paths.root.resolve()), origin, options.job_function, options.threads))
+            todo.append(JobTask(spec, str(paths.root.resolve()), origin, options.job_function, options.threads,
+                                resolve_device(options.device)))
     # Longest first, so the last jobs to finish are short ones and the workers stay busy to the end.
     todo.sort(key=_cost, reverse=True)
     return Plan(todo, skipped)
@@ -119,6 +123,7 @@ def run_benchmark(options: RunOptions, out_stream: TextIO | None = None, err_str
         suites = load_suites(list(options.suites), list(options.suite_dirs) if options.suite_dirs else None)
         if options.workers < 0:
             raise ValueError(f"--workers must be >= 0, got {options.workers}")
+        resolve_device(options.device)  # a bad or unavailable device fails before any job starts
         if options.threads < 1:
             raise ValueError(f"--threads must be >= 1, got {options.threads}")
     except (SuiteError, UnknownNameError, ValueError) as exc:
