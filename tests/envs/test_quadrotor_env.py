@@ -218,6 +218,25 @@ def test_episode_draws_match_the_grid_core():
         assert np.array_equal(quad.coverage.target_map(0), grid.coverage.target_map(0))
 
 
+def test_action_masks_follow_the_grids_rule_on_the_flown_cell_and_battery():
+    config = task_config_for_map("urban", action_mask="return")
+    env = QuadrotorCoverageEnv(config)
+    _, info = env.reset(seed=3)
+    grid = GridCore(config, 1, seed=3)
+    grid.reset()
+    task = env.task
+    assert task.pos[0] == grid.pos[0]
+    np.testing.assert_array_equal(info["action_mask"], grid.action_masks()[0])
+    for _ in range(3):
+        action = int(np.flatnonzero(info["action_mask"][:4])[0])
+        _, _, _, _, info = env.step(action)
+        # The rule on the cell the vehicle is in, with the battery in whole grid actions.
+        expected = grid.masker(task.pos, np.floor(task.battery))[0]
+        np.testing.assert_array_equal(info["action_mask"], expected)
+        np.testing.assert_array_equal(env.action_masks(), expected)
+    env.close()
+
+
 # --- episode rules -----------------------------------------------------------------------------------------
 
 
