@@ -85,6 +85,9 @@ class LandmarkConfig:
     """The landmark loss's distance: psi-space hinge, or squared distance in cell space."""
     rnd_lr: float = 1e-3
     """Learning rate of the RND predictor."""
+    rnd_update_every: int = 8
+    """Env steps whose visited cells are pooled into one RND predictor update (one Adam step per env step
+    cost about as much as the rest of HRGL's bookkeeping together)."""
 
 
 @dataclass(frozen=True)
@@ -278,6 +281,7 @@ class HierarchicalAgent:
                                                                           seed=derived_seed(config.seed, "rnd")))
                     if config.uses_landmarks else None)
         self._coverage_landmarks = np.empty(0, dtype=np.int64)
+        self._rnd_cells: list[np.ndarray] = []  # visited cells awaiting the next RND update
         self._landmarks_at = -1
         self.last_metrics: dict[str, float] = {}
 
@@ -656,7 +660,10 @@ class HierarchicalAgent:
         coverage = state.coverage
         blocks = coverage.block_ids[coverage.layout.flat_to_padded(pos)]
         inside = coverage.block_uncovered[np.arange(len(pos)), blocks] > 0
-        self.rnd.update(pos)
+        self._rnd_cells.append(pos.copy())
+        if len(self._rnd_cells) >= self.config.landmarks.rnd_update_every:
+            self.rnd.update(np.concatenate(self._rnd_cells))
+            self._rnd_cells = []
         rows = np.flatnonzero(inside)
         if len(rows):
             novelty = self.rnd.novelty(pos[rows])
@@ -757,7 +764,8 @@ class HierarchicalAgent:
         if self.adjacency is not None:
             state["adjacency"] = self.adjacency.state_dict()
         if self.rnd is not None:
-            state["rnd"] = {"module": self.rnd.state_dict(), "optimizer": self.rnd.optimizer.state_dict()}
+            state["rnd"] = {"module": self.rnd.state_dict(), "optimizer": self.rnd.optimizer.state_dict(),
+                            "pending": [c.copy() for c in self._rnd_cells]}
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -771,3 +779,4 @@ class HierarchicalAgent:
         if self.rnd is not None:
             self.rnd.load_state_dict(state["rnd"]["module"])
             self.rnd.optimizer.load_state_dict(state["rnd"]["optimizer"])
+            self._rnd_cells = [np.asarray(c, dtype=np.int64) for c in state["rnd"].get("pending", [])]
