@@ -23,7 +23,7 @@ from hrgl_bench.agents.dqn import resolve_device
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid_core import GridCore, milestone_key
 from hrgl_bench.evaluation import run_episodes
-from hrgl_bench.methods import LEARNED, build_agent, method_config
+from hrgl_bench.methods import HIERARCHICAL, LEARNED, build_agent, method_config
 from hrgl_bench.seeding import stream
 from hrgl_bench.training import CurvePoint, TrainConfig, summarise, train
 
@@ -61,6 +61,8 @@ class JobOutcome:
     trajectory: list[tuple[int, int]]
     episodes: list[dict[str, Any]] = field(default_factory=list)
     """Every final-evaluation episode (see :func:`episode_rows`), so anyone can recompute a table."""
+    pretrained: dict[str, Any] | None = None
+    """The shared pretrained low level this job started from (cache key, its env steps and updates)."""
 
 
 def run_job(spec: JobSpec, checkpoint_path: Path | None = None,
@@ -71,6 +73,7 @@ def run_job(spec: JobSpec, checkpoint_path: Path | None = None,
     config = method_config(spec.base, spec.params, spec.seed, prefix=f"methods.{spec.method}")
     agent = build_agent(spec.base, config, spec.task, spec.seed, device=resolve_device(device))
     start = time.perf_counter()
+    pretrained = _start_from_pretrained(agent, spec, config, checkpoint_path)
     curve: list[CurvePoint] = []
     env_steps = updates = 0
     if spec.base in LEARNED:
@@ -87,7 +90,7 @@ def run_job(spec: JobSpec, checkpoint_path: Path | None = None,
         # Classical references do not learn: their curve is flat at their final performance.
         curve = [CurvePoint(0, 0.0, final), CurvePoint(spec.train.total_env_steps, 0.0, final)]
     return JobOutcome(final, curve, time.perf_counter() - start, env_steps, updates, log.trajectories[0],
-                      episode_rows(log.records, spec.seed, core.map.shape[1], eval_task.milestones))
+                      episode_rows(log.records, spec.seed, core.map.shape[1], eval_task.milestones), pretrained)
 
 
 EPISODE_COLUMNS = ("seed", "episode", "env", "start_row", "start_col", "start_battery", "coverage", "landed",
@@ -113,6 +116,19 @@ def episode_rows(records: list[dict[str, float]], seed: int, width: int,
             out[milestone_key(m)] = int(record[milestone_key(m)])
         rows.append(out)
     return rows
+
+
+def _start_from_pretrained(agent, spec: JobSpec, config, checkpoint_path: Path | None) -> dict[str, Any] | None:
+    """Load the suite run's shared pretrained low level into a hierarchical agent that asks for one."""
+    if spec.base not in HIERARCHICAL or config.pretrain_low_steps == 0:
+        return None
+    from hrgl_bench.agents.pretrain import pretrained_low_level
+
+    # <out>/<suite>/<method>/seed<S>/checkpoint.pt -> <out>/<suite>/pretrained/
+    cache = None if checkpoint_path is None else Path(checkpoint_path).parents[2] / "pretrained"
+    weights, key = pretrained_low_level(spec.task, config, cache)
+    agent.low.load_weights(weights)
+    return {"key": key, "env_steps": int(weights["env_steps"]), "updates": int(weights["updates"])}
 
 
 def _layout(task: TaskConfig) -> dict[str, Any]:

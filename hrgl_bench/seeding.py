@@ -27,6 +27,7 @@ PURPOSES: dict[str, int] = {
     "prefill": 15,
     "flat": 16,
     "reference": 17,
+    "pretrain": 18,
 }
 
 

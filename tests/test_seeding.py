@@ -24,7 +24,8 @@ def starts(seed, episodes: int = 6, n: int = 8) -> list[list[tuple[int, int]]]:
 def test_purposes_are_pinned():
     # Changing a purpose's number changes every stream, hence every published result.
     assert PURPOSES == {"train-envs": 1, "curve-eval": 2, "final-eval": 3, "high": 11, "low": 12, "rnd": 13,
-                        "adjacency": 14, "prefill": 15, "flat": 16, "reference": 17}
+                        "adjacency": 14, "prefill": 15, "flat": 16, "reference": 17,
+                        "pretrain": 18}
 
 
 def test_integer_seeds_keep_gymnasiums_seed_plus_i_convention():

@@ -375,6 +375,13 @@ class DoubleDQN:
             "sample_rng": self.sample_rng.bit_generator.state,
         }
 
+    def load_weights(self, state: Mapping[str, Any]) -> None:
+        """Start from another learner's networks and optimiser state (pretraining), keeping this learner's own
+        counters and random streams, so its schedules start from zero."""
+        self.online.load_state_dict(state["online"])
+        self.target.load_state_dict(state["target"])
+        self.optimizer.load_state_dict(state["optimizer"])
+
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.online.load_state_dict(state["online"])
         self.target.load_state_dict(state["target"])

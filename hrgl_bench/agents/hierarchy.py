@@ -113,6 +113,10 @@ class HierarchyConfig:
     task's ``return`` mask rule an option ends with the flight home whenever the budget demands it, so
     choosing to land early can only lose coverage; False removes that choice (it stays the only action
     when no subgoal fits)."""
+    pretrain_low_steps: int = 0
+    """Start the low level from a goal-reaching low level pretrained for this many env steps on random
+    subgoals, shared by every hierarchical method and seed of a suite run (:mod:`hrgl_bench.agents.pretrain`);
+    0 trains it from scratch in every job."""
     scripted_return: bool = True
     """Fly return-and-land down the map's home-distance field (the shortest path, as the planners do)
     instead of by the learned low level."""
@@ -133,6 +137,8 @@ class HierarchyConfig:
             raise ValueError(f"subgoal_horizon must be >= 1, got {self.subgoal_horizon}")
         if self.lambda_adj < 0 or self.lambda_lm < 0:
             raise ValueError("lambda_adj and lambda_lm must be >= 0")
+        if self.pretrain_low_steps < 0:
+            raise ValueError(f"pretrain_low_steps must be >= 0, got {self.pretrain_low_steps}")
         if self.random_subgoal_steps < 0:
             raise ValueError(f"random_subgoal_steps must be >= 0, got {self.random_subgoal_steps}")
 

@@ -111,6 +111,9 @@ def build_table(suite: res.SuiteResults, profile: str) -> SuiteTable:
     _mark_ceiling(rows)
     budget = suite.jobs[0].config["job"]["train"] | {"final_episodes": suite.jobs[0].config["job"]["final_episodes"]} \
         if suite.jobs else {}
+    pretrained = {int(j.final["pretrained_low"]["env_steps"]) for j in suite.jobs if j.final.get("pretrained_low")}
+    if pretrained:
+        budget["pretrained_low_steps"] = max(pretrained)
     return SuiteTable(suite.name, suite.meta, profile, metrics, rows, suite.incomplete, budget)
 
 
@@ -173,6 +176,10 @@ def table_markdown(table: SuiteTable) -> str:
              f"Profile `{table.profile}`: {budget.get('total_env_steps', '?')} training env steps per learned job, "
              f"{budget.get('final_episodes', '?')} final-evaluation episodes per seed, "
              f"{'/'.join(map(str, seeds)) or 0} seed{'' if seeds == [1] else 's'} per method.", ""]
+    if budget.get("pretrained_low_steps"):
+        lines += [f"The hierarchical methods start from one goal-reaching low level pretrained for "
+                  f"{budget['pretrained_low_steps']} env steps on random subgoals (shared by every hierarchical "
+                  "method and seed of the run; not counted in the training steps above).", ""]
     header = ["Method", "Seeds", *(m.title for m in table.metrics)]
     lines.append("| " + " | ".join(header) + " |")
     lines.append("|" + "|".join("---" for _ in header) + "|")

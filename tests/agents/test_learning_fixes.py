@@ -101,3 +101,26 @@ def test_subgoals_whose_round_trip_does_not_fit_the_battery_are_masked():
     np.testing.assert_array_equal(mask[0, :-1], fits & (cells != 0))
     assert mask[1, :-1].sum() == (cells != 0).sum()  # a full battery fits every subgoal
     assert not mask[1, -1] and mask[0, -1] == (not fits.any())  # no voluntary return-and-land
+
+
+def test_a_pretrained_low_level_is_made_once_and_shared(tmp_path, monkeypatch):
+    from hrgl_bench.agents import pretrain
+    from hrgl_bench.jobs import JobSpec, run_job
+    from hrgl_bench.training import TrainConfig
+
+    calls = []
+    original = pretrain.pretrain_low_level
+    monkeypatch.setattr(pretrain, "pretrain_low_level", lambda *a: calls.append(1) or original(*a))
+    task = TaskConfig(map="urban", battery_range=(30, 40), global_pool=3, action_mask="return", max_steps=40)
+    outcomes = {}
+    for base in ("hrl", "hrgl"):
+        params = {"subgoal_horizon": 4, "pretrain_low_steps": 240, "low": {"learning_starts": 64}}
+        spec = JobSpec("s", base, base, 0, task, params=params,
+                       train=TrainConfig(total_env_steps=80, num_envs=4, eval_every=80, eval_episodes=2, eval_envs=2),
+                       final_episodes=2)
+        outcomes[base] = run_job(spec, tmp_path / "s" / base / "seed0" / "checkpoint.pt")
+    assert len(calls) == 1  # the second method loaded the first one's file
+    files = sorted(p.name for p in (tmp_path / "s" / "pretrained").glob("*.pt"))
+    assert len(files) == 1 and files[0] == f"low-{outcomes['hrl'].pretrained['key']}.pt"
+    assert outcomes["hrl"].pretrained == outcomes["hrgl"].pretrained
+    assert outcomes["hrl"].pretrained["env_steps"] == 240 and outcomes["hrl"].pretrained["updates"] > 0
