@@ -8,6 +8,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from enum import IntEnum
 
+# The line-of-sight rules of hrgl_bench.envs.visibility (named here so this module imports nothing heavy).
+LINE_OF_SIGHT_RULES = ("segment", "uavsim")
+
 
 class Action(IntEnum):
     """Primitive actions. North is row - 1 (up in the text map and in renders)."""
@@ -50,7 +53,11 @@ class TaskConfig:
     """Everything that defines the coverage task and its observation, shared by both variants."""
 
     map: str = "urban"
-    """A shipped map name, a path to a ``.txt`` map, or a ``generated:HxW:seed=S`` spec."""
+    """A shipped map name, a path to a ``.txt`` map or a uavSim ``.png`` map, or a ``generated:HxW:seed=S``
+    spec."""
+    target_map: str | None = None
+    """A uavSim target PNG for a ``.png`` map; None uses ``<map stem>_target.png`` beside the map if it exists
+    (otherwise the map has no targets of its own and needs ``random_targets``)."""
     battery_range: tuple[int, int] = (50, 150)
     """Battery budget in actions, drawn uniformly (inclusive) per episode; every action costs 1."""
     sensor_half_size: int = 2
@@ -61,6 +68,12 @@ class TaskConfig:
     """Block side g of the average-pooled global maps."""
     allow_hover: bool = True
     """With False the action set is N, E, S, W, LAND."""
+    line_of_sight: str = "segment"
+    """``"segment"`` (a cell is seen when the segment between cell centres crosses no obstacle's interior) or
+    ``"uavsim"`` (uavSim's shadowing rays); see :mod:`hrgl_bench.envs.visibility`."""
+    start_cell: tuple[int, int] | None = None
+    """A fixed (row, col) start for every episode, e.g. to replay a uavSim scenario (with a fixed battery
+    ``battery_range=(b, b)``); None draws a landing cell per episode."""
     random_targets: bool = False
     """Regenerate targets every episode with the seeded target generator instead of the map's own."""
     target_fraction: tuple[float, float] = (0.2, 0.5)
@@ -92,6 +105,14 @@ class TaskConfig:
                  f"action_mask must be 'none', 'refused' or 'return', got {self.action_mask!r}")
         _require(all(0.0 < m <= 1.0 for m in self.milestones),
                  f"milestones must lie in (0, 1], got {self.milestones}")
+        _require(self.line_of_sight in LINE_OF_SIGHT_RULES,
+                 f"line_of_sight must be one of {', '.join(LINE_OF_SIGHT_RULES)}, got {self.line_of_sight!r}")
+        if self.start_cell is not None:
+            start = self.start_cell
+            _require(isinstance(start, tuple | list) and len(start) == 2
+                     and all(isinstance(v, int) and not isinstance(v, bool) for v in start),
+                     f"start_cell must be a (row, col) pair of integers, got {start!r}")
+            object.__setattr__(self, "start_cell", (int(start[0]), int(start[1])))
 
     @property
     def actions(self) -> tuple[Action, ...]:
@@ -127,6 +148,9 @@ MAP_PRESETS: dict[str, dict] = {
 
 
 def task_config_for_map(name: str, **overrides) -> TaskConfig:
-    """The registered default task on a shipped map, with ``overrides`` applied."""
-    preset = MAP_PRESETS.get(name.lower(), {})
-    return TaskConfig(map=name.lower(), **preset).with_overrides(**overrides)
+    """The registered default task on a map, with ``overrides`` applied. Shipped maps get their presets; any
+    other map (a path keeps its case) gets the plain :class:`TaskConfig` defaults."""
+    key = str(name).lower()
+    if key in MAP_PRESETS:
+        return TaskConfig(map=key, **MAP_PRESETS[key]).with_overrides(**overrides)
+    return TaskConfig(map=str(name)).with_overrides(**overrides)

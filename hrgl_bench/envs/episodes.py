@@ -24,7 +24,7 @@ class EpisodeStarts:
         self.config = config
         self.map = gmap
         self.num_envs = num_envs
-        self.landing_cells = np.flatnonzero(gmap.landing)
+        self.landing_cells = start_cells(config, gmap)
         self._battery = np.zeros((num_envs, BANK), dtype=np.int32)
         self._start = np.zeros((num_envs, BANK), dtype=np.int64)
         self._used = np.full(num_envs, BANK, dtype=np.int64)
@@ -68,4 +68,13 @@ class EpisodeStarts:
         from hrgl_bench.envs.generator import sample_targets
 
         return np.stack([sample_targets(self.map, self.rngs[i], self.config.target_fraction,
-                                        self.config.sensor_half_size) for i in envs.tolist()])
+                                        self.config.sensor_half_size, line_of_sight=self.config.line_of_sight)
+                         for i in envs.tolist()])
+
+
+def start_cells(config: TaskConfig, gmap: GridMap) -> np.ndarray:
+    """Flat cells an episode may start on: the fixed ``config.start_cell``, else every landing cell."""
+    if config.start_cell is not None:
+        row, col = config.start_cell
+        return np.array([row * gmap.shape[1] + col], dtype=np.int64)
+    return np.flatnonzero(gmap.landing)

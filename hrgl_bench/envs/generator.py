@@ -107,18 +107,19 @@ def _require(condition: bool, message: str) -> None:
 # --------------------------------------------------------------------------- target shapes
 
 
-def target_eligible_cells(gmap: GridMap, sensor_half_size: int = 2) -> np.ndarray:
+def target_eligible_cells(gmap: GridMap, sensor_half_size: int = 2, line_of_sight: str = "segment") -> np.ndarray:
     """``(H, W)`` bool of the cells that may hold a target: seeable from a reachable cell, not obstacle.
 
     Cached on the map, because :func:`sample_targets` needs it at every episode reset.
     """
-    return _eligible_and_index(gmap, sensor_half_size)[0]
+    return _eligible_and_index(gmap, sensor_half_size, line_of_sight)[0]
 
 
-def _eligible_and_index(gmap: GridMap, sensor_half_size: int) -> tuple[np.ndarray, np.ndarray]:
-    key = ("target_eligible", sensor_half_size)
+def _eligible_and_index(gmap: GridMap, sensor_half_size: int,
+                        line_of_sight: str = "segment") -> tuple[np.ndarray, np.ndarray]:
+    key = ("target_eligible", sensor_half_size, line_of_sight)
     if key not in gmap._cache:
-        eligible = seeable_cells(gmap, sensor_half_size) & ~gmap.obstacle
+        eligible = seeable_cells(gmap, sensor_half_size, line_of_sight) & ~gmap.obstacle
         eligible.setflags(write=False)
         flat = np.flatnonzero(eligible)
         flat.setflags(write=False)
@@ -214,7 +215,7 @@ def _count_range(total: int, fraction_range: tuple[float, float]) -> tuple[int, 
 
 def sample_targets(gmap: GridMap, rng: np.random.Generator,
                    fraction_range: tuple[float, float] = (0.2, 0.5),
-                   sensor_half_size: int = 2) -> np.ndarray:
+                   sensor_half_size: int = 2, *, line_of_sight: str = "segment") -> np.ndarray:
     """A fresh ``(H, W)`` bool target layer of random rectangles and blobs (uavSim style).
 
     The targets cover a fraction, drawn uniformly from ``fraction_range``, of the eligible cells:
@@ -225,7 +226,7 @@ def sample_targets(gmap: GridMap, rng: np.random.Generator,
     lo, hi = fraction_range
     if not 0.0 < lo <= hi <= 1.0:
         raise ValueError(f"fraction_range must satisfy 0 < low <= high <= 1, got {fraction_range}")
-    eligible, flat = _eligible_and_index(gmap, sensor_half_size)
+    eligible, flat = _eligible_and_index(gmap, sensor_half_size, line_of_sight)
     if flat.size == 0:
         raise MapError(gmap.source, "no cell can hold a target: nothing is seeable from a landing zone")
     return _paint_shapes(eligible, flat, rng, _count_range(flat.size, fraction_range), DEFAULT_TARGET_SHAPES)
@@ -380,7 +381,7 @@ def _draw_city(height: int, width: int, rng: np.random.Generator, cfg: CityGener
     # The layers the visibility and reachability caches depend on are unchanged, so reuse them.
     gmap = GridMap(name=name, obstacle=obstacle, nfz=nfz, landing=landing, target=target,
                    heights=heights, cell_size=cfg.cell_size, source=source, _cache=dict(layout._cache))
-    gmap._cache.pop(("target_eligible", cfg.sensor_half_size), None)
+    gmap._cache.pop(("target_eligible", cfg.sensor_half_size, "segment"), None)
     return gmap, _layout_quality(gmap, free_range)
 
 

@@ -23,7 +23,7 @@ import numpy as np
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker
 from hrgl_bench.envs.episodes import EpisodeStarts
-from hrgl_bench.envs.gridmap import GridMap, load_map, validate_map
+from hrgl_bench.envs.gridmap import GridMap, MapChecks, load_task_map, validate_map
 from hrgl_bench.envs.masks import ActionMasker, home_distances, move_tables
 from hrgl_bench.envs.observation import ObservationBuilder, layout_for
 from hrgl_bench.envs.visibility import cached_visibility, footprint_offsets
@@ -50,11 +50,19 @@ def task_masker(config: TaskConfig, gmap: GridMap, moves: MoveTables) -> ActionM
 def sensor_cells(gmap: GridMap, config: TaskConfig, coverage: CoverageTracker) -> np.ndarray:
     """``(H*W, F)`` padded indices each cell's camera sees; unseen offsets point at the padding cell."""
     h, w = gmap.shape
-    table = cached_visibility(gmap, config.sensor_half_size)
+    table = cached_visibility(gmap, config.sensor_half_size, config.line_of_sight)
     offsets = footprint_offsets(config.sensor_half_size)
     rows, cols = np.divmod(np.arange(h * w), w)
     cells = coverage.layout.to_padded(rows[:, None] + offsets[None, :, 0], cols[:, None] + offsets[None, :, 1])
     return np.where(table, cells, coverage.layout.padding_cell)
+
+
+def load_core_map(config: TaskConfig, num_envs: int, gmap: GridMap | None = None) -> GridMap:
+    """The task's map (or ``gmap``), validated for the task and checked to fit in memory with ``num_envs``."""
+    if gmap is None:
+        return load_task_map(config, num_envs)
+    validate_map(gmap, checks=MapChecks.for_task(config, num_envs))
+    return gmap
 
 
 @dataclass
@@ -74,9 +82,7 @@ class GridCore:
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.config = config
-        self.map = gmap if gmap is not None else load_map(config.map, sensor_half_size=config.sensor_half_size)
-        if gmap is not None:
-            validate_map(self.map, sensor_half_size=config.sensor_half_size)
+        self.map = load_core_map(config, num_envs, gmap)
         self.num_envs = num_envs
         self.actions = config.actions
         self.num_actions = len(self.actions)

@@ -16,8 +16,10 @@ key             dtype      shape                 content
 ``position``    float32    (N, 2)                (row, col) / (H - 1, W - 1), in [0, 1]
 ==============  =========  ====================  ==================================================
 
-Static channels depend only on the position, so their local crops come from a per-position table and
-their pooled maps are written once into the output buffer; only the target channels change per step.
+Static channels depend only on the position, so on maps up to :data:`STATIC_TABLE_BYTES` their local crops
+come from a per-position table (larger maps gather them from a strided view of the padded layers, with the
+same values), and their pooled maps are written once into the output buffer; only the target and ``uav``
+channels change per step.
 """
 
 from __future__ import annotations
@@ -35,6 +37,14 @@ from hrgl_bench.envs.gridmap import GridMap
 LOCAL_CHANNELS = ("obstacle", "nfz", "landing", "target")
 GLOBAL_CHANNELS = ("obstacle", "nfz", "landing", "target", "uav")
 OBS_KEYS = ("local", "global", "battery", "position")
+# Up to this size the static local crops are a per-position table (a gather of contiguous rows is the
+# fastest copy); beyond it they are cut from the padded layers at every build.
+STATIC_TABLE_BYTES = 64 * 2**20
+
+
+def static_local_table_bytes(height: int, width: int, local_size: int) -> int:
+    """Bytes of the per-position table of static local crops (3 uint8 channels of l x l per cell)."""
+    return height * width * 3 * local_size * local_size
 
 
 @dataclass(frozen=True)
@@ -79,16 +89,17 @@ class ObservationBuilder:
         self._crop_col = cols + layout.pad - l // 2
         statics = np.stack([layout.pad_layer(gmap.obstacle, 1), layout.pad_layer(gmap.nfz, 1),
                             layout.pad_layer(gmap.landing, 0)]).astype(np.uint8)
-        windows = sliding_window_view(statics, (l, l), axis=(1, 2))
-        self._static_local = np.ascontiguousarray(
-            windows[:, self._crop_row, self._crop_col].transpose(1, 0, 2, 3))
+        # (cells, 3, l, l) crops of a strided view: gathered per build, or once into a table on small maps.
+        self._static_windows = sliding_window_view(statics, (l, l), axis=(1, 2)).transpose(1, 2, 0, 3, 4)
+        self._static_local = None
+        if static_local_table_bytes(h, w, l) <= STATIC_TABLE_BYTES:
+            self._static_local = np.ascontiguousarray(self._static_windows[self._crop_row, self._crop_col])
         self._env_indices = np.arange(0)
         self._static_global = np.stack([
             _pool_static(gmap.obstacle, self.pool, 1.0), _pool_static(gmap.nfz, self.pool, 1.0),
             _pool_static(gmap.landing, self.pool, 0.0)])
         gh, gw = self._static_global.shape[1:]
-        self._uav_onehot = np.zeros((h * w, gh, gw), dtype=np.float32)
-        self._uav_onehot[np.arange(h * w), rows // self.pool, cols // self.pool] = 1.0
+        self._uav_row, self._uav_col = rows // self.pool, cols // self.pool
         self._position = np.stack([rows / max(h - 1, 1), cols / max(w - 1, 1)], axis=1).astype(np.float32)
         self.shape = ObservationShape(local=(4, l, l), global_=(5, gh, gw))
         self._inv_block_area = np.float32(1.0 / (self.pool * self.pool))
@@ -114,14 +125,20 @@ class ObservationBuilder:
         """Fill ``out`` (from :meth:`allocate`) for all envs; ``pos`` are flat map cells (N,)."""
         n = len(pos)
         local = out["local"]
-        local[:, :3] = self._static_local[pos]
+        if self._static_local is not None:
+            local[:, :3] = self._static_local[pos]
+        else:
+            local[:, :3] = self._static_windows[self._crop_row[pos], self._crop_col[pos]]
         local[:, 3] = coverage.windows(self.local_size)[self._env_index(n), self._crop_row[pos], self._crop_col[pos]]
         glob = out["global"]
         gh, gw = self.shape.global_[1:]
         # Written in place: at N = 1024 the temporaries cost as much as the arithmetic.
         np.multiply(coverage.block_uncovered[:, :-1].reshape(n, gh, gw), self._inv_block_area, out=glob[:, 3],
                     casting="unsafe")
-        glob[:, 4] = self._uav_onehot[pos]
+        # Cleared and set per build: a per-cell one-hot table would grow with the square of the map.
+        uav = glob[:, 4]
+        uav.fill(0.0)
+        uav[self._env_index(n), self._uav_row[pos], self._uav_col[pos]] = 1.0
         np.multiply(battery, self.battery_scale, out=out["battery"][:, 0], casting="unsafe")
         np.take(self._position, pos, axis=0, out=out["position"])
         return out

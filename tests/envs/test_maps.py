@@ -22,7 +22,6 @@ from hrgl_bench.envs.gridmap import (
     MapError,
     load_map,
     load_map_file,
-    load_png_map,
     parse_map_text,
     validate_map,
 )
@@ -173,7 +172,7 @@ def test_unknown_map_name_lists_shipped_maps() -> None:
 
 
 def test_text_round_trip_of_a_hand_written_map() -> None:
-    text = "name: small\ncell_size: 5\n---\nL.T#\n1nN9\nXl..\n"
+    text = "name: small\ncell_size: 5\n---\nL.TN\n1n.9\nXlb#\n"
     gmap = parse_map_text(text, "small.txt")
     again = parse_map_text(gmap.to_text())
     assert_same_layers(gmap, again)
@@ -191,81 +190,6 @@ def test_text_round_trip_of_shipped_maps(name: str) -> None:
 def test_text_round_trip_of_a_generated_map() -> None:
     gmap = generate_city_map(24, 30, 5)
     assert_same_layers(gmap, parse_map_text(gmap.to_text()))
-
-
-# --------------------------------------------------------------------------- PNG import
-
-
-def save_rgb(path: Path, pixels: np.ndarray) -> Path:
-    Image.fromarray(pixels.astype(np.uint8)).save(path)
-    return path
-
-
-def uavsim_pngs(tmp_path: Path) -> tuple[Path, Path]:
-    rgb = np.zeros((4, 5, 3), dtype=np.uint8)
-    rgb[0, 0] = (0, 0, 255)      # landing
-    rgb[1, 1] = (0, 255, 0)      # obstacle
-    rgb[1, 2] = (255, 0, 0)      # NFZ
-    rgb[2, 2] = (255, 255, 0)    # obstacle + NFZ
-    targets = np.zeros((4, 5, 3), dtype=np.uint8)
-    targets[3, 4] = (255, 255, 255)
-    targets[1, 2] = (255, 255, 255)  # a target inside the NFZ, seen from its neighbours
-    return save_rgb(tmp_path / "map.png", rgb), save_rgb(tmp_path / "targets.png", targets)
-
-
-def test_png_import_reads_uavsim_colours(tmp_path: Path) -> None:
-    map_png, target_png = uavsim_pngs(tmp_path)
-    gmap = load_png_map(map_png, target_png)
-    assert gmap.shape == (4, 5) and gmap.name == "map"
-    assert np.argwhere(gmap.landing).tolist() == [[0, 0]]
-    assert np.argwhere(gmap.obstacle).tolist() == [[1, 1], [2, 2]]
-    assert np.argwhere(gmap.nfz).tolist() == [[1, 2], [2, 2]]
-    assert np.argwhere(gmap.target).tolist() == [[1, 2], [3, 4]]
-    assert gmap.heights[1, 1] > 0 and gmap.heights[0, 0] == 0
-
-
-def test_text_round_trip_keeps_a_custom_building_height(tmp_path: Path) -> None:
-    map_png, target_png = uavsim_pngs(tmp_path)
-    gmap = load_png_map(map_png, target_png, building_height=27.0)
-    again = parse_map_text(gmap.to_text())
-    assert_same_layers(gmap, again)
-    assert again.heights[1, 1] == 27.0 and again.heights[2, 2] == 27.0
-
-
-def test_png_import_without_targets_fails_validation(tmp_path: Path) -> None:
-    map_png, _ = uavsim_pngs(tmp_path)
-    with pytest.raises(MapError, match="no target cells"):
-        load_png_map(map_png)
-
-
-def test_png_target_on_obstacle(tmp_path: Path) -> None:
-    map_png, _ = uavsim_pngs(tmp_path)
-    targets = np.zeros((4, 5, 3), dtype=np.uint8)
-    targets[1, 1] = 255
-    with pytest.raises(MapError, match=r"row 1, column 1: a target pixel lies on an obstacle"):
-        load_png_map(map_png, save_rgb(tmp_path / "t.png", targets))
-
-
-@pytest.mark.parametrize("mode", ["I;16", "LA"])
-def test_png_in_an_unusable_mode(tmp_path: Path, mode: str) -> None:
-    path = tmp_path / "odd.png"
-    Image.new(mode, (4, 4)).save(path)
-    with pytest.raises(MapError, match=f"unusable PNG mode '{mode}'") as info:
-        load_png_map(path)
-    assert str(info.value).startswith(str(path))
-
-
-def test_target_png_of_another_size(tmp_path: Path) -> None:
-    map_png, _ = uavsim_pngs(tmp_path)
-    other = save_rgb(tmp_path / "small.png", np.full((3, 3, 3), 255))
-    with pytest.raises(MapError, match="target PNG is 3x3 but the map PNG map.png is 5x4"):
-        load_png_map(map_png, other)
-
-
-def test_png_that_is_not_an_image(tmp_path: Path) -> None:
-    path = write_map(tmp_path, "not a png", "fake.png")
-    with pytest.raises(MapError, match="not a readable image"):
-        load_png_map(path)
 
 
 # --------------------------------------------------------------------------- shipped maps

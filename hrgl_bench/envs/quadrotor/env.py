@@ -123,9 +123,9 @@ from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker
 from hrgl_bench.envs.episodes import EpisodeStarts
 from hrgl_bench.envs.generator import target_eligible_cells
-from hrgl_bench.envs.grid_core import StepResult, build_move_tables, milestone_key, task_masker
+from hrgl_bench.envs.grid_core import StepResult, build_move_tables, load_core_map, milestone_key, task_masker
 from hrgl_bench.envs.grid_env import make_task_config
-from hrgl_bench.envs.gridmap import GridMap, load_map, validate_map
+from hrgl_bench.envs.gridmap import GridMap, MapError
 from hrgl_bench.envs.observation import ObservationBuilder, layout_for
 from hrgl_bench.envs.quadrotor import flight
 from hrgl_bench.envs.quadrotor.controller import ControllerParams, WaypointFollower
@@ -296,6 +296,23 @@ class QuadrotorConfig:
         return replace(self, **overrides)
 
 
+# Headroom between a low building's roof and the vehicle's centre at the nominal altitude, m: more than the
+# airframe's half-height plus the controller's altitude wobble.
+LOW_BUILDING_CLEARANCE = 1.0
+
+
+def check_low_buildings(gmap: GridMap, altitude: float) -> None:
+    """Low buildings are flown over, so each roof must stay :data:`LOW_BUILDING_CLEARANCE` below ``altitude``."""
+    if not gmap.low.any():
+        return
+    tallest = float(gmap.heights[gmap.low].max())
+    if tallest > altitude - LOW_BUILDING_CLEARANCE:
+        r, c = map(int, np.argwhere(gmap.low & (gmap.heights == tallest))[0])
+        raise MapError(gmap.source, f"a low building {tallest:g} m tall cannot be flown over at the nominal "
+                       f"altitude {altitude:g} m (it needs {LOW_BUILDING_CLEARANCE:g} m of clearance): lower it "
+                       "(low_building_height) or raise QuadrotorConfig.altitude", row=r, col=c)
+
+
 def split_overrides(overrides: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     """Keyword arguments split into TaskConfig fields and QuadrotorConfig fields (unknown names go to the
     TaskConfig side, whose error lists the valid ones)."""
@@ -412,9 +429,8 @@ class QuadrotorCoverageTask:
                  gmap: GridMap | None = None, render: bool = False):
         self.config = config
         self.quad = quad = quadrotor or QuadrotorConfig()
-        self.map = gmap if gmap is not None else load_map(config.map, sensor_half_size=config.sensor_half_size)
-        if gmap is not None:
-            validate_map(self.map, sensor_half_size=config.sensor_half_size)
+        self.map = load_core_map(config, 1, gmap)
+        check_low_buildings(self.map, quad.altitude)
         self.num_envs = 1
         self.mode = ActionMode(quad.action_mode)
         self.actions = config.actions
