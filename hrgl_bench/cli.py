@@ -19,15 +19,54 @@ def _default_gl() -> None:
         os.environ["MUJOCO_GL"] = "egl"
 
 
+MAP_HELP = ("shipped map name, a .txt map, a uavSim .png map (its targets from --targets or <stem>_target.png "
+            "beside it) or generated:HxW:seed=S")
+
+
+def _pair(text: str, what: str) -> tuple[int, int]:
+    try:
+        a, b = (int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what} must be two integers 'A,B', got {text!r}") from None
+    return a, b
+
+
+def _add_map_options(parser: argparse.ArgumentParser) -> None:
+    """The task options of every command that takes one map (see TaskConfig for their meaning)."""
+    parser.add_argument("--targets", default=None, metavar="PNG", help="uavSim target PNG for a .png map")
+    parser.add_argument("--random-targets", action="store_true", help="regenerate targets every episode")
+    parser.add_argument("--line-of-sight", default=None, choices=["segment", "uavsim"],
+                        help="line-of-sight rule (default: segment)")
+    parser.add_argument("--sensor-half-size", type=int, default=None, help="camera half-size r (default: 2)")
+    parser.add_argument("--start", type=lambda t: _pair(t, "--start"), default=None, metavar="ROW,COL",
+                        help="fixed start cell")
+    parser.add_argument("--battery", type=lambda t: _pair(t, "--battery"), default=None, metavar="LO,HI",
+                        help="battery range in actions (LO,LO for a fixed battery)")
+
+
+def _map_task(args: argparse.Namespace, map_spec: str):
+    """The TaskConfig for ``map_spec`` with the options of :func:`_add_map_options`."""
+    from hrgl_bench.envs.config import task_config_for_map
+
+    overrides = {"target_map": args.targets, "random_targets": args.random_targets or None,
+                 "line_of_sight": args.line_of_sight, "sensor_half_size": args.sensor_half_size,
+                 "start_cell": args.start, "battery_range": args.battery}
+    return task_config_for_map(map_spec, **{k: v for k, v in overrides.items() if v is not None})
+
+
 def _demo(args: argparse.Namespace) -> int:
     from hrgl_bench.agents.registry import make_reference_policy
-    from hrgl_bench.envs.config import task_config_for_map
     from hrgl_bench.envs.grid_core import GridCore
+    from hrgl_bench.envs.gridmap import MapError
     from hrgl_bench.envs.render import render_map_rgb, save_png
     from hrgl_bench.evaluation import run_episodes
 
-    config = task_config_for_map(args.map)
-    core = GridCore(config, 1, seed=args.seed)
+    try:
+        config = _map_task(args, args.map)
+        core = GridCore(config, 1, seed=args.seed)
+    except (MapError, ValueError) as exc:
+        print(f"hrgl-bench demo: {exc}", file=sys.stderr)
+        return 1
     policy = make_reference_policy(args.policy, seed=args.seed)
     log = run_episodes(policy, core, 1, record_trajectories=True)
     record = log.records[0]
@@ -37,7 +76,7 @@ def _demo(args: argparse.Namespace) -> int:
     for key in (k for k in record if k.startswith("steps_to_")):
         step = int(record[key])
         print(f"{key.replace('steps_to_', 'steps to ')}: {step if step >= 0 else 'not reached'}")
-    out = Path(args.out)
+    out = Path(args.out if args.out is not None else f"demo-output/{core.map.name}.png")
     out.parent.mkdir(parents=True, exist_ok=True)
     image = render_map_rgb(core.map, uncovered=core.coverage.uncovered_map(0), position=core.cell_of(0),
                            trajectory=log.trajectories[0], footprint_half_size=config.sensor_half_size,
@@ -84,12 +123,12 @@ def _bench_quadrotor(args: argparse.Namespace) -> int:
 
 
 def _export_scene(args: argparse.Namespace) -> int:
-    from hrgl_bench.envs.gridmap import MapError, load_map
+    from hrgl_bench.envs.gridmap import MapError, load_task_map
     from hrgl_bench.envs.quadrotor.scene import export_scene
 
     try:
-        gmap = load_map(args.map)
-    except MapError as exc:
+        gmap = load_task_map(_map_task(args, args.map))
+    except (MapError, ValueError) as exc:
         print(f"hrgl-bench export-scene: {exc}", file=sys.stderr)
         return 1
     print(f"wrote {export_scene(gmap, args.dir)}")
@@ -98,9 +137,34 @@ def _export_scene(args: argparse.Namespace) -> int:
 
 def _add_export_scene(sub) -> None:
     export = sub.add_parser("export-scene", help="write a map's MuJoCo scene as MJCF XML (for MuJoCo's viewer)")
-    export.add_argument("map", help="shipped map name or path to a .txt map")
+    export.add_argument("map", help=MAP_HELP)
     export.add_argument("dir", help="directory to write the XML (and any assets) into")
+    _add_map_options(export)
     export.set_defaults(handler=_export_scene)
+
+
+def _map_info(args: argparse.Namespace) -> int:
+    from hrgl_bench.envs.gridmap import MapError, format_report, load_task_map
+
+    try:
+        config = _map_task(args, args.map)
+        gmap = load_task_map(config)
+    except (MapError, ValueError) as exc:
+        print(f"hrgl-bench map: {exc}", file=sys.stderr)
+        return 1
+    print(format_report(gmap, config.sensor_half_size, config.line_of_sight))
+    if args.to_text:
+        Path(args.to_text).write_text(gmap.to_text(), encoding="utf-8")
+        print(f"wrote {args.to_text}")
+    return 0
+
+
+def _add_map_info(sub) -> None:
+    info = sub.add_parser("map", help="load and validate a map (e.g. a uavSim PNG) and print what it holds")
+    info.add_argument("map", help=MAP_HELP)
+    info.add_argument("--to-text", default=None, metavar="TXT", help="also write it in the text format")
+    _add_map_options(info)
+    info.set_defaults(handler=_map_info)
 
 
 def _bench_train(args: argparse.Namespace) -> int:
@@ -163,10 +227,11 @@ def _inspect(args: argparse.Namespace) -> int:
 
 def _add_demo(sub) -> None:
     demo = sub.add_parser("demo", help="roll out a reference policy on a map, print coverage, write a picture")
-    demo.add_argument("--map", default="urban", help="shipped map name or path to a .txt map (default: urban)")
+    demo.add_argument("--map", default="urban", help=MAP_HELP + " (default: urban)")
     demo.add_argument("--policy", default="greedy", help="greedy, boustrophedon or random (default: greedy)")
     demo.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
-    demo.add_argument("--out", default="demo-output/urban.png", help="PNG to write (default: %(default)s)")
+    demo.add_argument("--out", default=None, help="PNG to write (default: demo-output/<map name>.png)")
+    _add_map_options(demo)
     demo.set_defaults(handler=_demo)
 
 
@@ -202,7 +267,8 @@ def _subcommands() -> tuple[Callable[[argparse._SubParsersAction], None], ...]:
     from hrgl_bench.runner.commands import RUNNER_COMMANDS
     from hrgl_bench.transfer import TRANSFER_COMMANDS
 
-    return (*RUNNER_COMMANDS, *TRANSFER_COMMANDS, _add_demo, _add_bench, _add_inspect, _add_export_scene)
+    return (*RUNNER_COMMANDS, *TRANSFER_COMMANDS, _add_demo, _add_bench, _add_inspect, _add_export_scene,
+            _add_map_info)
 
 
 def build_parser() -> argparse.ArgumentParser:

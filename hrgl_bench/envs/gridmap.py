@@ -403,7 +403,7 @@ def _check_reachability(gmap: GridMap, checks: MapChecks, reject_cells) -> None:
     if len(parts) > 1:
         described = "; ".join(
             f"part {i + 1}: {int((gmap.landing & (labels == p)).sum())} landing cell(s) from "
-            f"{format_cells(np.argwhere(gmap.landing & (labels == p)), 1)}" for i, p in enumerate(parts[:4]))
+            f"{format_cells(np.argwhere(gmap.landing & (labels == p))[:1])}" for i, p in enumerate(parts[:4]))
         raise MapError(gmap.source, f"the landing zones lie in {len(parts)} parts that no flight connects "
                        f"({described}); a UAV starting in one could never reach the others")
     part = labels == parts[0]

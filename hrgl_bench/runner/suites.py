@@ -384,8 +384,11 @@ def _parse(path: Path, text: str, data: dict[str, Any]) -> Suite:
 
 
 def _resolve_map(spec: str, path: Path) -> str:
-    """Relative ``.txt`` maps are relative to the suite file; names and generated specs stay as they are."""
-    if spec.endswith(".txt") and not Path(spec).is_absolute():
+    """Relative ``.txt`` and ``.png`` maps (and target PNGs) are relative to the suite file; names and
+    generated specs stay as they are."""
+    if not isinstance(spec, str):
+        return spec
+    if Path(spec).suffix.lower() in (".txt", ".png") and not Path(spec).is_absolute():
         return str((path.parent / spec).resolve())
     return spec
 
@@ -407,6 +410,8 @@ def _task(check: _Checker, data: dict[str, Any], header: SuiteHeader,
     k = env.pop("subgoal_horizon", 10)
     if isinstance(k, bool) or not isinstance(k, int) or k < 1:
         raise check.error("env.subgoal_horizon", f"expected an integer >= 1 (k), got {k!r}")
+    if "target_map" in env:
+        env["target_map"] = _resolve_map(env["target_map"], check.path)
     base = TaskConfig(map=maps[0][1], milestones=(header.milestone,))
     task = check.build(TaskConfig, env, "env", base=base)
     _check_maps(check, task, maps)
