@@ -57,6 +57,8 @@ DEFAULT_HEIGHT_STEP = 5.0
 DEFAULT_LOW_BUILDING_HEIGHT = 2.0
 HEADER_KEYS = ("name", "cell_size", "building_height", "height_step", "low_building_height")
 LOW_BUILDING_CHAR = "b"
+# Largest length a header may give, m: nine height steps of it still fit a float32 height.
+MAX_METRES = 10_000.0
 # How many offending cells an error or a report lists before it says "and N more".
 CELLS_LISTED = 5
 
@@ -229,6 +231,9 @@ def _parse_float(source: str, line_no: int, key: str, value: str) -> float:
         raise MapError(source, f"header key '{key}' expects a number, got '{value}'", line=line_no) from None
     if not np.isfinite(number) or number <= 0:
         raise MapError(source, f"header key '{key}' must be a positive number, got '{value}'", line=line_no)
+    if number > MAX_METRES:
+        raise MapError(source, f"header key '{key}' must be at most {MAX_METRES:g} metres, got '{value}'",
+                       line=line_no)
     return number
 
 
