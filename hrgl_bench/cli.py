@@ -95,6 +95,12 @@ def _bench(args: argparse.Namespace) -> int:
         return _bench_mcap(args)
     if args.target == "train":
         return _bench_train(args)
+    if args.target == "map":
+        from hrgl_bench.envs.map_bench import format_map_benchmark, run_map_benchmark
+
+        for n in (int(v) for v in args.sizes.split(",")):
+            print(format_map_benchmark(run_map_benchmark(args.map_size, n)))
+        return 0
     if args.target == "quadrotor":
         return _bench_quadrotor(args)
     if args.target != "env":
@@ -237,7 +243,9 @@ def _add_demo(sub) -> None:
 
 def _add_bench(sub) -> None:
     bench = sub.add_parser("bench", help="benchmarks: env throughput, MuJoCo rendering fps, MCAP write cost")
-    bench.add_argument("target", choices=["env", "render", "mcap", "train", "quadrotor"], help="what to benchmark")
+    bench.add_argument("target", choices=["env", "render", "mcap", "train", "quadrotor", "map"],
+                       help="what to benchmark")
+    bench.add_argument("--map-size", type=int, default=512, help="map: side of the city map (default: 512)")
     bench.add_argument("--maps", default=None,
                        help="comma-separated maps (default: urban,mahan for env, urban,metropolis otherwise)")
     bench.add_argument("--sizes", default="1,64,1024", help="batched core sizes N (default: %(default)s)")
