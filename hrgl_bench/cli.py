@@ -150,11 +150,16 @@ def _add_export_scene(sub) -> None:
 
 
 def _map_info(args: argparse.Namespace) -> int:
+    import warnings
+
     from hrgl_bench.envs.gridmap import MapError, format_report, load_task_map
+    from hrgl_bench.envs.uavsim_png import MapImportWarning
 
     try:
         config = _map_task(args, args.map)
-        gmap = load_task_map(config)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", MapImportWarning)  # the report below lists the same
+            gmap = load_task_map(config)
     except (MapError, ValueError) as exc:
         print(f"hrgl-bench map: {exc}", file=sys.stderr)
         return 1
@@ -289,8 +294,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings meant for users (a map import's dropped targets) as one line each, without a source line."""
+    print(f"hrgl-bench: warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     _default_gl()
+    warnings.showwarning = _show_warning
     args = build_parser().parse_args(argv)
     handler: Handler = args.handler
     return handler(args)
