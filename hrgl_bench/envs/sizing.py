@@ -82,7 +82,7 @@ def estimate_core_bytes(shape: tuple[int, int], config: TaskConfig, num_envs: in
         # The visibility table (bool) and the sensor's padded indices (int64) per cell and footprint offset,
         # plus the int64 temporaries of building them.
         "sensor": cells * footprint * (1 + 8 + 8),
-        "moves": cells * actions * (8 + 1 + 1 + 8),
+        "moves": cells * actions * (8 + 1 + 1 + 8) + cells * 8,  # + the action masks' distances home
         "map": cells * 40 + padded * 8,
         "static crops": static_table if static_table <= STATIC_TABLE_BYTES else 0,
         "coverage": num_envs * (padded * 2 + (blocks + 1) * 4 + (cells if config.random_targets else 0)),
