@@ -124,19 +124,21 @@ def plot_ablation(suite: res.SuiteResults, path: Path) -> Path:
 
 
 def _eval_map(job: res.JobRecord):
-    from hrgl_bench.envs.gridmap import load_map
+    from hrgl_bench.envs.gridmap import MapChecks, load_map
 
     task = job.config["job"]["eval_task"] or job.config["job"]["task"]
-    return load_map(task["map"], sensor_half_size=task["sensor_half_size"]), task
+    checks = MapChecks(task["sensor_half_size"], task.get("line_of_sight", "segment"),
+                       not task.get("random_targets", False))
+    return load_map(task["map"], target_map=task.get("target_map"), checks=checks), task
 
 
-def uncovered_after(gmap, trajectory: list[list[int]], half_size: int) -> np.ndarray:
+def uncovered_after(gmap, trajectory: list[list[int]], half_size: int, rule: str = "segment") -> np.ndarray:
     """Targets the UAV never saw along ``trajectory`` (the camera acts after each step, not at the start)."""
     from hrgl_bench.envs.visibility import visible_mask
 
     seen = np.zeros(gmap.shape, dtype=bool)
     for row, col in trajectory[1:]:
-        seen |= visible_mask(gmap, int(row), int(col), half_size)
+        seen |= visible_mask(gmap, int(row), int(col), half_size, rule)
     return gmap.target & ~seen
 
 
@@ -148,7 +150,8 @@ def plot_trajectories(suite: res.SuiteResults, out_dir: Path) -> list[Path]:
     for meta in _method_meta(suite):
         job = _jobs_of(suite, meta["name"])[0]
         gmap, task = _eval_map(job)
-        uncovered = uncovered_after(gmap, job.trajectory, task["sensor_half_size"])
+        uncovered = uncovered_after(gmap, job.trajectory, task["sensor_half_size"],
+                                    task.get("line_of_sight", "segment"))
         covered = 1.0 - uncovered.sum() / max(1, gmap.target.sum())
         cell_px = max(4, min(16, 320 // max(gmap.shape)))
         image = render_map_rgb(gmap, uncovered=uncovered, trajectory=[tuple(p) for p in job.trajectory],
