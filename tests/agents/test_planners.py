@@ -19,7 +19,7 @@ from hrgl_bench.agents.planners import (
 )
 from hrgl_bench.envs.config import TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid_core import GridCore
-from hrgl_bench.envs.gridmap import SHIPPED_MAPS, parse_map_text, shipped_map_path
+from hrgl_bench.envs.gridmap import SHIPPED_MAPS, MapError, parse_map_text, shipped_map_path
 from hrgl_bench.evaluation import EpisodeLog, run_episodes
 
 PLANNERS = (GreedyFrontierPlanner, BoustrophedonPlanner)
@@ -259,13 +259,11 @@ T....#....T
 """
 
 
-@pytest.mark.parametrize("planner_cls", PLANNERS)
-def test_planners_stay_in_the_component_they_start_in(planner_cls):
-    log = play(planner_cls(), make_core(SPLIT, 40, num_envs=2, seed=0), episodes=6)
-    starts = {path[0] for path in log.trajectories}
-    assert starts == {(0, 0), (0, 10)}
-    assert all(r["landed"] == 1.0 and r["crashed"] == 0.0 for r in log.records)
-    assert all(r["coverage"] == pytest.approx(0.5) for r in log.records)
+def test_a_map_split_between_landing_zones_is_refused():
+    # Planners used to be tested for staying in their start's part of such a map; issue 11 makes the map
+    # invalid (a UAV starting in one part could never reach the other's cells), so no episode can start there.
+    with pytest.raises(MapError, match=r"landing zones lie in 2 parts .*\(0, 0\).*\(0, 10\)"):
+        make_core(SPLIT, 40, num_envs=2, seed=0)
 
 
 # --- every shipped map -------------------------------------------------------------------------------------
