@@ -215,6 +215,7 @@ def test_text_map_path_keeps_its_case(tmp_path: Path) -> None:
 
 
 def test_suite_file_maps_are_relative_to_the_suite(tmp_path: Path) -> None:
+    from hrgl_bench.runner.profiles import PROFILES
     from hrgl_bench.runner.suites import load_suite
 
     (tmp_path / "maps").mkdir()
@@ -225,7 +226,7 @@ def test_suite_file_maps_are_relative_to_the_suite(tmp_path: Path) -> None:
                      'line_of_sight = "uavsim"\nstart_cell = [0, 0]\n'
                      '[methods.greedy]\n'
                      + "".join(f"[profiles.{p}]\ntotal_env_steps = 400\neval_every = 200\n"
-                               for p in ("smoke", "quick", "paper")))
+                               for p in PROFILES))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MapImportWarning)
         loaded = load_suite(suite)
