@@ -91,7 +91,8 @@ class GridCoverageEnv(gym.Env):
 
     def action_masks(self) -> np.ndarray:
         """(A,) bool: the actions allowed in the current state (see :mod:`hrgl_bench.envs.masks`)."""
-        return self.core.action_masks()[0]
+        core = self.core
+        return core.masker.mask_one(int(core.pos[0]), min(int(core.battery[0]), core.max_steps - int(core.steps[0])))
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -82,6 +82,11 @@ class ActionMasker:
     margin: int = 0
     """Extra budget units kept in reserve by the return rule (the planners keep 1)."""
 
+    def __post_init__(self) -> None:
+        # Per (cell, action) tables, so a mask is two gathers and a compare (the single env asks every step).
+        object.__setattr__(self, "_not_refused", ~self.refused)
+        object.__setattr__(self, "_reserve_next", self.reserve(self.next_cell))
+
     @classmethod
     def for_map(cls, gmap: GridMap, actions: tuple[Action, ...], rule: MaskRule = "return",
                 margin: int = 0) -> ActionMasker:
@@ -106,16 +111,28 @@ class ActionMasker:
         pos = np.asarray(pos, dtype=np.int64).reshape(-1)
         if self.rule == "none":
             return np.ones((len(pos), self.num_actions), dtype=bool)
-        fallback = ~self.refused[pos]
+        fallback = self._not_refused[pos]
         if self.rule == "refused":
             return fallback
         left = np.floor(np.asarray(budget, dtype=np.float64)).astype(np.int64).reshape(-1, 1) - 1
-        allowed = fallback & (self.lands[pos] | (left >= self.reserve(self.next_cell[pos])))
+        allowed = fallback & (self.lands[pos] | (left >= self._reserve_next[pos]))
         stuck = ~allowed.any(axis=1)
         if stuck.any():
             allowed[stuck] = fallback[stuck]
             empty = ~allowed.any(axis=1)
             allowed[empty] = True
+        return allowed
+
+    def mask_one(self, pos: int, budget: float) -> np.ndarray:
+        """(A,) bool: :meth:`__call__` for one UAV with Python scalars (the single env's per-step path)."""
+        if self.rule == "none":
+            return np.ones(self.num_actions, dtype=bool)
+        fallback = self._not_refused[pos]
+        if self.rule == "refused":
+            return fallback.copy()
+        allowed = fallback & (self.lands[pos] | (int(budget // 1) - 1 >= self._reserve_next[pos]))
+        if not allowed.any():
+            allowed = fallback.copy() if fallback.any() else np.ones(self.num_actions, dtype=bool)
         return allowed
 
     def must_return(self, pos: np.ndarray, budget: np.ndarray) -> np.ndarray:

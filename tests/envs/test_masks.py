@@ -120,3 +120,14 @@ def test_gym_envs_expose_the_mask_in_info_and_action_masks():
     _, info = vec.reset(seed=1)
     assert info["action_mask"].shape == (3, 6) and info["action_mask"][:, LAND].all()
     np.testing.assert_array_equal(vec.unwrapped.action_masks(), info["action_mask"])
+
+
+def test_the_single_env_path_equals_the_batched_rule():
+    gmap = parse_map_text("L.#.L\n..#..\n..T..\n")
+    for rule in ("none", "refused", "return"):
+        masker = ActionMasker.for_map(gmap, tuple(Action), rule)
+        cells = np.flatnonzero(~gmap.blocked.reshape(-1))
+        for budget in (1, 2, 3, 5, 9):
+            batched = masker(cells, np.full(len(cells), budget))
+            for row, cell in enumerate(cells):
+                np.testing.assert_array_equal(masker.mask_one(int(cell), budget), batched[row])
