@@ -192,6 +192,18 @@ def test_low_buildings_are_boxes_below_flight_altitude(tmp_path: Path) -> None:
         QuadrotorCoverageTask(TaskConfig(map="x"), QuadrotorConfig(altitude=2.5), gmap=gmap)
 
 
+def test_the_quadrotor_flies_over_a_low_building() -> None:
+    from hrgl_bench.envs.quadrotor.env import QuadrotorCoverageTask
+
+    gmap = parse_map_text("Lbb.T\n.....\n", "low.txt")
+    task = QuadrotorCoverageTask(TaskConfig(map="x", battery_range=(20, 20), global_pool=2), seed=0, gmap=gmap)
+    task.reset()
+    east = task.actions.index(Action.EAST)
+    for col in (1, 2, 3):
+        task.step_one(east)
+        assert task.cell_of(0) == (0, col) and not task.crashed[0] and not task.done[0]
+
+
 # --------------------------------------------------------------------------- a map is a name or a path
 
 
