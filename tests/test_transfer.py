@@ -68,6 +68,10 @@ hierarchy = { high = { learning_starts = 4 } }
 total_env_steps = 32
 eval_every = 16
 
+[profiles.standard]
+total_env_steps = 48
+eval_every = 24
+
 [profiles.paper]
 total_env_steps = 64
 eval_every = 32
