@@ -141,12 +141,11 @@ def test_return_and_land_flies_home_and_lands():
     assert result.terminated[0] and core.landed[0]
 
 
-def test_hindsight_relabels_each_option_with_the_cell_it_reached():
-    agent = make_agent("hrl", subgoal_horizon=4)
-    core = tiny_core()
+def explore_steps(agent, core: GridCore, steps: int) -> None:
+    """Act, step and observe for up to ``steps`` steps of env 0's first episode (no updates)."""
     obs = core.reset()
-    agent.begin_episodes(core, np.arange(1))
-    for _ in range(4):
+    agent.begin_episodes(core, np.arange(core.num_envs))
+    for _ in range(steps):
         actions = agent.act(obs, core, explore=True)
         before = {k: v.copy() for k, v in obs.items()}
         result = core.step(actions)
@@ -154,6 +153,11 @@ def test_hindsight_relabels_each_option_with_the_cell_it_reached():
         obs = core.observe()
         if result.terminated[0]:
             break
+
+
+def test_hindsight_relabels_each_option_with_the_cell_it_reached():
+    agent = make_agent("hrl", subgoal_horizon=4)
+    explore_steps(agent, tiny_core(), 4)
     replay = agent.low.replay
     relabelled = replay.size - 4
     assert relabelled >= 1

@@ -13,22 +13,13 @@ from hrgl_bench.envs.gridmap import parse_map_text
 from hrgl_bench.evaluation import run_episodes
 from hrgl_bench.methods import build_agent, method_config
 from hrgl_bench.runner.suites import load_suites
-from tests.agents.test_hierarchy import TINY, make_agent, tiny_core
+from tests.agents.test_hierarchy import TINY, explore_steps, make_agent, tiny_core
 
 
 def test_hindsight_relabels_do_not_count_as_env_steps():
     agent = make_agent("hrl", subgoal_horizon=4)
     core = tiny_core()
-    obs = core.reset()
-    agent.begin_episodes(core, np.arange(1))
-    for _ in range(12):
-        actions = agent.act(obs, core, explore=True)
-        before = {k: v.copy() for k, v in obs.items()}
-        result = core.step(actions)
-        agent.observe(before, actions, result, core.observe(), core)
-        obs = core.observe()
-        if result.terminated[0]:
-            break
+    explore_steps(agent, core, 12)
     stepped = int(core.steps[0])
     assert agent.low.replay.size > stepped  # relabelled copies were stored ...
     assert agent.low.env_steps == stepped  # ... but only real steps were counted
