@@ -37,7 +37,7 @@ from hrgl_bench.agents.flat import subset
 from hrgl_bench.agents.networks import ObsSpec
 from hrgl_bench.agents.subgoals import SubgoalSpace, build_subgoal_space
 from hrgl_bench.envs.config import Action
-from hrgl_bench.envs.grid_core import StepResult
+from hrgl_bench.envs.grid_core import StepResult, sensor_cells
 from hrgl_bench.envs.gridmap import GridMap
 from hrgl_bench.envs.masks import ActionMasker, distance_field
 from hrgl_bench.seeding import derived_seed, stream
@@ -189,6 +189,7 @@ class _Episodes:
         self.last_low_action = np.zeros(n, dtype=np.int64)
         self.scripted = np.zeros(n, dtype=bool)
         self.last_low_mask: np.ndarray | None = None
+        self.sensor: np.ndarray | None = None  # (H*W, F) camera cells per cell, for the flight home
         self.hindsight: _OptionHistory | None = None
 
 
@@ -362,13 +363,21 @@ class HierarchicalAgent:
             ctx.scripted = ctx.returning.copy()
             if ctx.scripted.any():
                 home = np.flatnonzero(ctx.scripted)
-                actions[home] = self.masker.home_step(state.pos[home])
+                actions[home] = self.masker.home_step(state.pos[home], self._view_gains(ctx, state, home))
         actions[ctx.returning & (state.pos == ctx.subgoal)] = self.land_index
         ctx.last_low_obs = {k: v.copy() for k, v in low_obs.items()}
         ctx.last_low_action = low_choice
         ctx.last_pos = state.pos.copy()
         ctx.acted += 1
         return actions
+
+    def _view_gains(self, ctx: _Episodes, state: GridState, rows: np.ndarray) -> np.ndarray:
+        """(len(rows), A) uncovered targets the camera would see after each action: the flight home takes the
+        shortest path that sees the most on the way, as the planners' does."""
+        if ctx.sensor is None:
+            ctx.sensor = sensor_cells(state.map, state.config, state.coverage)
+        seen = ctx.sensor[self.masker.next_cell[state.pos[rows]]]  # (R, A, F) padded cells
+        return state.coverage.uncovered[rows[:, None, None], seen].sum(axis=2).astype(np.float64)
 
     def _random_choice(self, mask: np.ndarray) -> np.ndarray:
         """A uniform pick among each row's allowed high-level actions (the prefill's exploration)."""

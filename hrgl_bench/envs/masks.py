@@ -142,13 +142,16 @@ class ActionMasker:
         left = np.floor(np.asarray(budget, dtype=np.float64)).astype(np.int64).reshape(-1)
         return left < self.reserve(pos) + 2
 
-    def home_step(self, pos: np.ndarray) -> np.ndarray:
-        """(N,) the action index that flies one cell closer to home (LAND on a landing cell): the first
-        non-refused move, in the action set's order, whose next cell has a smaller home distance."""
+    def home_step(self, pos: np.ndarray, gains: np.ndarray | None = None) -> np.ndarray:
+        """(N,) the action index that flies one cell closer to home (LAND on a landing cell): among the
+        non-refused moves whose next cell has a smaller home distance, the one with the largest ``gains``
+        (N, A) (e.g. the uncovered targets its camera would see, as the planners choose), ties and
+        ``gains=None`` going to the first in the action set's order."""
         pos = np.asarray(pos, dtype=np.int64).reshape(-1)
         here = self.home_dist[pos]
         closer = (self.home_dist[self.next_cell[pos]] < here[:, None]) & ~self.refused[pos] & ~self.lands[pos]
-        choice = np.argmax(closer, axis=1)
+        score = closer.astype(np.float64) if gains is None else np.where(closer, 1.0 + gains, 0.0)
+        choice = np.argmax(score, axis=1)
         on_pad = self.lands[pos].any(axis=1)
         land = np.argmax(self.lands[pos], axis=1)
         return np.where(on_pad, land, choice).astype(np.int64)

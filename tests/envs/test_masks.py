@@ -131,3 +131,12 @@ def test_the_single_env_path_equals_the_batched_rule():
             batched = masker(cells, np.full(len(cells), budget))
             for row, cell in enumerate(cells):
                 np.testing.assert_array_equal(masker.mask_one(int(cell), budget), batched[row])
+
+
+def test_home_step_takes_the_closer_move_that_sees_most():
+    masker = ActionMasker.for_map(parse_map_text("L..\n...\n..T\n"), tuple(Action), "return")
+    centre = np.array([4])  # (1, 1): north (0, 1) and west (1, 0) are both one step closer to the pad
+    assert masker.home_step(centre).tolist() == [N]  # no gains: the first in the action order
+    gains = np.zeros((1, 6))
+    gains[0, W], gains[0, E], gains[0, N] = 5.0, 9.0, 3.0  # east is not closer: never chosen
+    assert masker.home_step(centre, gains).tolist() == [W]
