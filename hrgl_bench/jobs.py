@@ -9,8 +9,6 @@ load with a message naming what differs.
 from __future__ import annotations
 
 import dataclasses
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,10 +23,10 @@ from hrgl_bench.envs.grid_core import GridCore, milestone_key
 from hrgl_bench.evaluation import run_episodes
 from hrgl_bench.methods import HIERARCHICAL, LEARNED, build_agent, method_config
 from hrgl_bench.seeding import stream
+from hrgl_bench.storage import CheckpointError, read_checkpoint, write_checkpoint
 from hrgl_bench.training import CurvePoint, TrainConfig, summarise, train
 
-CHECKPOINT_FORMAT = "hrgl-bench-agent"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_KIND = "agent"
 
 
 @dataclass(frozen=True)
@@ -139,35 +137,39 @@ def _layout(task: TaskConfig) -> dict[str, Any]:
 
 
 def save_agent(path: Path, agent, spec: JobSpec) -> Path:
-    payload = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "base": spec.base,
-               "method": spec.method, "params": spec.params, "seed": spec.seed,
+    """Write the agent's checkpoint (hrgl_bench/storage.py's format: tensors and JSON, nothing executable)."""
+    payload = {"base": spec.base, "method": spec.method, "params": spec.params, "seed": spec.seed,
                "task": task_to_dict(spec.task), "layout": _layout(spec.task), "state": agent.state_dict()}
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        torch.save(payload, tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    return write_checkpoint(path, CHECKPOINT_KIND, payload)
 
 
-class CheckpointLayoutError(ValueError):
+class CheckpointLayoutError(CheckpointError):
     """A checkpoint made for another map size, observation layout or action set."""
 
 
+def _checked_payload(path: Path, payload: dict[str, Any]) -> dict[str, Any]:
+    """The payload's header fields, type-checked, so a damaged file fails here with its name, not deep inside."""
+    from hrgl_bench.methods import METHOD_BASES
+
+    expected = {"base": str, "method": str, "params": dict, "seed": int, "layout": dict, "state": dict}
+    for key, kind in expected.items():
+        if not isinstance(payload.get(key), kind) or isinstance(payload.get(key), bool):
+            raise CheckpointError(f"{path}: corrupt checkpoint ({key!r} is missing or not a {kind.__name__})")
+    if payload["base"] not in METHOD_BASES:
+        raise CheckpointError(f"{path}: corrupt checkpoint (unknown method family {payload['base']!r})")
+    layout = payload["layout"]
+    if not isinstance(layout.get("observation"), dict) or "map_shape" not in layout or "num_actions" not in layout:
+        raise CheckpointError(f"{path}: corrupt checkpoint (layout)")
+    return payload
+
+
 def load_agent(path: Path, task: TaskConfig):
-    """Rebuild the agent saved at ``path`` for ``task``; refuses a checkpoint of another layout."""
+    """The one loader of agent checkpoints: rebuild the agent saved at ``path`` for ``task``.
+
+    Raises :class:`~hrgl_bench.storage.CheckpointError` (one line, naming the file) for a missing, corrupt,
+    foreign or older file, and :class:`CheckpointLayoutError` for a checkpoint of another layout."""
     path = Path(path)
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: checkpoint not found") from None
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path}: not an hrgl-bench agent checkpoint")
+    payload = _checked_payload(path, read_checkpoint(path, CHECKPOINT_KIND))
     saved, wanted = payload["layout"], _layout(task)
     problems = [f"{key}: {saved[key]} in checkpoint, {wanted[key]} for this task"
                 for key in ("map_shape", "num_actions") if saved[key] != wanted[key]]
@@ -177,10 +179,19 @@ def load_agent(path: Path, task: TaskConfig):
             problems.append(f"observation '{key}': {a} in checkpoint, {b} for this task")
     if problems:
         raise CheckpointLayoutError(f"{path}: checkpoint does not fit the task: " + "; ".join(problems))
-    config = method_config(payload["base"], payload["params"], payload["seed"])
-    agent = build_agent(payload["base"], config, task, payload["seed"])
-    agent.load_state_dict(payload["state"])
+    try:
+        config = method_config(payload["base"], payload["params"], payload["seed"])
+        agent = build_agent(payload["base"], config, task, payload["seed"])
+        agent.load_state_dict(payload["state"])
+    except (KeyError, TypeError, ValueError, RuntimeError, IndexError) as exc:
+        # The layout matched, so a failure here is a damaged or hand-edited state, not a wrong task.
+        raise CheckpointError(f"{path}: corrupt checkpoint (agent state: {_one_line(exc)})") from None
     return agent, payload
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return (text[0] if text else type(exc).__name__)[:200]
 
 
 def task_to_dict(task: TaskConfig) -> dict[str, Any]:

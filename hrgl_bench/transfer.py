@@ -1177,12 +1177,12 @@ def options_from_args(args: argparse.Namespace, *, video: bool, out: Path | None
 
 def transfer_command(options: TransferOptions, out_stream: TextIO, err: TextIO) -> int:
     """Run the transfer evaluation and print its tables; returns an exit status."""
-    from hrgl_bench.jobs import CheckpointLayoutError
     from hrgl_bench.runner.results import OutputError
+    from hrgl_bench.storage import CheckpointError
 
     try:
         report = run_transfer(options, err)
-    except (TransferError, CheckpointLayoutError, FileNotFoundError) as exc:
+    except (TransferError, CheckpointError, FileNotFoundError) as exc:
         print(f"hrgl-bench transfer: {exc}", file=err)
         return EXIT_USAGE
     except (OutputError, OSError) as exc:
@@ -1305,13 +1305,13 @@ def render_request(request: RenderRequest, err: TextIO) -> RolloutReport:
 
 
 def _render_command(args: argparse.Namespace) -> int:
-    from hrgl_bench.jobs import CheckpointLayoutError
+    from hrgl_bench.storage import CheckpointError
 
     try:
         request = RenderRequest(args.suite, args.method, args.out, args.checkpoint, args.seed, args.run,
                                 args.profile, args.mode, args.variant, args.grid, args.mcap, video_settings(args))
         report = render_request(request, sys.stderr)
-    except (TransferError, CheckpointLayoutError, FileNotFoundError) as exc:
+    except (TransferError, CheckpointError, FileNotFoundError) as exc:
         print(f"hrgl-bench render: {exc}", file=sys.stderr)
         return EXIT_USAGE
     metrics = report.metrics
@@ -1345,11 +1345,11 @@ def run_after_benchmark(args: argparse.Namespace, out_stream: TextIO | None = No
     options = options_from_args(args, video=args.video)
     if args.transfer:
         return transfer_command(options, out_stream, err)
-    from hrgl_bench.jobs import CheckpointLayoutError
+    from hrgl_bench.storage import CheckpointError
 
     try:
         render_run_videos(options, err)
-    except (TransferError, CheckpointLayoutError, FileNotFoundError) as exc:
+    except (TransferError, CheckpointError, FileNotFoundError) as exc:
         print(f"hrgl-bench run --video: {exc}", file=err)
         return EXIT_USAGE
     return EXIT_OK

@@ -1,9 +1,9 @@
-"""One-file checkpoints of a :class:`DoubleDQN`: weights, config, optimiser, counters, RNG states and,
+"""Exact-resume files of a single :class:`DoubleDQN`: weights, config, optimiser, counters, RNG states and,
 optionally, the replay buffer.
 
-Files are written atomically (a temp file in the same directory, fsync, ``os.replace``), so a run
-killed mid-save leaves the previous checkpoint intact. Everything inside is tensors or plain python
-values, so loading uses ``torch.load(weights_only=True)`` and never unpickles arbitrary objects.
+The file format, its atomic writer and its reader are :mod:`hrgl_bench.storage`'s (tensors and JSON, read with
+``torch.load(weights_only=True)``: loading never runs code); this module only decides what goes in. Benchmark
+agents are saved and loaded by :func:`hrgl_bench.jobs.save_agent` / :func:`~hrgl_bench.jobs.load_agent`.
 
 Loading into an agent first checks that the checkpoint was made for the same observation layout,
 action count and network architecture, and raises :class:`CheckpointMismatchError` naming each
@@ -12,10 +12,8 @@ difference; a silent shape error deep in ``load_state_dict`` is what this replac
 
 from __future__ import annotations
 
-import contextlib
 import os
 import random
-import tempfile
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -25,9 +23,10 @@ import torch
 
 from hrgl_bench.agents.dqn import ARCHITECTURE_FIELDS, DoubleDQN, DQNConfig
 from hrgl_bench.agents.networks import ObsSpec
+from hrgl_bench.storage import read_checkpoint as read_checkpoint_file
+from hrgl_bench.storage import write_checkpoint
 
-FORMAT = "hrgl_bench.double_dqn"
-FORMAT_VERSION = 1
+KIND = "double_dqn"
 
 
 class CheckpointMismatchError(ValueError):
@@ -54,41 +53,13 @@ class CheckpointInfo:
 
 
 def _global_rng_state() -> dict[str, Any]:
-    numpy_state = np.random.get_state(legacy=False)
-    numpy_state["state"]["key"] = torch.from_numpy(numpy_state["state"]["key"].astype(np.int64))
-    return {"python": random.getstate(), "numpy": numpy_state, "torch": torch.get_rng_state()}
+    return {"python": random.getstate(), "numpy": np.random.get_state(legacy=False), "torch": torch.get_rng_state()}
 
 
 def _restore_global_rng(state: dict[str, Any]) -> None:
-    numpy_state = dict(state["numpy"])
-    numpy_state["state"] = dict(numpy_state["state"])
-    numpy_state["state"]["key"] = numpy_state["state"]["key"].numpy().astype(np.uint32)
-    np.random.set_state(numpy_state)
+    np.random.set_state(state["numpy"])
     random.setstate(state["python"])
     torch.set_rng_state(state["torch"])
-
-
-def _atomic_save(payload: dict[str, Any], path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            torch.save(payload, handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp_name, 0o644)  # mkstemp creates 0600; checkpoints are ordinary result files
-        os.replace(tmp_name, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp_name)
-        raise
-    # Persist the rename itself; without this a power cut can forget the new directory entry.
-    with contextlib.suppress(OSError):
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
 
 
 def save_checkpoint(
@@ -101,13 +72,10 @@ def save_checkpoint(
     """Writes ``agent`` to ``path`` atomically and returns the path.
 
     ``include_replay`` is needed for a bit-exact resume of training (it can be hundreds of MB).
-    ``extra`` is caller state stored alongside (runner counters, env seeds); keep it to tensors and
-    plain python values so it loads with ``weights_only=True``.
+    ``extra`` is caller state stored alongside (runner counters, env seeds): tensors, numpy arrays and plain
+    python values (see :mod:`hrgl_bench.storage`).
     """
-    target = Path(path)
     payload = {
-        "format": FORMAT,
-        "version": FORMAT_VERSION,
         "obs_spec": agent.spec.to_dict(),
         "num_actions": agent.num_actions,
         "config": agent.config.to_dict(),
@@ -116,19 +84,12 @@ def save_checkpoint(
         "global_rng": _global_rng_state(),
         "extra": dict(extra or {}),
     }
-    _atomic_save(payload, target)
-    return target
+    return write_checkpoint(path, KIND, payload)
 
 
 def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The raw payload (CPU tensors), after checking it is a checkpoint of this format."""
-    source = Path(path)
-    payload = torch.load(source, map_location="cpu", weights_only=True)
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise ValueError(f"{source} is not a {FORMAT} checkpoint")
-    if payload.get("version") != FORMAT_VERSION:
-        raise ValueError(f"{source} has checkpoint version {payload.get('version')}, expected {FORMAT_VERSION}")
-    return payload
+    """The raw payload (CPU tensors); :class:`~hrgl_bench.storage.CheckpointError` for any other file."""
+    return read_checkpoint_file(path, KIND)
 
 
 def compatibility_problems(payload: dict[str, Any], agent: DoubleDQN, strict_config: bool) -> list[str]:
@@ -194,7 +155,7 @@ def _apply(
     return CheckpointInfo(source, agent.env_steps, agent.updates, replay_restored, payload["extra"])
 
 
-def load_agent(
+def load_dqn(
     path: str | os.PathLike[str], device: torch.device | str = "cpu", load_replay: bool = False
 ) -> DoubleDQN:
     """Builds a fresh agent from the spec, action count and config stored in ``path``, then loads it."""

@@ -205,10 +205,9 @@ def save_png(rgb: np.ndarray, path: str | Path) -> Path:
     arr = np.asarray(rgb)
     if arr.dtype != np.uint8 or arr.ndim != 3 or arr.shape[2] != 3:
         raise ValueError(f"expected an (H, W, 3) uint8 image, got {arr.dtype} {arr.shape}")
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(arr).save(out, format="PNG", optimize=True)
-    return out
+    from hrgl_bench.storage import atomic_write
+
+    return atomic_write(path, lambda handle: Image.fromarray(arr).save(handle, format="PNG", optimize=True))
 
 
 def _gallery_title(gmap: GridMap) -> str:

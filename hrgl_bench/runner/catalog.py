@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import TextIO
 
@@ -81,6 +80,7 @@ def evaluate_checkpoint(checkpoint: Path, suite: Suite, episodes: int, seed: int
               f"{m:.0%} {metrics[f'arrival_{m:.2f}']:.0%}, steps to {m:.0%} {metrics[f'steps_to_{m:.2f}']:.1f} "
               f"(misses count as {task.max_steps or task.battery_range[1]})", file=stream)
     if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+        from hrgl_bench.storage import atomic_write_json
+
+        atomic_write_json(json_out, results)
     return results

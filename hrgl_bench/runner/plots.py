@@ -17,11 +17,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from PIL import Image  # noqa: E402
 
 from hrgl_bench.runner import results as res  # noqa: E402
 from hrgl_bench.runner.report import build_table, suite_metrics  # noqa: E402
 from hrgl_bench.runner.stats import curve_band, iqm  # noqa: E402
+from hrgl_bench.storage import atomic_write  # noqa: E402
 
 # Colours follow the paper's Fig. 9, where HRGL is blue.
 COLOURS = {"hrgl": "tab:blue", "achmp": "tab:orange", "hrl": "tab:green", "flat": "tab:purple",
@@ -80,13 +80,11 @@ def plot_learning_curves(suite: res.SuiteResults, metric_key: str, title: str, p
 
 
 def _save(fig, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
     fig.tight_layout()
-    fig.savefig(tmp, dpi=DPI)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    try:
+        return atomic_write(path, lambda handle: fig.savefig(handle, dpi=DPI, format="png"))
+    finally:
+        plt.close(fig)
 
 
 def _ablation_order(suite: res.SuiteResults, parameter: str | None) -> list[dict[str, Any]]:
@@ -163,10 +161,7 @@ def plot_trajectories(suite: res.SuiteResults, out_dir: Path) -> list[Path]:
         height = max(i.shape[0] for i in images)
         padded = [np.pad(i, ((0, height - i.shape[0]), (0, 8), (0, 0)), constant_values=255) for i in images]
         montage = np.concatenate(padded, axis=1)
-        path = out_dir / "trajectories.png"
-        tmp = path.with_name(f".{path.name}.tmp.png")
-        Image.fromarray(montage).save(tmp)
-        paths.append(tmp.replace(path))
+        paths.append(save_png(montage, out_dir / "trajectories.png"))
     return paths
 
 

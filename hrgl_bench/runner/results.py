@@ -40,7 +40,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from hrgl_bench import __version__
+from hrgl_bench import __version__, storage
 from hrgl_bench.jobs import JobOutcome, JobSpec, task_to_dict
 
 RUN_FORMAT = "hrgl-bench-run"
@@ -66,36 +66,12 @@ def is_write_error(exc: BaseException) -> bool:
     return isinstance(exc, OSError) and exc.errno in WRITE_ERRNOS
 
 
-# --- atomic writes --------------------------------------------------------------------------------------------
+# --- atomic writes: one writer for the whole project (hrgl_bench/storage.py) ---------------------------------
 
-
-def atomic_write_bytes(path: Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a flushed temporary file and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
-
-
-def atomic_write_text(path: Path, text: str) -> Path:
-    return atomic_write_bytes(path, text.encode("utf-8"))
-
-
-def atomic_write_json(path: Path, data: Any) -> Path:
-    return atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True, allow_nan=True) + "\n")
-
-
-def read_json(path: Path) -> Any:
-    return json.loads(Path(path).read_text(encoding="utf-8"))
+atomic_write_bytes = storage.atomic_write_bytes
+atomic_write_text = storage.atomic_write_text
+atomic_write_json = storage.atomic_write_json
+read_json = storage.read_json
 
 
 def file_sha256(path: Path) -> str:

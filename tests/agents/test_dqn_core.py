@@ -14,8 +14,8 @@ import torch
 
 from hrgl_bench.agents.checkpoint import (
     CheckpointMismatchError,
-    load_agent,
     load_checkpoint,
+    load_dqn,
     read_checkpoint,
     save_checkpoint,
 )
@@ -391,7 +391,7 @@ def test_checkpoint_round_trip(tmp_path: Path):
     path = save_checkpoint(tmp_path / "ckpt" / "agent.pt", agent, extra={"episode": 7})
     assert [p.name for p in path.parent.iterdir()] == ["agent.pt"]  # no temp file left behind
     assert read_checkpoint(path)["replay"] is None
-    restored = load_agent(path)
+    restored = load_dqn(path)
     assert restored.config == agent.config and restored.spec == agent.spec
     assert (restored.env_steps, restored.updates) == (agent.env_steps, agent.updates)
     assert_bit_identical(weights(restored), weights(agent))

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from hrgl_bench.runner import results as res
+from hrgl_bench import storage
 from hrgl_bench.runner.run import EXIT_FAILED, EXIT_OK, EXIT_OUTPUT, RunOptions, run_benchmark
 from tests.runner.helpers import cli, complete_markers, pid_gone, start_cli, wait_for, worker_pids
 from tests.runner.test_e2e import markdown_table
@@ -144,17 +144,18 @@ def test_a_worker_that_dies_fails_its_job_and_is_replaced(tmp_path):
 
 
 def test_full_disk_is_reported_and_finished_jobs_are_kept(tmp_path, monkeypatch):
-    real = res.atomic_write_bytes
+    real = storage.atomic_write
     finals = []
 
-    def filling_disk(path, data):
+    def filling_disk(path, write):
         if Path(path).name == "final.json":
             finals.append(path)
             if len(finals) > 2:
                 raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
-        return real(path, data)
+        return real(path, write)
 
-    monkeypatch.setattr(res, "atomic_write_bytes", filling_disk)
+    # The project's one writer: every file of a run goes through it.
+    monkeypatch.setattr(storage, "atomic_write", filling_disk)
     # In this process (--workers 0), so the patched writer is the one the jobs use.
     code, out, err = run_in_process(tmp_path, workers=0)
     assert code == EXIT_OUTPUT
@@ -162,7 +163,7 @@ def test_full_disk_is_reported_and_finished_jobs_are_kept(tmp_path, monkeypatch)
     assert "The 2 jobs finished before are complete on disk" in err and "--resume" in err
     assert len(complete_markers(tmp_path / "run")) == 2
     assert out == ""
-    monkeypatch.setattr(res, "atomic_write_bytes", real)
+    monkeypatch.setattr(storage, "atomic_write", real)
     code, _, err = run_in_process(tmp_path, workers=0, resume=True)
     assert code == EXIT_OK, err
     assert "2 jobs to run, 2 already complete" in err
