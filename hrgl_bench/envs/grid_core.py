@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hrgl_bench.envs.actions import check_discrete_actions
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker
 from hrgl_bench.envs.episodes import EpisodeStarts
@@ -149,16 +150,8 @@ class GridCore:
         return self.masker(self.pos, self.budget())
 
     def check_actions(self, actions) -> np.ndarray:
-        actions = np.asarray(actions)
-        if actions.shape != (self.num_envs,):
-            raise ValueError(f"expected a batch of {self.num_envs} actions with shape ({self.num_envs},), "
-                             f"got shape {actions.shape}")
-        if not np.issubdtype(actions.dtype, np.integer):
-            raise TypeError(f"actions must be integers, got dtype {actions.dtype}")
-        if actions.min() < 0 or actions.max() >= self.num_actions:
-            bad = int(actions[(actions < 0) | (actions >= self.num_actions)][0])
-            raise ValueError(f"action {bad} is outside the action space Discrete({self.num_actions})")
-        return actions
+        """The batch as int64 of shape (num_envs,), checked by value (:mod:`hrgl_bench.envs.actions`)."""
+        return check_discrete_actions(actions, self.num_envs, self.num_actions)
 
     def step(self, actions, active: np.ndarray | None = None, *, checked: bool = False) -> StepResult:
         """Advance every env (or only ``active`` ones) by one action.

@@ -14,6 +14,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from hrgl_bench.envs.actions import check_discrete_action
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid_core import GridCore
 from hrgl_bench.envs.gridmap import GridMap
@@ -77,12 +78,7 @@ class GridCoverageEnv(gym.Env):
         return obs, reward, terminated, truncated, self._info()
 
     def _checked_action(self, action) -> int:
-        if isinstance(action, np.ndarray) and action.shape == ():
-            action = action.item()
-        if (not isinstance(action, int | np.integer) or isinstance(action, bool)
-                or not 0 <= action < self.core.num_actions):
-            raise ValueError(f"action {action!r} is outside the action space {self.action_space}")
-        return action
+        return check_discrete_action(action, self.core.num_actions)
 
     def _info(self) -> dict[str, Any]:
         info = self.core.metrics_of(0)
@@ -113,18 +109,27 @@ class GridCoverageVectorEnv(VectorEnv):
     """N grid coverage environments in one batched numpy core, with next-step autoreset.
 
     On the step after an env terminates or truncates, that env is reset instead of stepped: its action is
-    ignored, its reward is 0 and its observation is the new episode's first. Observation arrays are the
-    core's buffers, overwritten by the next call; pass ``copy=True`` to get fresh arrays.
+    ignored (but still checked), its reward is 0 and its observation is the new episode's first.
+
+    ``copy=True`` (the default, as gymnasium's own vector envs) returns fresh observation arrays on every call,
+    so code that keeps ``obs`` across steps (replay buffers, CleanRL's ``obs = next_obs``) sees what it stored.
+    ``copy=False`` is the fast path: the arrays are the core's buffers, overwritten by the next ``step`` or
+    ``reset``; copy what you keep. With ``gym.make_vec`` pass it as a keyword: ``gym.make_vec(id, num_envs=N,
+    copy=False)``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 8, "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int, config: TaskConfig | None = None, copy: bool = False,
+    def __init__(self, num_envs: int, config: TaskConfig | None = None, copy: bool = True,
                  render_mode: str | None = None, gmap: GridMap | None = None, **overrides: Any):
         self.config = make_task_config(config, overrides)
-        self.num_envs = num_envs
-        self.core = GridCore(self.config, num_envs, gmap=gmap)
-        self.copy = copy
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if not isinstance(copy, bool | np.bool_):
+            raise ValueError(f"copy must be True or False, got {copy!r}")
+        self.num_envs = int(num_envs)
+        self.core = GridCore(self.config, self.num_envs, gmap=gmap)
+        self.copy = bool(copy)
         self.render_mode = render_mode
         self.single_observation_space = self.core.observation_shape.space()
         self.single_action_space = gym.spaces.Discrete(self.core.num_actions)
@@ -142,14 +147,15 @@ class GridCoverageVectorEnv(VectorEnv):
         return self._out(obs), self._info()
 
     def step(self, actions):
-        actions = np.asarray(actions)
+        # Checked before the autoreset branch, so a bad batch is refused on every step alike.
+        actions = self.core.check_actions(actions)
         resetting = self._needs_reset
         if resetting.any():
             self.core.reset(np.flatnonzero(resetting), observe=False)
             safe = np.where(resetting, 0, actions)
-            result = self.core.step(safe, active=~resetting)
+            result = self.core.step(safe, active=~resetting, checked=True)
         else:
-            result = self.core.step(actions)
+            result = self.core.step(actions, checked=True)
         self._needs_reset = result.terminated | result.truncated
         obs = self.core.observe()
         return (self._out(obs), result.reward, result.terminated, result.truncated, self._info())

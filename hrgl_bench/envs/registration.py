@@ -21,13 +21,16 @@ def _make_grid_env(map_name: str, **kwargs):
     return GridCoverageEnv(task_config_for_map(map_name, **kwargs), render_mode=render_mode)
 
 
-def _make_grid_vector_env(map_name: str, num_envs: int = 1, **kwargs):
+def _make_grid_vector_env(map_name: str, num_envs: int = 1, copy: bool = True, **kwargs):
+    """``gym.make_vec``'s entry point: ``copy`` (default True) as in gymnasium's vector envs; the rest are
+    TaskConfig fields. gymnasium refuses ``vector_kwargs`` for a vector entry point, so ``copy`` is a keyword."""
     from hrgl_bench.envs.grid_env import GridCoverageVectorEnv
 
     kwargs.pop("vectorization_mode", None)
     kwargs.pop("vector_kwargs", None)
     render_mode = kwargs.pop("render_mode", None)
-    return GridCoverageVectorEnv(num_envs, task_config_for_map(map_name, **kwargs), render_mode=render_mode)
+    return GridCoverageVectorEnv(num_envs, task_config_for_map(map_name, **kwargs), copy=copy,
+                                 render_mode=render_mode)
 
 
 def register_envs() -> None:

@@ -319,8 +319,10 @@ def test_batch_of_wrong_shape_or_dtype_is_rejected():
     core = make_core(num_envs=3)
     with pytest.raises(ValueError, match=r"batch of 3 actions with shape \(3,\), got shape \(2,\)"):
         core.step(np.zeros(2, dtype=np.int64))
-    with pytest.raises(TypeError, match="actions must be integers, got dtype float64"):
-        core.step(np.zeros(3))
+    with pytest.raises(ValueError, match="actions must be integers, got dtype complex128"):
+        core.step(np.zeros(3, dtype=complex))
+    with pytest.raises(ValueError, match="action 0.5 is outside the action space Discrete"):
+        core.step(np.array([0.0, 0.5, 1.0]))
     with pytest.raises(ValueError, match="action 9 is outside"):
         core.step(np.array([0, 9, 0]))
 

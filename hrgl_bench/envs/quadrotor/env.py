@@ -119,6 +119,7 @@ import mujoco
 import numpy as np
 from dm_control import mjcf
 
+from hrgl_bench.envs.actions import check_discrete_action
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker
 from hrgl_bench.envs.episodes import EpisodeStarts
@@ -628,20 +629,7 @@ class QuadrotorCoverageTask:
         return self._checked_discrete(action)
 
     def _checked_discrete(self, action) -> int:
-        if isinstance(action, np.ndarray) and action.size == 1:
-            action = action.reshape(()).item()
-        if isinstance(action, bool | np.bool_):
-            raise ValueError(f"action {action!r} is a bool, not one of the {self.num_actions} discrete actions")
-        if isinstance(action, float | np.floating):
-            if not math.isfinite(action):
-                raise ValueError(f"action {action!r} is not a finite number; expected an int in "
-                                 f"[0, {self.num_actions})")
-            if action != int(action):
-                raise ValueError(f"action {action!r} is not an integer; expected an int in [0, {self.num_actions})")
-            action = int(action)
-        if not isinstance(action, int | np.integer) or not 0 <= action < self.num_actions:
-            raise ValueError(f"action {action!r} is outside the action space Discrete({self.num_actions})")
-        return int(action)
+        return check_discrete_action(action, self.num_actions)
 
     def _checked_waypoint(self, action) -> np.ndarray:
         try:
