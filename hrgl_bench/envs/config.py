@@ -5,8 +5,13 @@ Defaults follow the paper where it speaks and uavSim (Theile et al., IROS 2020) 
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, field, fields, replace
 from enum import IntEnum
+from typing import Any
+
+import numpy as np
 
 # The line-of-sight rules of hrgl_bench.envs.visibility (named here so this module imports nothing heavy).
 LINE_OF_SIGHT_RULES = ("segment", "uavsim")
@@ -34,6 +39,53 @@ MOVES: dict[Action, tuple[int, int]] = {
 }
 
 
+class TaskConfigError(ValueError):
+    """A task parameter of the wrong type or out of range; the message starts with the field's name."""
+
+    def __init__(self, field_name: str, message: str):
+        self.field = field_name
+        super().__init__(f"{field_name} {message}")
+
+
+def _describe(value: Any) -> str:
+    return f"{value!r} ({type(value).__name__})"
+
+
+def _int(name: str, value: Any, minimum: int) -> int:
+    """An integer (Python or numpy, never bool or float) >= minimum, as a Python int."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
+        raise TaskConfigError(name, f"must be an integer >= {minimum}, got {_describe(value)}")
+    if value < minimum:
+        raise TaskConfigError(name, f"must be >= {minimum}, got {value}")
+    return int(value)
+
+
+def _real(name: str, value: Any) -> float:
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise TaskConfigError(name, f"must be a finite number, got {_describe(value)}")
+    return float(value)
+
+
+def _flag(name: str, value: Any) -> bool:
+    # "no" and 0 are truthy or ambiguous; only real booleans say what they mean.
+    if not isinstance(value, bool | np.bool_):
+        raise TaskConfigError(name, f"must be True or False, got {_describe(value)}")
+    return bool(value)
+
+
+def _sequence(name: str, value: Any, length: int | None) -> tuple:
+    if isinstance(value, str | bytes) or not isinstance(value, tuple | list | np.ndarray):
+        raise TaskConfigError(name, f"must be a tuple, got {_describe(value)}")
+    items = tuple(value)
+    if length is not None and len(items) != length:
+        raise TaskConfigError(name, f"must hold {length} values, got {len(items)}: {items!r}")
+    return items
+
+
+def _set(config: Any, name: str, value: Any) -> None:
+    object.__setattr__(config, name, value)  # frozen dataclass: normalise lists and numpy scalars once
+
+
 @dataclass(frozen=True)
 class RewardConfig:
     """uavSim's published reward constants."""
@@ -47,10 +99,23 @@ class RewardConfig:
     crash: float = -150.0
     """When the battery runs out while not landed."""
 
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            _set(self, f.name, _real(f"reward.{f.name}", getattr(self, f.name)))
+
+
+# Above these a task is not a mistake numpy can survive but one that runs for minutes or exhausts memory.
+MAX_BATTERY = 10**6
+MAX_LOCAL_SIZE = 255
+
 
 @dataclass(frozen=True)
 class TaskConfig:
-    """Everything that defines the coverage task and its observation, shared by both variants."""
+    """Everything that defines the coverage task and its observation, shared by both variants.
+
+    Every field is checked for its type and range on construction (:class:`TaskConfigError` names the field);
+    lists become tuples. Bounds that depend on the map (the sensor and the pooling block against the map's
+    size) are checked when a core loads the map (:func:`hrgl_bench.envs.sizing.check_sizes_fit_map`)."""
 
     map: str = "urban"
     """A shipped map name, a path to a ``.txt`` map or a uavSim ``.png`` map, or a ``generated:HxW:seed=S``
@@ -91,28 +156,59 @@ class TaskConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
+        self._check_types()
         lo, hi = self.battery_range
-        _require(1 <= lo <= hi, f"battery_range must satisfy 1 <= low <= high, got {self.battery_range}")
-        _require(self.sensor_half_size >= 0, f"sensor_half_size must be >= 0, got {self.sensor_half_size}")
-        _require(self.local_size >= 1 and self.local_size % 2 == 1,
-                 f"local_size must be a positive odd number, got {self.local_size}")
-        _require(self.global_pool >= 1, f"global_pool must be >= 1, got {self.global_pool}")
+        _require(1 <= lo <= hi <= MAX_BATTERY, "battery_range",
+                 f"must satisfy 1 <= low <= high <= {MAX_BATTERY}, got {self.battery_range}")
+        _require(self.local_size % 2 == 1, "local_size", f"must be a positive odd number, got {self.local_size}")
+        _require(self.local_size <= MAX_LOCAL_SIZE, "local_size", f"must be <= {MAX_LOCAL_SIZE}, got {self.local_size}")
         flo, fhi = self.target_fraction
-        _require(0.0 < flo <= fhi <= 1.0, f"target_fraction must satisfy 0 < low <= high <= 1, got "
+        _require(0.0 < flo <= fhi <= 1.0, "target_fraction", f"must satisfy 0 < low <= high <= 1, got "
                  f"{self.target_fraction}")
-        _require(self.max_steps is None or self.max_steps >= 1, f"max_steps must be >= 1, got {self.max_steps}")
-        _require(self.action_mask in ("none", "refused", "return"),
-                 f"action_mask must be 'none', 'refused' or 'return', got {self.action_mask!r}")
-        _require(all(0.0 < m <= 1.0 for m in self.milestones),
-                 f"milestones must lie in (0, 1], got {self.milestones}")
-        _require(self.line_of_sight in LINE_OF_SIGHT_RULES,
-                 f"line_of_sight must be one of {', '.join(LINE_OF_SIGHT_RULES)}, got {self.line_of_sight!r}")
+        _require(self.max_steps is None or self.max_steps <= MAX_BATTERY, "max_steps",
+                 f"must be <= {MAX_BATTERY}, got {self.max_steps}")
+        _require(self.action_mask in ("none", "refused", "return"), "action_mask",
+                 f"must be 'none', 'refused' or 'return', got {self.action_mask!r}")
+        _require(len(self.milestones) >= 1 and all(0.0 < m <= 1.0 for m in self.milestones), "milestones",
+                 f"must be one or more rates in (0, 1], got {self.milestones}")
+        _require(self.line_of_sight in LINE_OF_SIGHT_RULES, "line_of_sight",
+                 f"must be one of {', '.join(LINE_OF_SIGHT_RULES)}, got {self.line_of_sight!r}")
         if self.start_cell is not None:
-            start = self.start_cell
-            _require(isinstance(start, tuple | list) and len(start) == 2
-                     and all(isinstance(v, int) and not isinstance(v, bool) for v in start),
-                     f"start_cell must be a (row, col) pair of integers, got {start!r}")
-            object.__setattr__(self, "start_cell", (int(start[0]), int(start[1])))
+            start = _sequence("start_cell", self.start_cell, 2)
+            _set(self, "start_cell", tuple(_int(f"start_cell[{i}]", v, 0) for i, v in enumerate(start)))
+
+    def _check_types(self) -> None:
+        if not isinstance(self.map, str) or not self.map.strip():
+            raise TaskConfigError("map", f"must be a map name, path or generated: spec, got {_describe(self.map)}")
+        if self.target_map is not None and (not isinstance(self.target_map, str) or not self.target_map.strip()):
+            raise TaskConfigError("target_map", f"must be a path to a target PNG or None, got "
+                                  f"{_describe(self.target_map)}")
+        battery = _sequence("battery_range", self.battery_range, 2)
+        _set(self, "battery_range", tuple(_int(f"battery_range[{i}]", v, 1) for i, v in enumerate(battery)))
+        _set(self, "sensor_half_size", _int("sensor_half_size", self.sensor_half_size, 0))
+        if isinstance(self.local_size, numbers.Integral) and not isinstance(self.local_size, bool) \
+                and self.local_size < 1:
+            raise TaskConfigError("local_size", f"must be a positive odd number, got {self.local_size}")
+        _set(self, "local_size", _int("local_size", self.local_size, 1))
+        _set(self, "global_pool", _int("global_pool", self.global_pool, 1))
+        _set(self, "allow_hover", _flag("allow_hover", self.allow_hover))
+        _set(self, "random_targets", _flag("random_targets", self.random_targets))
+        fraction = _sequence("target_fraction", self.target_fraction, 2)
+        _set(self, "target_fraction", tuple(_real(f"target_fraction[{i}]", v) for i, v in enumerate(fraction)))
+        if self.max_steps is not None:
+            _set(self, "max_steps", _int("max_steps", self.max_steps, 1))
+        milestones = _sequence("milestones", self.milestones, None)
+        _set(self, "milestones", tuple(_real(f"milestones[{i}]", v) for i, v in enumerate(milestones)))
+        if isinstance(self.reward, dict):
+            unknown = sorted(set(self.reward) - {f.name for f in fields(RewardConfig)})
+            if unknown:
+                raise TaskConfigError(f"reward.{unknown[0]}", "is not a reward constant (valid: "
+                                      f"{', '.join(f.name for f in fields(RewardConfig))})")
+            _set(self, "reward", RewardConfig(**self.reward))
+        elif not isinstance(self.reward, RewardConfig):
+            raise TaskConfigError("reward", f"must be a RewardConfig or a dict of its fields, got "
+                                  f"{_describe(self.reward)}")
+
 
     @property
     def actions(self) -> tuple[Action, ...]:
@@ -132,9 +228,9 @@ class TaskConfig:
         return replace(self, **overrides)
 
 
-def _require(condition: bool, message: str) -> None:
+def _require(condition: bool, name: str, message: str) -> None:
     if not condition:
-        raise ValueError(message)
+        raise TaskConfigError(name, message)
 
 
 # Per-map defaults for the registered environments; suites may override any of them. g follows the
@@ -149,8 +245,16 @@ MAP_PRESETS: dict[str, dict] = {
 
 def task_config_for_map(name: str, **overrides) -> TaskConfig:
     """The registered default task on a map, with ``overrides`` applied. Shipped maps get their presets; any
-    other map (a path keeps its case) gets the plain :class:`TaskConfig` defaults."""
+    other map (a path keeps its case) gets the plain :class:`TaskConfig` defaults.
+
+    ``map`` is the id's own: another map under it would run with this map's preset (pooling, battery), so it is
+    refused rather than silently mixed."""
     key = str(name).lower()
+    if "map" in overrides and str(overrides["map"]).lower() != key:
+        raise TaskConfigError("map", f"{overrides['map']!r} conflicts with this id's map '{name}' (its preset "
+                              "pools and budgets for that map); use that map's own id, or "
+                              "GridCoverageEnv(TaskConfig(map=...)) for another map")
+    overrides = {k: v for k, v in overrides.items() if k != "map"}
     if key in MAP_PRESETS:
         return TaskConfig(map=key, **MAP_PRESETS[key]).with_overrides(**overrides)
     return TaskConfig(map=str(name)).with_overrides(**overrides)

@@ -52,6 +52,9 @@ def check_sizes_fit_map(config: TaskConfig, shape: tuple[int, int], source: str)
     if config.local_size > max_local:
         raise MapError(source, f"local_size {config.local_size} is larger than a {shape[0]}x{shape[1]} map can use: "
                        f"at most {max_local} (a crop centred anywhere then holds the whole map)")
+    if config.global_pool > max(shape):
+        raise MapError(source, f"global_pool {config.global_pool} is larger than a {shape[0]}x{shape[1]} map can "
+                       f"use: at most {max(shape)} (one block then pools the whole map)")
 
 
 @dataclass(frozen=True)
