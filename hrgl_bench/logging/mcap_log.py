@@ -562,7 +562,8 @@ class McapContents:
 
     ``complete`` is whether the file has its summary section (it was closed); ``status`` is ``complete`` or
     ``aborted`` (from the ``rollout`` metadata record), ``truncated`` (no summary: the writer died; ``error``
-    says how the data ended) or ``unknown`` (closed, but not written by :class:`RolloutLogger`).
+    says how the data ended), ``corrupt`` (closed by its writer, but damaged since) or ``unknown`` (closed, but
+    not written by :class:`RolloutLogger`).
     """
 
     path: Path
@@ -614,18 +615,34 @@ def read_mcap(path: str | Path, *, decode: bool | Collection[str] = True) -> Mca
     path = Path(path)
     wanted: Decode = decode if isinstance(decode, bool) else frozenset(decode)
     with open(path, "rb") as f:
+        size = f.seek(0, io.SEEK_END)
+        if size < 2 * len(_MCAP_MAGIC):
+            raise McapReadError(f"{path}: not an MCAP file ({size} bytes: shorter than MCAP's start and end marks)")
+        f.seek(size - len(_MCAP_MAGIC))
+        # A writer that finished wrote the closing magic; a file that has it but does not read is damaged,
+        # not cut off.
+        closed = f.read(len(_MCAP_MAGIC)) == _MCAP_MAGIC
+        f.seek(0)
         try:
             reader = make_reader(f)
-        except _TRUNCATION_ERRORS as exc:
+        except _READ_ERRORS as exc:
             raise McapReadError(f"{path}: not a readable MCAP file ({_describe(exc)})") from exc
         try:
             summary = reader.get_summary()
-        except _TRUNCATION_ERRORS:
+        except _READ_ERRORS:
             summary = None
         if summary is not None:
-            return _read_indexed(path, reader, summary, wanted)
+            try:
+                return _read_indexed(path, reader, summary, wanted)
+            except _READ_ERRORS:
+                pass  # a damaged chunk or index: read what can be read, linearly
         f.seek(0)
-        return _read_linear(path, f, wanted)
+        return _read_linear(path, f, wanted, closed)
+
+
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+# A damaged (bit-flipped) file can fail anywhere in the mcap package's decoders, zstd's included.
+_READ_ERRORS: tuple[type[BaseException], ...] = (Exception,)
 
 
 def _read_indexed(path: Path, reader, summary, decode: Decode) -> McapContents:
@@ -639,19 +656,27 @@ def _read_indexed(path: Path, reader, summary, decode: Decode) -> McapContents:
                         schemas, metadata)
 
 
-def _read_linear(path: Path, f: IO[bytes], decode: Decode) -> McapContents:
+def _read_linear(path: Path, f: IO[bytes], decode: Decode, closed: bool = False) -> McapContents:
     messages: list[LoggedMessage] = []
     schemas: dict[str, bytes] = {}
-    error = "the file ends after its last complete record, without a summary section (the writer did not finish)"
+    failure: BaseException | None = None
     try:
         for schema, channel, message in NonSeekingReader(f).iter_messages(log_time_order=False):
             if schema is not None:
                 schemas.setdefault(schema.name, schema.data)
             messages.append(LoggedMessage(channel.topic, schema.name if schema else "", message.log_time,
                                           _decode(message.data, channel.topic, decode)))
-    except _TRUNCATION_ERRORS as exc:
-        error = (f"the data stops inside a record after {len(messages)} messages ({_describe(exc)}); messages of "
-                 "complete chunks were recovered, the rest was lost when the writer died")
+    except _READ_ERRORS as exc:
+        failure = exc
+    if closed:
+        where = f" after {len(messages)} messages ({_describe(failure)})" if failure else ""
+        return McapContents(path, messages, False, "corrupt",
+                            f"the file was closed by its writer but is damaged{where}; the messages before the "
+                            "damage were recovered", schemas, {})
+    error = "the file ends after its last complete record, without a summary section (the writer did not finish)"
+    if failure is not None:
+        error = (f"the data stops inside a record after {len(messages)} messages ({_describe(failure)}); messages "
+                 "of complete chunks were recovered, the rest was lost when the writer died")
     return McapContents(path, messages, False, "truncated", error, schemas, {})
 
 
