@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import sys
 from collections.abc import Callable
@@ -11,6 +12,105 @@ from pathlib import Path
 from hrgl_bench import __version__
 
 Handler = Callable[[argparse.Namespace], int]
+
+EXIT_USAGE = 2
+"""Bad user input: an argument, a file named on the command line, a suite, a map, a checkpoint."""
+EXIT_ENVIRONMENT = 3
+"""The environment failed us: a file that cannot be written (full disk, permissions), a missing library."""
+# OSErrors about a path the user named (it is missing, or a file where a directory belongs): user input.
+_USER_OS_ERRORS = (FileNotFoundError, IsADirectoryError, NotADirectoryError, FileExistsError)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (usage is what ``--help`` is for) and exit status 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def exit_code_for(exc: BaseException) -> int | None:
+    """The exit status of an error the user can act on; None for anything else (a bug keeps its traceback)."""
+    from hrgl_bench.logging.mcap_log import McapReadError
+
+    if isinstance(exc, _USER_OS_ERRORS):
+        return EXIT_USAGE
+    if isinstance(exc, OSError):
+        return EXIT_ENVIRONMENT
+    # MapError, SuiteError, TaskConfigError, CheckpointError, ConfigError and TransferError are ValueErrors.
+    if isinstance(exc, ValueError | McapReadError):
+        return EXIT_USAGE
+    return None
+
+
+def error_line(exc: BaseException) -> str:
+    """One line saying what is wrong, naming the file for OS errors."""
+    if isinstance(exc, OSError) and exc.strerror:
+        where = f"{exc.filename}: " if exc.filename else ""
+        return f"{where}{exc.strerror}"
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text}")
+    return value
+
+
+def _sizes(text: str) -> tuple[int, ...]:
+    parts = [p.strip() for p in text.split(",")]
+    if not all(parts):
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers >= 1, got {text!r}")
+    return tuple(_positive_int(p) for p in parts)
+
+
+def _map_names(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(","))
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"expected comma-separated map names or paths, got {text!r}")
+    return names
+
+
+def _method_names(text: str) -> tuple[str, ...]:
+    from hrgl_bench.methods import LEARNED
+
+    names = tuple(n.strip() for n in text.split(","))
+    unknown = [n for n in names if n not in LEARNED]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown learned method {unknown[0]!r} (valid: {', '.join(LEARNED)})")
+    return names
+
+
+def _check_maps(names: tuple[str, ...]) -> None:
+    """Load every map before a benchmark starts, so a bad name fails in a second, not after minutes."""
+    from hrgl_bench.envs.gridmap import load_map
+
+    for name in names:
+        load_map(name)
 
 
 def _default_gl() -> None:
@@ -57,17 +157,12 @@ def _map_task(args: argparse.Namespace, map_spec: str):
 def _demo(args: argparse.Namespace) -> int:
     from hrgl_bench.agents.registry import make_reference_policy
     from hrgl_bench.envs.grid_core import GridCore
-    from hrgl_bench.envs.gridmap import MapError
     from hrgl_bench.envs.render import render_map_rgb, save_png
     from hrgl_bench.evaluation import run_episodes
 
-    try:
-        config = _map_task(args, args.map)
-        core = GridCore(config, 1, seed=args.seed)
-    except (MapError, ValueError) as exc:
-        print(f"hrgl-bench demo: {exc}", file=sys.stderr)
-        return 1
     policy = make_reference_policy(args.policy, seed=args.seed)
+    config = _map_task(args, args.map)
+    core = GridCore(config, 1, seed=args.seed)
     log = run_episodes(policy, core, 1, record_trajectories=True)
     record = log.records[0]
     print(f"map {core.map.name} {core.map.shape[0]}x{core.map.shape[1]}, policy {args.policy}, seed {args.seed}")
@@ -77,7 +172,6 @@ def _demo(args: argparse.Namespace) -> int:
         step = int(record[key])
         print(f"{key.replace('steps_to_', 'steps to ')}: {step if step >= 0 else 'not reached'}")
     out = Path(args.out if args.out is not None else f"demo-output/{core.map.name}.png")
-    out.parent.mkdir(parents=True, exist_ok=True)
     image = render_map_rgb(core.map, uncovered=core.coverage.uncovered_map(0), position=core.cell_of(0),
                            trajectory=log.trajectories[0], footprint_half_size=config.sensor_half_size,
                            title=f"{core.map.name}: {args.policy}, coverage {record['coverage']:.1%}")
@@ -89,6 +183,10 @@ def _demo(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     from hrgl_bench.bench import format_rates, run_env_benchmark
 
+    if args.maps:
+        _check_maps(args.maps)
+    if args.target == "soak":
+        return _bench_soak(args)
     if args.target == "render":
         return _bench_render(args)
     if args.target == "mcap":
@@ -98,7 +196,7 @@ def _bench(args: argparse.Namespace) -> int:
     if args.target == "map":
         from hrgl_bench.envs.map_bench import format_map_benchmark, run_map_benchmark
 
-        for n in (int(v) for v in args.sizes.split(",")):
+        for n in args.sizes:
             print(format_map_benchmark(run_map_benchmark(args.map_size, n)))
         return 0
     if args.target == "quadrotor":
@@ -106,10 +204,24 @@ def _bench(args: argparse.Namespace) -> int:
     if args.target != "env":
         print(f"unknown benchmark '{args.target}' (available: env, render, mcap, train, quadrotor)", file=sys.stderr)
         return 2
-    rates = run_env_benchmark(tuple((args.maps or "urban,mahan").split(",")),
-                              tuple(int(n) for n in args.sizes.split(",")), args.seconds)
+    rates = run_env_benchmark(args.maps or ("urban", "mahan"), args.sizes, args.seconds)
     print(format_rates(rates))
     return 0
+
+
+def _bench_soak(args: argparse.Namespace) -> int:
+    from hrgl_bench.envs.gridmap import SHIPPED_MAPS
+    from hrgl_bench.soak import format_soak, soak_grid, soak_mujoco
+
+    results = []
+    for name in args.maps or SHIPPED_MAPS:
+        results.append(soak_grid(name, args.grid_steps))
+        print(format_soak(results[-1:]).splitlines()[-1], file=sys.stderr, flush=True)
+        if args.mujoco_actions:
+            results.append(soak_mujoco(name, args.mujoco_actions))
+            print(format_soak(results[-1:]).splitlines()[-1], file=sys.stderr, flush=True)
+    print(format_soak(results))
+    return 0 if all(r.violations == 0 for r in results) else 1
 
 
 def _bench_quadrotor(args: argparse.Namespace) -> int:
@@ -117,7 +229,7 @@ def _bench_quadrotor(args: argparse.Namespace) -> int:
     from hrgl_bench.envs.quadrotor.bench import format_quadrotor_rates, run_quadrotor_benchmark
     from hrgl_bench.envs.quadrotor.env import QuadrotorConfig
 
-    maps = tuple(args.maps.split(",")) if args.maps else SHIPPED_MAPS
+    maps = args.maps or SHIPPED_MAPS
     try:
         quad = (QuadrotorConfig() if args.control_period is None
                 else QuadrotorConfig(control_period=args.control_period))
@@ -129,14 +241,14 @@ def _bench_quadrotor(args: argparse.Namespace) -> int:
 
 
 def _export_scene(args: argparse.Namespace) -> int:
-    from hrgl_bench.envs.gridmap import MapError, load_task_map
+    from hrgl_bench.envs.gridmap import load_task_map
     from hrgl_bench.envs.quadrotor.scene import export_scene
 
-    try:
-        gmap = load_task_map(_map_task(args, args.map))
-    except (MapError, ValueError) as exc:
-        print(f"hrgl-bench export-scene: {exc}", file=sys.stderr)
-        return 1
+    target = Path(args.dir)
+    if target.exists() and not target.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, "exists and is not a directory (export-scene writes a directory)",
+                                 str(target))
+    gmap = load_task_map(_map_task(args, args.map))
     print(f"wrote {export_scene(gmap, args.dir)}")
     return 0
 
@@ -181,8 +293,8 @@ def _add_map_info(sub) -> None:
 def _bench_train(args: argparse.Namespace) -> int:
     from hrgl_bench.bench import format_training_rates, profile_training, training_rates
 
-    map_name = (args.maps or "urban").split(",")[0]
-    rates = training_rates(tuple(args.methods.split(",")), map_name, args.env_steps, device=args.device,
+    map_name = (args.maps or ("urban",))[0]
+    rates = training_rates(args.methods, map_name, args.env_steps, device=args.device,
                            floor_seconds=max(args.seconds, 1.0))
     print(format_training_rates(rates))
     if args.profile:
@@ -197,7 +309,7 @@ def _bench_render(args: argparse.Namespace) -> int:
 
     print("| map | GL renderer | view | fps |")
     print("|---|---|---|---:|")
-    for name in (args.maps or "urban,metropolis").split(","):
+    for name in args.maps or ("urban", "metropolis"):
         scene = build_scene(load_map(name))
         model = scene.compile()
         r = benchmark_render_fps(model, args.width, args.height, args.frames,
@@ -216,7 +328,7 @@ def _bench_mcap(args: argparse.Namespace) -> int:
 
     print("| map | camera frame | us/step | bytes/step |")
     print("|---|---|---:|---:|")
-    for name in (args.maps or "urban,metropolis").split(","):
+    for name in args.maps or ("urban", "metropolis"):
         for image in (None, (320, 240)):
             r = benchmark_mcap_overhead(args.steps, name, image_size=image)
             label = "none" if image is None else f"JPEG {image[0]}x{image[1]}"
@@ -226,13 +338,8 @@ def _bench_mcap(args: argparse.Namespace) -> int:
 
 def _inspect(args: argparse.Namespace) -> int:
     from hrgl_bench.logging.inspect import format_summary, summarise_mcap
-    from hrgl_bench.logging.mcap_log import McapReadError
 
-    try:
-        print(format_summary(summarise_mcap(args.file)))
-    except (OSError, McapReadError) as exc:
-        print(f"hrgl-bench inspect: {exc}", file=sys.stderr)
-        return 1
+    print(format_summary(summarise_mcap(args.file)))
     return 0
 
 
@@ -240,7 +347,7 @@ def _add_demo(sub) -> None:
     demo = sub.add_parser("demo", help="roll out a reference policy on a map, print coverage, write a picture")
     demo.add_argument("--map", default="urban", help=MAP_HELP + " (default: urban)")
     demo.add_argument("--policy", default="greedy", help="greedy, boustrophedon or random (default: greedy)")
-    demo.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    demo.add_argument("--seed", type=_non_negative_int, default=0, help="episode seed (default: 0)")
     demo.add_argument("--out", default=None, help="PNG to write (default: demo-output/<map name>.png)")
     _add_map_options(demo)
     demo.set_defaults(handler=_demo)
@@ -248,23 +355,31 @@ def _add_demo(sub) -> None:
 
 def _add_bench(sub) -> None:
     bench = sub.add_parser("bench", help="benchmarks: env throughput, MuJoCo rendering fps, MCAP write cost")
-    bench.add_argument("target", choices=["env", "render", "mcap", "train", "quadrotor", "map"],
-                       help="what to benchmark")
-    bench.add_argument("--map-size", type=int, default=512, help="map: side of the city map (default: 512)")
-    bench.add_argument("--maps", default=None,
-                       help="comma-separated maps (default: urban,mahan for env, urban,metropolis otherwise)")
-    bench.add_argument("--sizes", default="1,64,1024", help="batched core sizes N (default: %(default)s)")
-    bench.add_argument("--seconds", type=float, default=2.0, help="seconds per measurement (default: 2)")
-    bench.add_argument("--width", type=int, default=640, help="render: width of each view (default: 640)")
-    bench.add_argument("--height", type=int, default=480, help="render: height of each view (default: 480)")
-    bench.add_argument("--frames", type=int, default=60, help="render: frames per measurement (default: 60)")
-    bench.add_argument("--steps", type=int, default=2000, help="mcap: steps to log (default: 2000)")
-    bench.add_argument("--methods", default="hrl,achmp,hrgl,flat", help="train: methods (default: %(default)s)")
-    bench.add_argument("--env-steps", type=int, default=20_000, help="train: env steps per method (default: 20000)")
+    bench.add_argument("target", choices=["env", "render", "mcap", "train", "quadrotor", "map", "soak"],
+                       help="what to benchmark (soak: invariants over millions of random steps)")
+    bench.add_argument("--map-size", type=_positive_int, default=512,
+                       help="map: side of the city map (default: 512)")
+    bench.add_argument("--maps", type=_map_names, default=None,
+                       help="comma-separated maps (default: urban,mahan for env, urban,metropolis for render and "
+                            "mcap, every shipped map for quadrotor and soak)")
+    bench.add_argument("--sizes", type=_sizes, default=(1, 64, 1024), help="batched core sizes N (default: 1,64,1024)")
+    bench.add_argument("--seconds", type=_positive_float, default=2.0, help="seconds per measurement (default: 2)")
+    bench.add_argument("--width", type=_positive_int, default=640, help="render: width of each view (default: 640)")
+    bench.add_argument("--height", type=_positive_int, default=480, help="render: height of each view (default: 480)")
+    bench.add_argument("--frames", type=_positive_int, default=60, help="render: frames per measurement (default: 60)")
+    bench.add_argument("--steps", type=_positive_int, default=2000, help="mcap: steps to log (default: 2000)")
+    bench.add_argument("--methods", type=_method_names, default=("hrl", "achmp", "hrgl", "flat"),
+                       help="train: methods (default: hrl,achmp,hrgl,flat)")
+    bench.add_argument("--env-steps", type=_positive_int, default=20_000,
+                       help="train: env steps per method (default: 20000)")
+    bench.add_argument("--grid-steps", type=_positive_int, default=10_000_000,
+                       help="soak: batched grid env-steps per map (default: 10^7)")
+    bench.add_argument("--mujoco-actions", type=_non_negative_int, default=100_000,
+                       help="soak: MuJoCo actions per map (default: 10^5)")
     bench.add_argument("--profile", default=None, metavar="METHOD", help="train: also profile one short run")
     bench.add_argument("--device", choices=["auto", "cpu", "cuda"], default="auto",
                        help="train: torch device of the learners (default: %(default)s)")
-    bench.add_argument("--control-period", type=int, default=None,
+    bench.add_argument("--control-period", type=_positive_int, default=None,
                        help="quadrotor: physics steps per controller update (default: QuadrotorConfig.control_period)")
     bench.set_defaults(handler=_bench)
 
@@ -285,7 +400,7 @@ def _subcommands() -> tuple[Callable[[argparse._SubParsersAction], None], ...]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hrgl-bench", description=(
+    parser = _Parser(prog="hrgl-bench", description=(
         "hrgl-bench: a benchmark for hierarchical RL on UAV coverage path planning (grid and MuJoCo quadrotor)."))
     parser.add_argument("--version", action="version", version=f"hrgl-bench {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -300,13 +415,24 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command. A user error is one line on stderr and exit status 2 (bad input) or 3 (environment)."""
     import warnings
 
     _default_gl()
     warnings.showwarning = _show_warning
     args = build_parser().parse_args(argv)
     handler: Handler = args.handler
-    return handler(args)
+    try:
+        return handler(args)
+    except KeyboardInterrupt:
+        print(f"hrgl-bench {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        code = exit_code_for(exc)
+        if code is None:
+            raise
+        print(f"hrgl-bench {args.command}: {error_line(exc)}", file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":

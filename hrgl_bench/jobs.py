@@ -168,7 +168,10 @@ def load_agent(path: Path, task: TaskConfig):
 
     Raises :class:`~hrgl_bench.storage.CheckpointError` (one line, naming the file) for a missing, corrupt,
     foreign or older file, and :class:`CheckpointLayoutError` for a checkpoint of another layout."""
+    from hrgl_bench.runner.results import verify_checkpoint
+
     path = Path(path)
+    verify_checkpoint(path)
     payload = _checked_payload(path, read_checkpoint(path, CHECKPOINT_KIND))
     saved, wanted = payload["layout"], _layout(task)
     problems = [f"{key}: {saved[key]} in checkpoint, {wanted[key]} for this task"

@@ -617,7 +617,8 @@ def read_mcap(path: str | Path, *, decode: bool | Collection[str] = True) -> Mca
     with open(path, "rb") as f:
         size = f.seek(0, io.SEEK_END)
         if size < 2 * len(_MCAP_MAGIC):
-            raise McapReadError(f"{path}: not an MCAP file ({size} bytes: shorter than MCAP's start and end marks)")
+            raise McapReadError(f"{path}: not a readable MCAP file ({size} bytes: shorter than its start and end "
+                                "marks)")
         f.seek(size - len(_MCAP_MAGIC))
         # A writer that finished wrote the closing magic; a file that has it but does not read is damaged,
         # not cut off.

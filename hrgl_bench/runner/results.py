@@ -23,6 +23,7 @@ kill or a full disk never leaves a half-written file under a final name.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import datetime as dt
@@ -32,6 +33,7 @@ import hashlib
 import io
 import json
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -49,6 +51,8 @@ MANIFEST = "run.json"
 SUITE_FILE = "suite.json"
 MARKER = "COMPLETE"
 CHECKPOINT = "checkpoint.pt"
+LOCK = ".lock"
+"""Held (``flock``) by the run writing into the directory; the OS drops it when that process ends."""
 # OSErrors that mean "this output location cannot take our files", as opposed to a bug in a job.
 WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOTDIR,
                           errno.EFBIG, errno.EISDIR})
@@ -229,20 +233,49 @@ def job_state(paths: JobPaths, spec: JobSpec) -> tuple[JobState, str]:
 
 
 def _verify_marker(paths: JobPaths, spec: JobSpec) -> tuple[JobState, str]:
+    problem = changed_files(paths)
+    if problem is not None:
+        return JobState.CORRUPT, problem
+    if read_json(paths.marker).get("fingerprint") != fingerprint(spec):
+        return JobState.CORRUPT, "completion marker belongs to another configuration"
+    return JobState.COMPLETE, ""
+
+
+def changed_files(paths: JobPaths) -> str | None:
+    """Why the job's files are not what its ``COMPLETE`` marker recorded (a file missing, or its SHA-256 changed),
+    or None when every recorded file is intact. Resume, report, transfer, eval and render all trust a job's
+    results only through this check."""
     try:
         marker = read_json(paths.marker)
         files = marker["files"]
+        if not isinstance(files, dict) or not isinstance(marker.get("fingerprint"), str):
+            raise TypeError
+        config = read_json(paths.config)
+        if not isinstance(config, dict) or config.get("fingerprint") != marker["fingerprint"]:
+            return "completion marker belongs to another configuration"
     except (OSError, ValueError, KeyError, TypeError):
-        return JobState.CORRUPT, "completion marker is unreadable"
-    if marker.get("fingerprint") != fingerprint(spec):
-        return JobState.CORRUPT, "completion marker belongs to another configuration"
+        return "completion marker or config.json is unreadable"
     for name, digest in files.items():
         path = paths.root / name
         if not path.is_file():
-            return JobState.CORRUPT, f"{name} is missing"
+            return f"{name} is missing"
         if file_sha256(path) != digest:
-            return JobState.CORRUPT, f"{name} does not match its recorded hash"
-    return JobState.COMPLETE, ""
+            return f"{name} does not match its recorded hash (changed since the job finished)"
+    return None
+
+
+def verify_checkpoint(path: Path) -> None:
+    """Refuse a checkpoint inside a job directory whose marker recorded another hash for it; a checkpoint
+    outside any finished job is left to the checkpoint reader."""
+    from hrgl_bench.storage import CheckpointError
+
+    paths = JobPaths(Path(path).parent)
+    if Path(path).name != CHECKPOINT or not paths.marker.exists():
+        return
+    problem = changed_files(paths)
+    if problem is not None:
+        raise CheckpointError(f"{path}: its job directory's {MARKER} does not vouch for it ({problem}); rerun the "
+                              "job (hrgl-bench run --resume) or pass a checkpoint you trust")
 
 
 def clear_job(paths: JobPaths) -> None:
@@ -323,7 +356,7 @@ def check_run_dir(out: Path, *, resume: bool, profile: str, origin: dict[str, An
         manifest = _read_manifest(manifest_path)
         _check_manifest(out, manifest, profile, origin)
         return manifest
-    if out.is_dir() and any(p.name != ".gitkeep" for p in out.iterdir()):
+    if out.is_dir() and any(p.name not in (".gitkeep", LOCK) for p in out.iterdir()):
         raise IncompatibleRunError(f"{out} is not empty and holds no {MANIFEST}: not an hrgl-bench run "
                                    "directory; choose another --out")
     return {"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "profile": profile, "created": _now(),
@@ -362,6 +395,57 @@ def _check_manifest(out: Path, manifest: dict, profile: str, origin: dict[str, A
     if manifest.get("profile") != profile:
         raise IncompatibleRunError(f"{out} was run with --profile {manifest.get('profile')}, not {profile}; "
                                    "resume it with the same profile or choose another --out")
+
+
+class RunLockedError(IncompatibleRunError):
+    """Another process is running into the same output directory."""
+
+
+class RunLock:
+    """An exclusive lock on an output directory, held for the whole of a run.
+
+    ``flock`` on ``OUT/.lock``: a second run on the same directory is refused at once, naming the process that
+    holds it; a run that dies (even by SIGKILL) releases it with its last file descriptor, so there are no stale
+    locks to clean up. Worker processes inherit the descriptor, so the lock lasts while any of them writes."""
+
+    def __init__(self, out: Path) -> None:
+        self.path = Path(out) / LOCK
+        self._fd: int | None = None
+
+    def acquire(self) -> RunLock:
+        import fcntl
+
+        if self.path.parent.exists() and not self.path.parent.is_dir():
+            raise OutputError(f"output path {self.path.parent} exists and is not a directory")
+        check_writable(self.path.parent)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip() or "another process"
+            os.close(fd)
+            raise RunLockedError(f"{self.path.parent} is in use by {holder}; wait for it to finish, or choose "
+                                 "another --out") from None
+        except OSError:
+            os.close(fd)
+            raise
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"process {os.getpid()} on {platform.node()} (started {_now()})\n".encode(), 0)
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._fd, 0)
+            os.close(self._fd)  # closing the descriptor drops the flock
+            self._fd = None
+
+    def __enter__(self) -> RunLock:
+        return self.acquire()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
 
 
 def write_or_raise(write, out: Path) -> None:
@@ -418,39 +502,94 @@ class RunResults:
     suites: dict[str, SuiteResults]
 
 
+class CorruptRunFileError(ValueError):
+    """A file of a run directory that the report needs but cannot read; the message names it."""
+
+
 def load_run(out: Path, suites: list[str] | None = None) -> RunResults:
-    """Every complete job of the run in ``out`` (all suites, or those named)."""
+    """Every complete and intact job of the run in ``out`` (all suites, or those named).
+
+    A job whose files changed since its marker was written, or that is unreadable, is left out and listed in
+    ``incomplete`` with the reason, as ``--resume`` would rerun it. An unreadable ``suite.json`` raises
+    :class:`CorruptRunFileError` naming it."""
     out = Path(out)
     manifest_path = out / MANIFEST
     if not manifest_path.exists():
         raise FileNotFoundError(f"{out} holds no {MANIFEST}: not an hrgl-bench run directory")
     manifest = _read_manifest(manifest_path)
     names = suites if suites is not None else manifest.get("suites", [])
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise CorruptRunFileError(f"{manifest_path}: 'suites' is not a list of names")
     results = {}
     for name in names:
         meta_path = out / name / SUITE_FILE
         if not meta_path.exists():
             continue
-        meta = read_json(meta_path)
+        meta = _read_suite_meta(meta_path)
         jobs, incomplete = _load_suite_jobs(out / name)
         results[name] = SuiteResults(name, meta, jobs, incomplete)
     return RunResults(out, manifest, results)
+
+
+def _read_suite_meta(path: Path) -> dict[str, Any]:
+    try:
+        meta = read_json(path)
+    except (OSError, ValueError) as exc:
+        raise CorruptRunFileError(f"{path}: unreadable ({' '.join(str(exc).split())})") from None
+    methods = meta.get("methods") if isinstance(meta, dict) else None
+    if not isinstance(methods, list) or not all(isinstance(m, dict) and isinstance(m.get("name"), str)
+                                                for m in methods):
+        raise CorruptRunFileError(f"{path}: not a suite record (no list of methods)")
+    return meta
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _record_problem(config: Any, final: Any, curve: Any, trajectory: Any) -> str | None:
+    """What is structurally wrong with a job's files, for files that pass the hash check but were not written
+    by this version (or were written by hand with fresh hashes)."""
+    job = config.get("job") if isinstance(config, dict) else None
+    if not isinstance(job, dict) or not isinstance(job.get("suite"), str) or not isinstance(job.get("method"), str) \
+            or not isinstance(job.get("seed"), int):
+        return "config.json has no job suite/method/seed"
+    metrics = final.get("final") if isinstance(final, dict) else None
+    if not isinstance(metrics, dict) or not all(_is_number(v) for v in metrics.values()):
+        return "final.json has no table of numeric metrics under 'final'"
+    if not isinstance(curve, list) or not all(isinstance(p, dict) and _is_number(p.get("env_steps"))
+                                              and all(_is_number(v) for v in p.values()) for p in curve):
+        return "curve.json is not a list of numeric points"
+    if not isinstance(trajectory, list) or not all(
+            isinstance(rc, list) and len(rc) == 2 and all(isinstance(v, int) for v in rc) for rc in trajectory):
+        return "trajectory.json is not a list of [row, col] cells"
+    return None
 
 
 def _load_suite_jobs(suite_dir: Path) -> tuple[list[JobRecord], list[str]]:
     jobs, incomplete = [], []
     for seed_dir in sorted(suite_dir.glob("*/seed*")):
         paths = JobPaths(seed_dir)
+        name = str(seed_dir.relative_to(suite_dir.parent))
         if not paths.marker.exists():
-            incomplete.append(str(seed_dir.relative_to(suite_dir.parent)))
+            incomplete.append(name)
+            continue
+        problem = changed_files(paths)
+        if problem is not None:
+            incomplete.append(f"{name} ({problem})")
             continue
         try:
-            config = read_json(paths.config)
-            final = read_json(paths.final)
-            jobs.append(JobRecord(config["job"]["suite"], config["job"]["method"], int(config["job"]["seed"]),
-                                  config, final, read_json(paths.curve_json), read_json(paths.trajectory),
-                                  seed_dir))
-        except (OSError, ValueError, KeyError) as exc:
-            incomplete.append(f"{seed_dir.relative_to(suite_dir.parent)} (unreadable: {exc})")
+            config, final = read_json(paths.config), read_json(paths.final)
+            curve, trajectory = read_json(paths.curve_json), read_json(paths.trajectory)
+        except (OSError, ValueError) as exc:
+            incomplete.append(f"{name} (unreadable: {' '.join(str(exc).split())})")
+            continue
+        problem = _record_problem(config, final, curve, trajectory)
+        if problem is not None:
+            incomplete.append(f"{name} ({problem})")
+            continue
+        job = config["job"]
+        jobs.append(JobRecord(job["suite"], job["method"], int(job["seed"]), config, final, curve, trajectory,
+                              seed_dir))
     jobs.sort(key=lambda j: (j.method, j.seed))
     return jobs, incomplete

@@ -129,6 +129,21 @@ def run_benchmark(options: RunOptions, out_stream: TextIO | None = None, err_str
     except (SuiteError, UnknownNameError, ValueError) as exc:
         return _fail(str(exc), EXIT_USAGE, err)
     out = Path(options.out) if options.out else default_out(suites, options.profile)
+    lock = res.RunLock(out)
+    try:
+        lock.acquire()
+    except res.IncompatibleRunError as exc:
+        return _fail(str(exc), EXIT_USAGE, err)
+    except (res.OutputError, OSError) as exc:
+        return _fail(str(exc), EXIT_OUTPUT, err)
+    try:
+        return _locked_run(options, suites, out, out_stream, err, executor)
+    finally:
+        lock.release()
+
+
+def _locked_run(options: RunOptions, suites: list[Suite], out: Path, out_stream: TextIO, err: TextIO,
+                executor: Executor | None) -> int:
     origin = res.provenance()
     try:
         manifest = res.check_run_dir(out, resume=options.resume, profile=options.profile, origin=origin)
