@@ -126,8 +126,13 @@ def test_every_unit_played_paired_episodes(report):
     grid = next(r for r in report.units if r.unit.env == "grid" and r.unit.job.method == "greedy")
     flown = next(r for r in report.units if r.unit.key[:2] == grid.unit.key[:2] and r.unit.key[2] == grid.unit.key[2]
                  and r.unit.env == "mujoco" and r.unit.variant == "nominal")
-    # Same episodes: the starts and batteries are drawn alike, so each episode's budget matches.
-    assert [r["steps"] > 0 for r in grid.records] == [r["steps"] > 0 for r in flown.records]
+    # Same episodes: the starts and batteries are drawn alike. On the grid every action costs one unit, so an
+    # episode's budget is its steps plus the battery left, drawn from the suite's battery_range.
+    assert all(12 <= r["steps"] + r["battery"] <= 14 for r in grid.records)
+    # The undisturbed flight of the same planner on the same episodes covers exactly what the grid did, and
+    # covers something (so the comparison is not of two empty episodes).
+    assert [r["coverage"] for r in flown.records] == [r["coverage"] for r in grid.records]
+    assert all(r["coverage"] > 0 for r in grid.records)
 
 
 def test_robustness_table_has_every_variant(report):
@@ -137,7 +142,10 @@ def test_robustness_table_has_every_variant(report):
     for row in table.robustness:
         for v in table.variants:
             assert row.cells[f"{v}:coverage"].n == 2
-        assert row.cells["nominal:change"].point == 0.0
+        # The change is the paired difference from nominal: with the same seeds, the difference of the means.
+        for v in table.variants[1:]:
+            expected = row.cells[f"{v}:coverage"].point - row.cells["nominal:coverage"].point
+            assert row.cells[f"{v}:change"].point == pytest.approx(expected, abs=1e-12), v
 
 
 def test_files_are_written(report):

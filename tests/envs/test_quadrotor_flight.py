@@ -1,5 +1,8 @@
 """The compiled flight loop: MuJoCo's C step called from numba, the contact sensor and the loop's events."""
 
+import os
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -42,8 +45,19 @@ def test_compiled_step_is_mujocos_own_step_bit_for_bit():
 
 
 def test_the_library_found_is_the_loaded_one():
-    # Stepping a model made by the bindings through the address works only if both share one MuJoCo.
-    assert mj_step_address() == mj_step_address() and mj_step_address() > 0
+    # Stepping a model made by the bindings through the address works only if both share one MuJoCo: the address
+    # must lie in the executable mapping of the libmujoco this process loaded for the bindings (/proc/self/maps).
+    mujoco.MjModel.from_xml_string("<mujoco/>")  # the bindings' library is certainly loaded
+    address = mj_step_address()
+    package_dir = os.path.realpath(os.path.dirname(mujoco.__file__))
+    mapped = []
+    for line in Path("/proc/self/maps").read_text().splitlines():
+        fields = line.split()
+        if len(fields) >= 6 and "x" in fields[1] and "libmujoco" in os.path.basename(fields[5]):
+            low, high = (int(v, 16) for v in fields[0].split("-"))
+            mapped.append((low, high, os.path.realpath(fields[5])))
+    assert mapped, "no libmujoco is mapped into this process"
+    assert any(low <= address < high and path.startswith(package_dir) for low, high, path in mapped), (address, mapped)
 
 
 def test_the_contact_sensor_reports_airframe_contacts():
