@@ -186,7 +186,7 @@ def load_agent(path: Path, task: TaskConfig):
         config = method_config(payload["base"], payload["params"], payload["seed"])
         agent = build_agent(payload["base"], config, task, payload["seed"])
         agent.load_state_dict(payload["state"])
-    except (KeyError, TypeError, ValueError, RuntimeError, IndexError) as exc:
+    except Exception as exc:  # noqa: BLE001 -- a damaged state can fail anywhere inside load_state_dict
         # The layout matched, so a failure here is a damaged or hand-edited state, not a wrong task.
         raise CheckpointError(f"{path}: corrupt checkpoint (agent state: {_one_line(exc)})") from None
     return agent, payload

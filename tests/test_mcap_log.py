@@ -105,7 +105,7 @@ def test_foxglove_schemas_have_the_documented_fields():
 
 
 def test_schemas_pass_a_json_schema_validator_and_validate_the_messages(rollout):
-    jsonschema = pytest.importorskip("jsonschema")
+    import jsonschema  # a declared dev dependency: the test fails, never skips, without it
     contents = read_mcap(rollout[0][0])
     validators = {}
     for name, data in contents.schemas.items():

@@ -269,8 +269,8 @@ def test_a_map_split_between_landing_zones_is_refused():
 # --- every shipped map -------------------------------------------------------------------------------------
 
 def shipped(name: str) -> str:
-    if not shipped_map_path(name).exists():
-        pytest.skip(f"the shipped map file {shipped_map_path(name).name} has not been written yet")
+    # A missing shipped map is a packaging break: fail, never skip.
+    assert shipped_map_path(name).exists(), f"the shipped map file {shipped_map_path(name)} is missing"
     return name
 
 

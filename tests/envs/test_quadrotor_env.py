@@ -525,5 +525,7 @@ def test_benchmark_reports_rates():
 def test_benchmark_cli_rejects_a_bad_control_period(capsys):
     from hrgl_bench.cli import main
 
-    assert main(["bench", "quadrotor", "--maps", "urban", "--control-period", "0"]) == 2
-    assert "--control-period 0: control_period must be >= 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exited:
+        main(["bench", "quadrotor", "--maps", "urban", "--control-period", "0"])
+    assert exited.value.code == 2
+    assert "--control-period: expected an integer >= 1, got 0" in capsys.readouterr().err
