@@ -10,13 +10,16 @@ back with ``torch.load(weights_only=True)``, which refuses every pickled object 
 containers. The structure of the payload (nested dicts, lists, tuples, numbers, strings, numpy arrays and
 scalars, RNG states) travels as one JSON string; tensors and the raw bytes of numpy arrays are referenced from
 it by index. So an agent's ``state_dict`` may hold any of these types, and gain fields, without this module
-knowing about them. A file written by an older hrgl-bench (which pickled arbitrary objects) is recognised by
-reading its pickle's opcodes, which executes nothing, and is refused with a message saying so.
+knowing about them. A SHA-256 over the description and the tensors' bytes, checked on reading, catches damage
+that torch's reader lets through (it does not check its zip entries' CRCs). A file written by an older
+hrgl-bench (which pickled arbitrary objects) is recognised by reading its pickle's opcodes, which executes
+nothing, and is refused with a message saying so.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import io
 import json
 import os
@@ -216,12 +219,24 @@ class _Decoder:
         return flat[0] if shape is None else flat.reshape(shape)
 
 
+def _digest(meta: str, tensors: list[torch.Tensor]) -> str:
+    """SHA-256 of the description and every tensor's dtype, shape and bytes: torch does not check the CRCs of
+    its zip entries, so without this a flipped bit in the weights would load as different weights."""
+    digest = hashlib.sha256(meta.encode("utf-8"))
+    for tensor in tensors:
+        flat = tensor.detach().cpu().contiguous().reshape(-1)
+        digest.update(f"{flat.dtype}{tuple(tensor.shape)}".encode())
+        digest.update(flat.view(torch.uint8).numpy().tobytes())
+    return digest.hexdigest()
+
+
 def write_checkpoint(path: str | os.PathLike[str], kind: str, payload: dict[str, Any]) -> Path:
     """Write ``payload`` (see the module docstring for what it may hold) as a checkpoint of ``kind``."""
     encoder = _Encoder()
     skeleton = encoder.encode(payload, "payload")
-    document = {"container": CONTAINER, "version": CONTAINER_VERSION, "kind": kind,
-                "meta": json.dumps(skeleton, allow_nan=True), "tensors": encoder.tensors}
+    meta = json.dumps(skeleton, allow_nan=True)
+    document = {"container": CONTAINER, "version": CONTAINER_VERSION, "kind": kind, "meta": meta,
+                "tensors": encoder.tensors, "sha256": _digest(meta, encoder.tensors)}
     return atomic_write(path, lambda handle: torch.save(document, handle))
 
 
@@ -288,8 +303,12 @@ def read_checkpoint(path: str | os.PathLike[str], kind: str) -> dict[str, Any]:
     if document.get("kind") != kind:
         raise CheckpointError(f"{source}: a '{document.get('kind')}' checkpoint, not a '{kind}' checkpoint")
     meta, tensors = document.get("meta"), document.get("tensors")
-    if not isinstance(meta, str) or not isinstance(tensors, list):
+    if not isinstance(meta, str) or not isinstance(tensors, list) or not all(
+            isinstance(t, torch.Tensor) for t in tensors):
         raise CheckpointError(f"{source}: corrupt checkpoint (no payload)")
+    if document.get("sha256") != _digest(meta, tensors):
+        raise CheckpointError(f"{source}: corrupt checkpoint (its contents do not match the checksum written "
+                              "with them)")
     try:
         skeleton = json.loads(meta)
     except ValueError as exc:

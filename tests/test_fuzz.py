@@ -20,6 +20,7 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from hrgl_bench import storage
 from hrgl_bench.envs.actions import check_discrete_action, check_discrete_actions
 from hrgl_bench.envs.config import TaskConfig, TaskConfigError
 from hrgl_bench.envs.grid_env import GridCoverageEnv, GridCoverageVectorEnv
@@ -213,12 +214,24 @@ def test_fuzz_malformed_suite_files(tmp_path_factory, text):
 # --- checkpoints ------------------------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def checkpoint_bytes(tmp_path_factory) -> tuple[bytes, dict]:
+def checkpoint_bytes(tmp_path_factory) -> tuple[bytes, dict, str]:
     payload = {"state": {"w": torch.arange(12, dtype=torch.float32).reshape(3, 4), "opt": {0: {"step": 3}},
                          "rng": np.random.default_rng(1).bit_generator.state, "visited": np.ones(5, dtype=bool)},
                "seed": 3, "params": {"lr": 1e-4, "hidden_sizes": (8, 8)}}
     path = write_checkpoint(tmp_path_factory.mktemp("ckpt") / "c.pt", "fuzz", payload)
-    return path.read_bytes(), json.loads(torch.load(path, weights_only=True)["meta"])
+    return (path.read_bytes(), json.loads(torch.load(path, weights_only=True)["meta"]),
+            json.dumps(_plain(read_checkpoint(path, "fuzz"))))
+
+
+def _plain(value):
+    """A comparable JSON form of a decoded payload (tensors and arrays as lists)."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, torch.Tensor | np.ndarray | np.generic):
+        return np.asarray(value).tolist()
+    return value
 
 
 @fuzz(1500)
@@ -238,8 +251,9 @@ def test_fuzz_corrupted_checkpoint_bytes(checkpoint_bytes, tmp_path_factory, dat
     path = tmp_path_factory.mktemp("bad") / "c.pt"
     path.write_bytes(bytes(raw))
     if not refused("checkpoint bytes", read_checkpoint, path, "fuzz", errors=(CheckpointError,)):
-        # Accepted only when the damage missed everything torch reads (zip padding, unused header bytes).
-        assert torch.load(path, weights_only=True)["kind"] == "fuzz"
+        # Accepted only when the damage missed everything that is read (zip padding, unused header bytes): the
+        # payload is then exactly the original, as the checksum guarantees.
+        assert json.dumps(_plain(read_checkpoint(path, "fuzz"))) == checkpoint_bytes[2]
 
 
 def _mutate(value, draw):
@@ -257,8 +271,11 @@ def _mutate(value, draw):
 @given(data=st.data())
 def test_fuzz_corrupted_checkpoint_structure(checkpoint_bytes, tmp_path_factory, data):
     meta = _mutate(checkpoint_bytes[1], data.draw)
-    document = {"container": "hrgl-bench-checkpoint", "version": 2, "kind": "fuzz", "meta": json.dumps(meta),
-                "tensors": data.draw(st.sampled_from([[torch.zeros(3)], [], [torch.arange(12.0).reshape(3, 4)]]))}
+    tensors = data.draw(st.sampled_from([[torch.zeros(3)], [], [torch.arange(12.0).reshape(3, 4)]]))
+    text = json.dumps(meta)
+    # A correct checksum, as a forger would write: the structure checks behind it are what is fuzzed here.
+    document = {"container": "hrgl-bench-checkpoint", "version": 2, "kind": "fuzz", "meta": text,
+                "tensors": tensors, "sha256": storage._digest(text, tensors)}
     path = tmp_path_factory.mktemp("bad") / "c.pt"
     torch.save(document, path)
     if not refused("checkpoint structure", read_checkpoint, path, "fuzz", errors=(CheckpointError,)):

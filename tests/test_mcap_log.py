@@ -347,7 +347,7 @@ def test_inspect_summary_counts(rollout, capsys):
 def test_inspect_cli_reports_a_bad_file(tmp_path, capsys):
     bogus = tmp_path / "bogus.mcap"
     bogus.write_bytes(b"nope")
-    assert cli_main(["inspect", str(bogus)]) == 1
+    assert cli_main(["inspect", str(bogus)]) == 2  # bad input
     assert "not a readable MCAP file" in capsys.readouterr().err
 
 

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 
+from hrgl_bench import storage
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.jobs import JobSpec, load_agent, save_agent
 from hrgl_bench.methods import build_agent, method_config
@@ -140,16 +141,24 @@ def test_damaged_checkpoints_give_one_line_naming_the_file(tmp_path):
         "garbage": (b"\x00garbage" * 10, "not a readable hrgl-bench checkpoint"),
         "truncated": (data[: len(data) // 2], "not a readable hrgl-bench checkpoint"),
     }
+    def forged(doc: dict) -> dict:
+        """``doc`` with a checksum that matches it, as a careful forger writes: the checks behind it are tested."""
+        return {**doc, "sha256": storage._digest(doc["meta"], doc["tensors"])}
+
     variants = {
         "foreign": ({"weights": torch.zeros(2)}, "not an hrgl-bench checkpoint"),
+        "checksum": ({**document, "meta": json.dumps({**meta, "seed": 4})}, "do not match the checksum"),
+        "bitflip": ({**document, "tensors": [t.clone().fill_(1) if i == 0 else t
+                                             for i, t in enumerate(document["tensors"])]}, "checksum"),
         "older": ({**document, "version": 1}, "older version of hrgl-bench"),
         "newer": ({**document, "version": 3}, "newer hrgl-bench"),
         "kind": ({**document, "kind": "double_dqn"}, "not a 'agent' checkpoint"),
-        "meta": ({**document, "meta": "{not json"}, "corrupt checkpoint"),
-        "ref": ({**document, "tensors": []}, "tensor reference"),
-        "header": ({**document, "meta": json.dumps({**meta, "seed": "zero"})}, "'seed' is missing or not a int"),
-        "base": ({**document, "meta": json.dumps({**meta, "base": "nosuch"})}, "unknown method family"),
-        "state": ({**document, "meta": json.dumps({**meta, "state": {}})}, "corrupt checkpoint \\(agent state"),
+        "meta": (forged({**document, "meta": "{not json"}), "corrupt checkpoint \\(payload"),
+        "ref": (forged({**document, "tensors": []}), "tensor reference"),
+        "header": (forged({**document, "meta": json.dumps({**meta, "seed": "zero"})}),
+                   "'seed' is missing or not a int"),
+        "base": (forged({**document, "meta": json.dumps({**meta, "base": "nosuch"})}), "unknown method family"),
+        "state": (forged({**document, "meta": json.dumps({**meta, "state": {}})}), "corrupt checkpoint \\(agent state"),
     }
     for name, (content, expected) in cases.items():
         path = tmp_path / f"{name}.pt"

@@ -200,9 +200,11 @@ class TaskConfig:
         milestones = _sequence("milestones", self.milestones, None)
         _set(self, "milestones", tuple(_real(f"milestones[{i}]", v) for i, v in enumerate(milestones)))
         if isinstance(self.reward, dict):
-            unknown = sorted(set(self.reward) - {f.name for f in fields(RewardConfig)})
+            unknown = sorted(set(self.reward) - {f.name for f in fields(RewardConfig)}, key=str)
             if unknown:
-                raise TaskConfigError(f"reward.{unknown[0]}", "is not a reward constant (valid: "
+                key = str(unknown[0])
+                raise TaskConfigError(f"reward.{key}" if key.isidentifier() else f"reward[{key!r}]",
+                                      "is not a reward constant (valid: "
                                       f"{', '.join(f.name for f in fields(RewardConfig))})")
             _set(self, "reward", RewardConfig(**self.reward))
         elif not isinstance(self.reward, RewardConfig):
