@@ -20,12 +20,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.seeding import stream
+from hrgl_bench.storage import CheckpointError, read_checkpoint, write_checkpoint
 
 PRETRAIN_SEED = 0
+PRETRAINED_KIND = "pretrained_low_level"
 """The pretraining's own seed: one shared low level per suite run, whatever the jobs' seeds."""
 
 _MEMORY: dict[str, dict[str, Any]] = {}  # key -> weights, for jobs that run without a run directory
@@ -93,13 +94,11 @@ def pretrained_low_level(task: TaskConfig, config, cache_dir: Path | None) -> tu
         try:
             if path.is_file():
                 try:
-                    return torch.load(path, map_location="cpu", weights_only=True), key
-                except Exception:  # noqa: BLE001 - a torn or foreign file is rebuilt, never trusted
+                    return read_checkpoint(path, PRETRAINED_KIND), key
+                except CheckpointError:  # a torn or foreign file is rebuilt, never trusted
                     path.unlink()
             weights = pretrain_low_level(task, config)
-            tmp = path.with_suffix(".tmp")
-            torch.save(weights, tmp)
-            tmp.replace(path)
+            write_checkpoint(path, PRETRAINED_KIND, weights)  # the project's checkpoint format and atomic writer
             return weights, key
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
