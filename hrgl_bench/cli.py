@@ -264,20 +264,17 @@ def _add_export_scene(sub) -> None:
 def _map_info(args: argparse.Namespace) -> int:
     import warnings
 
-    from hrgl_bench.envs.gridmap import MapError, format_report, load_task_map
+    from hrgl_bench.envs.gridmap import format_report, load_task_map
     from hrgl_bench.envs.uavsim_png import MapImportWarning
+    from hrgl_bench.storage import atomic_write_text
 
-    try:
-        config = _map_task(args, args.map)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", MapImportWarning)  # the report below lists the same
-            gmap = load_task_map(config)
-    except (MapError, ValueError) as exc:
-        print(f"hrgl-bench map: {exc}", file=sys.stderr)
-        return 1
+    config = _map_task(args, args.map)  # a bad map or option: one line and exit 2 (see main)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MapImportWarning)  # the report below lists the same
+        gmap = load_task_map(config)
     print(format_report(gmap, config.sensor_half_size, config.line_of_sight))
     if args.to_text:
-        Path(args.to_text).write_text(gmap.to_text(), encoding="utf-8")
+        atomic_write_text(args.to_text, gmap.to_text())
         print(f"wrote {args.to_text}")
     return 0
 

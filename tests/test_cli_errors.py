@@ -124,6 +124,17 @@ def _cases(f: dict[str, Path]) -> list[tuple[str, list[str]]]:
         ("export-scene to a file", ["export-scene", "urban", str(f["a-file"])]),
         ("export-scene unknown map", ["export-scene", "nosuch", str(f["out"])]),
         ("export-scene bad map", ["export-scene", str(f["bad_char.txt"]), str(f["out"])]),
+        # map
+        ("map unknown map", ["map", "nosuch"]),
+        ("map directory", ["map", str(f["dir"])]),
+        ("map missing png", ["map", str(f["dir"] / "none.png")]),
+        ("map bad map", ["map", str(f["bad_char.txt"])]),
+        ("map battery abc", ["map", "urban", "--battery", "abc"]),
+        ("map start one number", ["map", "urban", "--start", "3"]),
+        ("map start off the map", ["map", "urban", "--start", "99,99"]),
+        ("map sensor -1", ["map", "urban", "--sensor-half-size", "-1"]),
+        ("map sensor huge", ["map", "urban", "--sensor-half-size", "100"]),
+        ("map to-text into a file", ["map", "urban", "--to-text", str(f["a-file"] / "x.txt")]),
         # inspect
         ("inspect 8-byte file", ["inspect", str(f["eight.mcap"])]),
         ("inspect garbage", ["inspect", str(f["garbage.mcap"])]),
@@ -176,7 +187,7 @@ def _cases(f: dict[str, Path]) -> list[tuple[str, list[str]]]:
     return cases
 
 
-CASE_COUNT = 88
+CASE_COUNT = 98
 
 
 def _run(argv: list[str]) -> tuple[int, str]:

@@ -249,14 +249,14 @@ def task_config_for_map(name: str, **overrides) -> TaskConfig:
     """The registered default task on a map, with ``overrides`` applied. Shipped maps get their presets; any
     other map (a path keeps its case) gets the plain :class:`TaskConfig` defaults.
 
-    ``map`` is the id's own: another map under it would run with this map's preset (pooling, battery), so it is
-    refused rather than silently mixed."""
+    Another shipped map than ``name`` is refused: it has a preset of its own, and running it with ``name``'s
+    (pooling, battery) would silently mix the two. A map path or ``generated:`` spec runs with ``name``'s preset
+    and the overrides given."""
     key = str(name).lower()
-    if "map" in overrides and str(overrides["map"]).lower() != key:
-        raise TaskConfigError("map", f"{overrides['map']!r} conflicts with this id's map '{name}' (its preset "
-                              "pools and budgets for that map); use that map's own id, or "
-                              "GridCoverageEnv(TaskConfig(map=...)) for another map")
-    overrides = {k: v for k, v in overrides.items() if k != "map"}
+    other = overrides.get("map")
+    if isinstance(other, str) and other.lower() in MAP_PRESETS and other.lower() != key:
+        raise TaskConfigError("map", f"{other!r} conflicts with this id's map '{name}' (each shipped map has its "
+                              f"own preset of pooling and battery); use {other.lower()}'s own id")
     if key in MAP_PRESETS:
         return TaskConfig(map=key, **MAP_PRESETS[key]).with_overrides(**overrides)
     return TaskConfig(map=str(name)).with_overrides(**overrides)

@@ -257,7 +257,7 @@ def test_cli_map_command_reports_counts(tmp_path: Path, capsys) -> None:
     assert "reachable cells 860" in out and "dropped 17 target pixel(s)" in out
     again = load_map(tmp_path / "city32.txt")
     assert again.low.sum() == 17 and again.target.sum() == 158
-    assert cli_main(["map", str(tmp_path / "nope.png")]) == 1
+    assert cli_main(["map", str(tmp_path / "nope.png")]) == 2  # bad input
     assert "nope.png: file not found" in capsys.readouterr().err
 
 
