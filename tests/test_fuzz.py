@@ -11,6 +11,7 @@ import math
 import numbers
 import os
 import tomllib
+import types
 import typing
 from pathlib import Path
 
@@ -139,18 +140,24 @@ json_values = st.recursive(st.one_of(st.none(), st.booleans(), st.integers(-10**
 FIELDS = [f for f in TaskConfig.__dataclass_fields__ if f != "map"]
 
 
-def _well_typed(name: str, value) -> bool:
-    hint = typing.get_type_hints(TaskConfig)[name]
+def _well_typed(hint, value) -> bool:
+    """Whether ``value`` has the type ``hint`` names (bool is not an int; an int is a float; lists are tuples)."""
     origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        return any(_well_typed(arg, value) for arg in args)
+    if hint is type(None):
+        return value is None
     if hint is bool:
         return isinstance(value, bool)
     if hint is int:
         return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+    if hint is float:
+        return isinstance(value, numbers.Real) and not isinstance(value, bool)
+    if hint is str:
+        return isinstance(value, str)
     if origin is tuple:
         return isinstance(value, list | tuple)
-    if type(None) in args:
-        return value is None or (isinstance(value, int) and not isinstance(value, bool))
-    return True
+    return True  # the reward table: a RewardConfig or a dict of its fields
 
 
 @fuzz(2500)
@@ -162,7 +169,8 @@ def test_fuzz_task_parameters(name, value):
         assert exc.field.split("[")[0].split(".")[0] == name and "\n" not in str(exc)
         REFUSED["task parameters"] = REFUSED.get("task parameters", 0) + 1
         return
-    assert _well_typed(name, value), f"{name}={value!r} accepted as {getattr(task, name)!r}"
+    hint = typing.get_type_hints(TaskConfig)[name]
+    assert _well_typed(hint, value), f"{name}={value!r} accepted as {getattr(task, name)!r}"
 
 
 # --- suite files ------------------------------------------------------------------------------------------------
