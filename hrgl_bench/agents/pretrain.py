@@ -26,8 +26,9 @@ from hrgl_bench.seeding import stream
 from hrgl_bench.storage import CheckpointError, read_checkpoint, write_checkpoint
 
 PRETRAIN_SEED = 0
-PRETRAINED_KIND = "pretrained_low_level"
 """The pretraining's own seed: one shared low level per suite run, whatever the jobs' seeds."""
+PRETRAINED_KIND = "pretrained_low_level"
+"""The checkpoint kind of the cached weights (:mod:`hrgl_bench.storage`)."""
 
 _MEMORY: dict[str, dict[str, Any]] = {}  # key -> weights, for jobs that run without a run directory
 
