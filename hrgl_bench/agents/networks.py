@@ -178,9 +178,11 @@ def flatten_obs(obs: ObsLike, spec: ObsSpec, device: torch.device | str | None =
             rows = tensor.shape[0]
         elif tensor.shape[0] != rows:
             raise ValueError(f"observation key {key.name!r} has {tensor.shape[0]} rows, others {rows}")
-        if device is not None:
+        # Only real moves and casts: a no-op .to() still costs a dispatch, ~20 per update.
+        if device is not None and tensor.device != torch.device(device):
             tensor = tensor.to(device, non_blocking=True)
-        parts.append(tensor.reshape(tensor.shape[0], -1).to(torch.float32))
+        flat = tensor.reshape(tensor.shape[0], -1)
+        parts.append(flat if flat.dtype == torch.float32 else flat.to(torch.float32))
     return parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
 
 
