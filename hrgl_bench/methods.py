@@ -29,6 +29,11 @@ def _field_types(cls) -> dict[str, Any]:
     return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
 
 
+def coerce_value(value: Any, hint: Any, key: str) -> Any:
+    """``value`` checked against the type ``hint`` (and normalised); ConfigError naming ``key`` otherwise."""
+    return _coerce(value, hint, key)
+
+
 def _coerce(value: Any, hint: Any, key: str) -> Any:
     origin = typing.get_origin(hint)
     args = typing.get_args(hint)

@@ -69,6 +69,9 @@ class AdjacencyConfig:
     seed: int = 0  # seeds the network's initialisation and the pair sampling
 
     def __post_init__(self) -> None:
+        from hrgl_bench.typed import check_fields
+
+        check_fields(self)
         if not 0 < self.delta_pos < self.delta_neg:
             raise ValueError(f"need 0 < delta_pos < delta_neg, got {self.delta_pos} and {self.delta_neg}")
         positive = {"embedding_dim": self.embedding_dim, "k_steps": self.k_steps, "batch_size": self.batch_size,

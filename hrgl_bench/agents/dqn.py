@@ -36,6 +36,7 @@ from hrgl_bench.agents.exploration import (
 )
 from hrgl_bench.agents.networks import ENCODERS, EncoderKind, ObsLike, ObsSpec, QNetwork, flatten_obs
 from hrgl_bench.agents.replay import Batch, ReplayBuffer
+from hrgl_bench.typed import check_fields
 
 LossKind = Literal["huber", "mse"]
 ExplorationKind = Literal["boltzmann", "epsilon", "greedy"]
@@ -83,9 +84,8 @@ class DQNConfig:
     seed: int = _param(0, "Seeds network init, exploration and replay sampling (each its own stream).")
 
     def __post_init__(self) -> None:
-        # Tuples may arrive as lists from JSON/CLI; store tuples so configs compare and hash.
-        object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
-        object.__setattr__(self, "conv_channels", tuple(int(c) for c in self.conv_channels))
+        # Types first (lists from JSON/CLI become tuples, so configs compare and hash), then ranges.
+        check_fields(self)
         checks = {
             "lr must be > 0": self.lr > 0,
             "gamma must be in (0, 1]": 0 < self.gamma <= 1,

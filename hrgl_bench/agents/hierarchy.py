@@ -41,6 +41,7 @@ from hrgl_bench.envs.grid_core import StepResult, sensor_cells
 from hrgl_bench.envs.gridmap import GridMap
 from hrgl_bench.envs.masks import ActionMasker, distance_field
 from hrgl_bench.seeding import derived_seed, stream
+from hrgl_bench.typed import check_fields
 
 Method = Literal["hrl", "achmp", "hrgl"]
 METHODS: tuple[str, ...] = ("hrl", "achmp", "hrgl")
@@ -89,6 +90,18 @@ class LandmarkConfig:
     """Env steps whose visited cells are pooled into one RND predictor update (one Adam step per env step
     cost about as much as the rest of HRGL's bookkeeping together)."""
 
+    def __post_init__(self) -> None:
+        check_fields(self)
+        counts = {"coverage_landmarks": self.coverage_landmarks, "target_landmarks": self.target_landmarks,
+                  "queue_size": self.queue_size, "refresh_every": self.refresh_every,
+                  "rnd_update_every": self.rnd_update_every}
+        bad = [f"{k} must be >= {0 if 'landmarks' in k else 1}, got {v}" for k, v in counts.items()
+               if v < (0 if "landmarks" in k else 1)]
+        if self.pseudo_step <= 0 or self.cut_threshold <= 0 or self.rnd_lr <= 0:
+            bad.append("pseudo_step, cut_threshold and rnd_lr must be > 0")
+        if bad:
+            raise ValueError("invalid LandmarkConfig: " + "; ".join(bad))
+
 
 @dataclass(frozen=True)
 class HierarchyConfig:
@@ -133,6 +146,7 @@ class HierarchyConfig:
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"unknown hierarchical method '{self.method}' (valid: {', '.join(METHODS)})")
+        check_fields(self)
         if self.subgoal_horizon < 1:
             raise ValueError(f"subgoal_horizon must be >= 1, got {self.subgoal_horizon}")
         if self.lambda_adj < 0 or self.lambda_lm < 0:

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
+from scipy.sparse.csgraph import dijkstra
 
 from hrgl_bench.agents.dqn import DoubleDQN, DQNConfig
 from hrgl_bench.agents.networks import KeySpec, ObsSpec
@@ -115,3 +117,58 @@ def test_a_pretrained_low_level_is_made_once_and_shared(tmp_path, monkeypatch):
     assert len(files) == 1 and files[0] == f"low-{outcomes['hrl'].pretrained['key']}.pt"
     assert outcomes["hrl"].pretrained == outcomes["hrgl"].pretrained
     assert outcomes["hrl"].pretrained["env_steps"] == 240 and outcomes["hrl"].pretrained["updates"] > 0
+
+
+# --- the losses' policy mask and the target-landmark ablation (issue 12's blind spots) -------------------------
+
+
+def test_the_losses_weigh_only_the_subgoals_the_high_level_may_pick():
+    agent = make_agent("achmp")
+    core = tiny_core()
+    h, w = core.map.shape
+    cells = agent.subgoals.cells
+    on_subgoal = int(cells[3])
+    position = torch.tensor([[on_subgoal // w / (h - 1), on_subgoal % w / (w - 1)]], dtype=torch.float32)
+    mask = agent._loss_mask(position).numpy()[0]
+    expected = np.ones(agent.subgoals.num_actions, dtype=bool)
+    expected[3] = False  # the subgoal under the UAV
+    expected[agent.subgoals.land_action] = False  # return-and-land is never weighed
+    np.testing.assert_array_equal(mask, expected)
+    # Under the return rule the battery counts too (battery observation x the largest budget): a huge budget
+    # fits every subgoal, a budget of 1 none (the position-only rule is then the fallback), and a budget of 20
+    # fits g exactly when 20 - dist(pos, g) >= home_dist(g) + 3, with distances from scipy's shortest paths.
+    agent._loss_battery_scale = 1000.0
+    np.testing.assert_array_equal(agent._loss_mask(position, torch.tensor([[1.0]])).numpy()[0], expected)
+    np.testing.assert_array_equal(agent._loss_mask(position, torch.tensor([[0.001]])).numpy()[0], expected)
+    from hrgl_bench.agents.planners import grid_graph
+
+    graph = grid_graph(core.map.blocked)
+    dist = dijkstra(graph, indices=on_subgoal, unweighted=True)[cells]
+    landing = np.flatnonzero(core.map.landing.reshape(-1))
+    home = dijkstra(graph, indices=landing, unweighted=True, min_only=True)[cells]
+    mid = expected.copy()
+    mid[:-1] &= 20 - dist >= home + 3
+    assert 0 < mid.sum() < expected.sum()  # the budget of 20 really cuts some subgoals
+    np.testing.assert_array_equal(agent._loss_mask(position, torch.tensor([[0.02]])).numpy()[0], mid)
+
+
+@pytest.mark.parametrize("use_target", [True, False])
+def test_the_target_landmark_switch_adds_or_removes_the_queue_from_planning(use_target, monkeypatch):
+    from hrgl_bench.agents import landmarks as lm
+
+    agent = make_agent("hrgl", landmarks={"use_coverage": False, "use_target": use_target})
+    core = tiny_core()
+    obs = core.reset()
+    agent.begin_episodes(core, np.arange(1))
+    ctx = agent._context(core)
+    target_cells = np.flatnonzero(core.map.target.reshape(-1))[:3]
+    ctx.queues[0].offer(target_cells, np.array([3.0, 2.0, 1.0]))
+    shown = agent.current_landmarks(core)
+    assert sorted(shown.tolist()) == (sorted(target_cells.tolist()) if use_target else [])
+    planned = []
+    monkeypatch.setattr(lm, "plan_first_landmark", lambda points, *a: planned.append(len(points)) or [0])
+    agent.adjacency.epochs_trained = 1  # psi counts as trained: landmark guidance is on
+    high_obs = {k: obs[k][:1] for k in agent.high_spec.names}
+    agent._pseudo_landmarks(np.array([0]), core.pos[:1], high_obs, core, ctx)
+    # Nodes: the UAV, the queued target landmarks when switched on, the dynamic goal.
+    assert planned == [2 + (3 if use_target else 0)]
