@@ -103,9 +103,12 @@ class VideoWriter:
         self.size = (width, height)
         self.encoded_size = even_size(width, height)
         self.frames = 0
+        # ffmpeg writes a hidden file beside the target, renamed over it once the video is complete, so an
+        # interrupted render never leaves a torn MP4 under the real name (as every other file the project writes).
+        self._partial = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix}")
         # macro_block_size=1: ffmpeg must not rescale frames; sizes are made even above instead.
         self._gen = imageio_ffmpeg.write_frames(
-            str(self.path), self.encoded_size, fps=self.fps, codec="libx264", pix_fmt_in="rgb24",
+            str(self._partial), self.encoded_size, fps=self.fps, codec="libx264", pix_fmt_in="rgb24",
             pix_fmt_out="yuv420p", macro_block_size=1, quality=None, ffmpeg_log_level="error",
             output_params=["-crf", str(int(crf)), "-preset", preset, "-movflags", "+faststart"])
         self._gen.send(None)
@@ -121,15 +124,29 @@ class VideoWriter:
         self.frames += 1
 
     def close(self) -> None:
+        """Finish the file and move it to its name."""
         if not self._closed:
             self._closed = True
             self._gen.close()
+            os.replace(self._partial, self.path)
+
+    def abort(self) -> None:
+        """Stop ffmpeg and remove the unfinished file; the target name is left as it was."""
+        if not self._closed:
+            self._closed = True
+            with contextlib.suppress(Exception):
+                self._gen.close()
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self._partial)
 
     def __enter__(self) -> VideoWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        self.close()
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
 
 
 def read_video(path: str | Path) -> tuple[dict[str, Any], list[Frame]]:

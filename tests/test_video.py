@@ -199,3 +199,18 @@ def test_benchmark_functions_report(urban_scene):
     assert render["pipeline_fps"] > 0 and render["seconds_per_minute_at_30fps"] > 0
     mcap = benchmark_mcap_overhead(20)
     assert mcap["us_per_step"] > 0 and mcap["bytes_per_step"] > 0
+
+
+def test_a_video_appears_under_its_name_only_when_complete(tmp_path):
+    from hrgl_bench.video import VideoWriter
+
+    frame = np.zeros((16, 16, 3), dtype=np.uint8)
+    target = tmp_path / "clip.mp4"
+    with pytest.raises(RuntimeError, match="render failed"), VideoWriter(target, 10, (16, 16)) as writer:
+        writer.write(frame)
+        raise RuntimeError("render failed")
+    assert list(tmp_path.iterdir()) == []  # neither a torn clip.mp4 nor the hidden partial file
+    with VideoWriter(target, 10, (16, 16)) as writer:
+        for _ in range(3):
+            writer.write(frame)
+    assert [p.name for p in tmp_path.iterdir()] == ["clip.mp4"] and target.stat().st_size > 0
