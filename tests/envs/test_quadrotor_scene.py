@@ -251,6 +251,7 @@ def test_export_round_trip_loads_in_mujoco(small_map, small_scene, tmp_path):
     assert (loaded.ngeom, loaded.nbody, loaded.nu, loaded.ncam) == (model.ngeom, model.nbody, model.nu, model.ncam)
     assert np.array_equal(loaded.geom_size, model.geom_size) and np.array_equal(loaded.geom_pos, model.geom_pos)
     assert mujoco.mj_name2id(loaded, mujoco.mjtObj.mjOBJ_GEOM, "target_0_2") >= 0
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # the staging folder is gone
 
 
 # --- flight in the scene --------------------------------------------------------------------------------

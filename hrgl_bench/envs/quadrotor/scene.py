@@ -22,7 +22,10 @@ between frames; :meth:`SceneModel.target_geom_ids` maps cells to geom ids.
 from __future__ import annotations
 
 import math
+import os
 import re
+import shutil
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -292,8 +295,17 @@ def export_scene(gmap: GridMap, out_dir: str | Path, params: SceneParams | None 
     ``mujoco.MjModel.from_xml_path`` loads."""
     scene = build_scene(gmap, params)
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
     file_name = f"{scene.root.model}.xml"
-    mjcf.export_with_assets(scene.root, str(out_dir), out_file_name=file_name)
+    # dm_control writes the files itself: into a hidden staging folder beside them, each then renamed into
+    # place, the XML last, so an interrupted export never leaves a torn file under a real name.
+    staging = Path(tempfile.mkdtemp(dir=out_dir, prefix=".export-"))
+    try:
+        mjcf.export_with_assets(scene.root, str(staging), out_file_name=file_name)
+        for path in sorted(staging.iterdir(), key=lambda p: p.name == file_name):
+            os.replace(path, out_dir / path.name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     return out_dir / file_name
 
 
