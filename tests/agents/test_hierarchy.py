@@ -281,9 +281,9 @@ def test_agents_do_not_care_which_env_produced_the_observation():
     assert "vehicle" in spec.names and "vehicle" not in agent.high_spec.names + agent.low_spec.names
 
 
-def test_evaluation_re_decides_on_arrival_or_after_k_steps_without_observe():
-    agent = make_agent("hrl", subgoal_horizon=3)
-    calls = []
+def count_decisions(agent) -> list[int]:
+    """Wrap the agent's high level so each call records how many envs it decided for."""
+    calls: list[int] = []
     original = agent.high.act
 
     def counting(obs, explore, mask=None):
@@ -291,6 +291,12 @@ def test_evaluation_re_decides_on_arrival_or_after_k_steps_without_observe():
         return original(obs, explore, mask)
 
     agent.high.act = counting
+    return calls
+
+
+def test_evaluation_re_decides_on_arrival_or_after_k_steps_without_observe():
+    agent = make_agent("hrl", subgoal_horizon=3)
+    calls = count_decisions(agent)
     log = run_episodes(agent, tiny_core(1), 1)
     steps = int(log.records[0]["steps"])
     assert sum(calls) >= steps // 3  # a decision at least every k = 3 steps

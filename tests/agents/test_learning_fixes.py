@@ -15,7 +15,7 @@ from hrgl_bench.envs.gridmap import parse_map_text
 from hrgl_bench.evaluation import run_episodes
 from hrgl_bench.methods import build_agent, method_config
 from hrgl_bench.runner.suites import load_suites
-from tests.agents.test_hierarchy import TINY, explore_steps, make_agent, tiny_core
+from tests.agents.test_hierarchy import TINY, count_decisions, explore_steps, make_agent, tiny_core
 
 
 def test_hindsight_relabels_do_not_count_as_env_steps():
@@ -53,14 +53,7 @@ def test_double_dqn_target_maximises_over_the_allowed_next_actions_only():
 
 def test_evaluation_makes_no_high_level_decisions_for_envs_whose_episode_has_ended():
     agent = make_agent("hrl", subgoal_horizon=3)
-    rows_per_call = []
-    original = agent.high.act
-
-    def counting(obs, explore, mask=None):
-        rows_per_call.append(len(obs["position"]))
-        return original(obs, explore, mask)
-
-    agent.high.act = counting
+    rows_per_call = count_decisions(agent)
     run_episodes(agent, tiny_core(3), 1)  # only env 0 has an episode to play
     assert rows_per_call and max(rows_per_call) == 1
 
