@@ -149,6 +149,20 @@ def _walk(obstacle, visible, p, r, c, half, side, prefix) -> None:
 
 
 @numba.njit(cache=True)
+def _walk_runs(obstacle, visible, walked, p, r, c, half, side, prefixes, ptr, start, ids, line, lo, span) -> None:
+    """Walk, once per cell ``p``, every distinct walk of offset line ``line`` (a row of the offset table for the
+    top and bottom borders, a column for the left and right ones) whose run overlaps ``lo .. lo + span - 1``."""
+    for k in range(ptr[line], ptr[line + 1]):
+        end = start[k + 1] - 1 if k + 1 < ptr[line + 1] else 2 * span - 2
+        if end < lo or start[k] > lo + span - 1:
+            continue
+        q = ids[k]
+        if walked[q] != p:
+            walked[q] = p
+            _walk(obstacle, visible, p, r, c, half, side, prefixes[q])
+
+
+@numba.njit(cache=True)
 def _uavsim_table(obstacle: np.ndarray, half: int, prefixes: np.ndarray, row_ptr: np.ndarray,
                   row_start: np.ndarray, row_id: np.ndarray, col_ptr: np.ndarray, col_start: np.ndarray,
                   col_id: np.ndarray) -> np.ndarray:
@@ -166,25 +180,13 @@ def _uavsim_table(obstacle: np.ndarray, half: int, prefixes: np.ndarray, row_ptr
             # Top and bottom border rows: offset rows i, columns j0..j0 + width - 1.
             j0 = width - 1 - c
             for i in (height - 1 - r, 2 * height - 2 - r):
-                for k in range(row_ptr[i], row_ptr[i + 1]):
-                    end = row_start[k + 1] - 1 if k + 1 < row_ptr[i + 1] else 2 * width - 2
-                    if end < j0 or row_start[k] > j0 + width - 1:
-                        continue
-                    q = row_id[k]
-                    if walked[q] != p:
-                        walked[q] = p
-                        _walk(obstacle, visible, p, r, c, half, side, prefixes[q])
+                _walk_runs(obstacle, visible, walked, p, r, c, half, side, prefixes, row_ptr, row_start, row_id,
+                           i, j0, width)
             # Left and right border columns: offset columns j, rows i0..i0 + height - 1.
             i0 = height - 1 - r
             for j in (width - 1 - c, 2 * width - 2 - c):
-                for k in range(col_ptr[j], col_ptr[j + 1]):
-                    end = col_start[k + 1] - 1 if k + 1 < col_ptr[j + 1] else 2 * height - 2
-                    if end < i0 or col_start[k] > i0 + height - 1:
-                        continue
-                    q = col_id[k]
-                    if walked[q] != p:
-                        walked[q] = p
-                        _walk(obstacle, visible, p, r, c, half, side, prefixes[q])
+                _walk_runs(obstacle, visible, walked, p, r, c, half, side, prefixes, col_ptr, col_start, col_id,
+                           j, i0, height)
     return visible
 
 
