@@ -191,13 +191,12 @@ def training_rates(methods: tuple[str, ...], map_name: str = "urban", env_steps:
     exists. The milestone columns give the first learning-curve point whose greedy evaluation reaches a mean
     coverage of ``milestone``, or None when the budget ends first.
     """
-    import torch
 
-    from hrgl_bench.agents.dqn import resolve_device
+    from hrgl_bench.agents.dqn import configure_torch, resolve_device
     from hrgl_bench.methods import build_agent, method_config
     from hrgl_bench.training import TrainConfig, train
 
-    torch.set_num_threads(1)
+    configure_torch(1)
     device = resolve_device(device)
     task, suite_params = _suite_setting(map_name)
     rates = []

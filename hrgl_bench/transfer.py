@@ -392,9 +392,9 @@ def plan_units(suites: Sequence[SuiteJobs], episodes: int, modes: Sequence[str],
 
 def _init_worker() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    import torch
+    from hrgl_bench.agents.dqn import configure_torch
 
-    torch.set_num_threads(1)
+    configure_torch(1)
 
 
 def run_parallel(function: Callable, items: Sequence, workers: int,

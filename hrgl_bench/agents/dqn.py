@@ -130,16 +130,23 @@ class DQNConfig:
 ARCHITECTURE_FIELDS: tuple[str, ...] = ("hidden_sizes", "encoder", "conv_channels")
 
 
-def configure_torch_threads(n: int | None = None) -> int:
-    """Sets torch's intra-op threads (default 1) and returns the count in effect.
+def configure_torch(threads: int | None = None) -> int:
+    """Sets up torch for a training or benchmark process and returns the intra-op thread count in effect.
 
-    Benchmark runs are many small-batch jobs side by side; one thread each avoids oversubscribing
-    the cores, and fixing the count keeps CPU reductions, hence results, reproducible.
+    Threads (default 1): benchmark runs are many small-batch jobs side by side; one thread each avoids
+    oversubscribing the cores, and fixing the count keeps CPU reductions, hence results, reproducible.
+
+    Subnormal floats flush to zero: Adam's first moment of a weight whose gradient stays zero (a dead ReLU
+    unit, an input cell that is always empty) decays by beta1 per update into the subnormal range after
+    ~800 updates, and on x86 every operation on a subnormal is microcoded. Measured on the low level of
+    HRL after 8,000 Urban env steps: 86,000 subnormal moments, and an update 25-40% slower than with
+    flushing. The flushed values are below 1.2e-38, far under anything that moves a float32 weight.
     """
-    threads = 1 if n is None else int(n)
-    if threads < 1:
-        raise ValueError(f"thread count must be >= 1, got {threads}")
-    torch.set_num_threads(threads)
+    count = 1 if threads is None else int(threads)
+    if count < 1:
+        raise ValueError(f"thread count must be >= 1, got {count}")
+    torch.set_num_threads(count)
+    torch.set_flush_denormal(True)  # False (and a no-op) on a CPU without FTZ/DAZ
     return torch.get_num_threads()
 
 

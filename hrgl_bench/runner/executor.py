@@ -93,7 +93,9 @@ def _resolve(dotted: str) -> Callable:
 def _limit_threads(threads: int) -> None:
     import torch
 
-    torch.set_num_threads(threads)
+    from hrgl_bench.agents.dqn import configure_torch
+
+    configure_torch(threads)
     # A reused worker has set it already; the first setting stays.
     with contextlib.suppress(RuntimeError):
         torch.set_num_interop_threads(threads)
