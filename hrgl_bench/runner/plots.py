@@ -66,7 +66,8 @@ def plot_learning_curves(suite: res.SuiteResults, metric_key: str, title: str, p
             continue
         x, ys = aligned_curves(jobs, metric_key)
         centre, low, high = curve_band(ys)
-        ax.plot(x, centre, color=colour, linewidth=1.8, label=f"{meta['label']} ({len(jobs)} seeds)")
+        seeds = f"{len(jobs)} seed{'' if len(jobs) == 1 else 's'}"
+        ax.plot(x, centre, color=colour, linewidth=1.8, label=f"{meta['label']} ({seeds})")
         ax.fill_between(x, low, high, color=colour, alpha=0.2, linewidth=0)
     ax.set_xlabel("environment steps")
     ax.set_ylabel(title)
