@@ -97,9 +97,9 @@ def minigrid_rate(seconds: float) -> float | None:
 
 def run_env_benchmark(maps: tuple[str, ...] = ("urban", "mahan"), sizes: tuple[int, ...] = (1, 64, 1024),
                       seconds: float = 2.0) -> list[Rate]:
-    import torch
+    from hrgl_bench.agents.dqn import configure_torch
 
-    torch.set_num_threads(1)
+    configure_torch(1)
     rates: list[Rate] = []
     reference = minigrid_rate(seconds)
     if reference is not None:
@@ -191,7 +191,6 @@ def training_rates(methods: tuple[str, ...], map_name: str = "urban", env_steps:
     exists. The milestone columns give the first learning-curve point whose greedy evaluation reaches a mean
     coverage of ``milestone``, or None when the budget ends first.
     """
-
     from hrgl_bench.agents.dqn import configure_torch, resolve_device
     from hrgl_bench.methods import build_agent, method_config
     from hrgl_bench.training import TrainConfig, train

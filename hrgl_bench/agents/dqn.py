@@ -139,8 +139,8 @@ def configure_torch(threads: int | None = None) -> int:
     Subnormal floats flush to zero: Adam's first moment of a weight whose gradient stays zero (a dead ReLU
     unit, an input cell that is always empty) decays by beta1 per update into the subnormal range after
     ~800 updates, and on x86 every operation on a subnormal is microcoded. Measured on the low level of
-    HRL after 8,000 Urban env steps: 86,000 subnormal moments, and an update 25-40% slower than with
-    flushing. The flushed values are below 1.2e-38, far under anything that moves a float32 weight.
+    HRL after 8,000 Urban env steps: 86,000 subnormal moments, and an update of 5.8 ms against 3.7 ms once
+    they were flushed. The flushed values are below 1.2e-38, far under anything that moves a float32 weight.
     """
     count = 1 if threads is None else int(threads)
     if count < 1:
