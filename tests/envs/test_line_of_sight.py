@@ -86,14 +86,20 @@ def test_uavsim_rule_equals_uavsims_shadowing_on_the_test_maps(tmp_path: Path) -
     assert table.shape == (1024, 25)
 
 
+def _both_views(size: int, obstacle: tuple[int, int], uav: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """uavSim's and the segment rule's visible cells (sensor half-size 2) on a size x size map with one
+    obstacle cell."""
+    blocked = np.zeros((size, size), dtype=bool)
+    blocked[obstacle] = True
+    gmap = as_map(blocked)
+    return visible_mask(gmap, *uav, 2, "uavsim"), visible_mask(gmap, *uav, 2, "segment")
+
+
 def test_knight_move_past_a_corner_obstacle() -> None:
     # From (7, 7) with an obstacle at (6, 8), the segment to (5, 8) crosses the obstacle's interior, so the
     # segment rule hides it; uavSim's walk toward the top-row cell (0, 9) steps up, up, then right:
     # (6, 7), (5, 7), (5, 8), never entering (6, 8), so uavSim sees it. The same holds mirrored for (6, 9).
-    obstacle = np.zeros((15, 15), dtype=bool)
-    obstacle[6, 8] = True
-    gmap = as_map(obstacle)
-    uav, seg = visible_mask(gmap, 7, 7, 2, "uavsim"), visible_mask(gmap, 7, 7, 2, "segment")
+    uav, seg = _both_views(15, obstacle=(6, 8), uav=(7, 7))
     assert uav[5, 8] and uav[6, 9] and not seg[5, 8] and not seg[6, 9]
     assert np.array_equal(uav & ~seg, np.isin(np.arange(225), [5 * 15 + 8, 6 * 15 + 9]).reshape(15, 15))
 
@@ -103,10 +109,7 @@ def test_corner_touch_blocks_uavsim_not_the_segment() -> None:
     # through (1, 1) and only touches (1, 2)'s corner: seen. uavSim's only ray that ends at (0, 0) is the one
     # aimed at it, whose first step (|dx| = |dy|) is vertical, into (1, 2): stopped; no ray to another border
     # cell passes (0, 0). So uavSim does not see (0, 0), nor (0, 4) by symmetry.
-    obstacle = np.zeros((5, 5), dtype=bool)
-    obstacle[1, 2] = True
-    gmap = as_map(obstacle)
-    uav, seg = visible_mask(gmap, 2, 2, 2, "uavsim"), visible_mask(gmap, 2, 2, 2, "segment")
+    uav, seg = _both_views(5, obstacle=(1, 2), uav=(2, 2))
     assert seg[0, 0] and seg[0, 4] and not uav[0, 0] and not uav[0, 4]
     assert not (uav & ~seg).any() and (seg & ~uav).sum() == 2
 
