@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hrgl_bench.envs.config import task_config_for_map
-from hrgl_bench.envs.grid_core import GridCore
+from hrgl_bench.envs.grid.core import GridCore
 
 
 @dataclass(frozen=True)
@@ -97,7 +97,7 @@ def minigrid_rate(seconds: float) -> float | None:
 
 def run_env_benchmark(maps: tuple[str, ...] = ("urban", "mahan"), sizes: tuple[int, ...] = (1, 64, 1024),
                       seconds: float = 2.0) -> list[Rate]:
-    from hrgl_bench.agents.dqn import configure_torch
+    from hrgl_bench.agents.dqn.learner import configure_torch
 
     configure_torch(1)
     rates: list[Rate] = []
@@ -147,7 +147,7 @@ def update_floor(in_dim: int, hidden: tuple[int, ...], num_actions: int, batch_s
     import torch
     import torch.nn.functional as F
 
-    from hrgl_bench.agents.networks import build_mlp
+    from hrgl_bench.agents.dqn.networks import build_mlp
 
     generator = torch.Generator().manual_seed(0)
     online = build_mlp(in_dim, hidden, num_actions).to(device)
@@ -191,9 +191,9 @@ def training_rates(methods: tuple[str, ...], map_name: str = "urban", env_steps:
     exists. The milestone columns give the first learning-curve point whose greedy evaluation reaches a mean
     coverage of ``milestone``, or None when the budget ends first.
     """
-    from hrgl_bench.agents.dqn import configure_torch, resolve_device
+    from hrgl_bench.agents.dqn.learner import configure_torch, resolve_device
+    from hrgl_bench.experiment.train import TrainConfig, train
     from hrgl_bench.methods import build_agent, method_config
-    from hrgl_bench.training import TrainConfig, train
 
     configure_torch(1)
     device = resolve_device(device)

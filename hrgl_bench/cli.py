@@ -30,7 +30,7 @@ class _Parser(argparse.ArgumentParser):
 
 def exit_code_for(exc: BaseException) -> int | None:
     """The exit status of an error the user can act on; None for anything else (a bug keeps its traceback)."""
-    from hrgl_bench.logging.mcap_log import McapReadError
+    from hrgl_bench.media.mcap_log import McapReadError
 
     if isinstance(exc, _USER_OS_ERRORS):
         return EXIT_USAGE
@@ -97,7 +97,7 @@ def _method_names(text: str) -> tuple[str, ...]:
 
 def _check_maps(names: tuple[str, ...]) -> None:
     """Load every map before a benchmark starts, so a bad name fails in a second, not after minutes."""
-    from hrgl_bench.envs.gridmap import load_map
+    from hrgl_bench.maps.gridmap import load_map
 
     for name in names:
         load_map(name)
@@ -146,9 +146,9 @@ def _map_task(args: argparse.Namespace, map_spec: str):
 
 def _demo(args: argparse.Namespace) -> int:
     from hrgl_bench.agents.registry import make_reference_policy
-    from hrgl_bench.envs.grid_core import GridCore
-    from hrgl_bench.envs.render import render_map_rgb, save_png
-    from hrgl_bench.evaluation import run_episodes
+    from hrgl_bench.envs.grid.core import GridCore
+    from hrgl_bench.envs.grid.render import render_map_rgb, save_png
+    from hrgl_bench.experiment.evaluate import run_episodes
 
     policy = make_reference_policy(args.policy, seed=args.seed)
     config = _map_task(args, args.map)
@@ -200,7 +200,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _bench_soak(args: argparse.Namespace) -> int:
-    from hrgl_bench.envs.gridmap import SHIPPED_MAPS
+    from hrgl_bench.maps.gridmap import SHIPPED_MAPS
     from hrgl_bench.soak import format_soak, soak_grid, soak_mujoco
 
     results = []
@@ -215,9 +215,9 @@ def _bench_soak(args: argparse.Namespace) -> int:
 
 
 def _bench_quadrotor(args: argparse.Namespace) -> int:
-    from hrgl_bench.envs.gridmap import SHIPPED_MAPS
     from hrgl_bench.envs.quadrotor.bench import format_quadrotor_rates, run_quadrotor_benchmark
     from hrgl_bench.envs.quadrotor.env import QuadrotorConfig
+    from hrgl_bench.maps.gridmap import SHIPPED_MAPS
 
     maps = args.maps or SHIPPED_MAPS
     try:
@@ -231,8 +231,8 @@ def _bench_quadrotor(args: argparse.Namespace) -> int:
 
 
 def _export_scene(args: argparse.Namespace) -> int:
-    from hrgl_bench.envs.gridmap import load_task_map
     from hrgl_bench.envs.quadrotor.scene import export_scene
+    from hrgl_bench.maps.gridmap import load_task_map
 
     target = Path(args.dir)
     if target.exists() and not target.is_dir():
@@ -254,8 +254,8 @@ def _add_export_scene(sub) -> None:
 def _map_info(args: argparse.Namespace) -> int:
     import warnings
 
-    from hrgl_bench.envs.gridmap import format_report, load_task_map
-    from hrgl_bench.envs.uavsim_png import MapImportWarning
+    from hrgl_bench.maps.gridmap import format_report, load_task_map
+    from hrgl_bench.maps.uavsim_png import MapImportWarning
     from hrgl_bench.storage import atomic_write_text
 
     config = _map_task(args, args.map)  # a bad map or option: one line and exit 2 (see main)
@@ -290,9 +290,9 @@ def _bench_train(args: argparse.Namespace) -> int:
 
 
 def _bench_render(args: argparse.Namespace) -> int:
-    from hrgl_bench.envs.gridmap import load_map
     from hrgl_bench.envs.quadrotor.scene import build_scene
-    from hrgl_bench.video import benchmark_render_fps
+    from hrgl_bench.maps.gridmap import load_map
+    from hrgl_bench.media.video import benchmark_render_fps
 
     print("| map | GL renderer | view | fps |")
     print("|---|---|---|---:|")
@@ -311,7 +311,7 @@ def _bench_render(args: argparse.Namespace) -> int:
 
 
 def _bench_mcap(args: argparse.Namespace) -> int:
-    from hrgl_bench.video import benchmark_mcap_overhead
+    from hrgl_bench.media.video import benchmark_mcap_overhead
 
     print("| map | camera frame | us/step | bytes/step |")
     print("|---|---|---:|---:|")
@@ -324,7 +324,7 @@ def _bench_mcap(args: argparse.Namespace) -> int:
 
 
 def _inspect(args: argparse.Namespace) -> int:
-    from hrgl_bench.logging.inspect import format_summary, summarise_mcap
+    from hrgl_bench.media.inspect import format_summary, summarise_mcap
 
     print(format_summary(summarise_mcap(args.file)))
     return 0

@@ -9,7 +9,7 @@ from typing import Any
 
 from hrgl_bench.agents.registry import REFERENCE_POLICIES, make_reference_policy
 from hrgl_bench.envs.config import TaskConfig
-from hrgl_bench.envs.grid_core import GridCore
+from hrgl_bench.envs.grid.core import GridCore
 
 HIERARCHICAL = ("hrl", "achmp", "hrgl")
 LEARNED = (*HIERARCHICAL, "flat")
@@ -106,8 +106,8 @@ def dataclass_from_dict(cls, data: dict[str, Any], prefix: str = "", base=None):
 
 def method_config(base: str, params: dict[str, Any], seed: int, prefix: str = "method"):
     """The config object of a method: HierarchyConfig, DQNConfig (flat) or None (references)."""
-    from hrgl_bench.agents.dqn import DQNConfig
-    from hrgl_bench.agents.hierarchy import HierarchyConfig
+    from hrgl_bench.agents.dqn.learner import DQNConfig
+    from hrgl_bench.agents.hierarchy.agent import HierarchyConfig
 
     if base not in METHOD_BASES:
         raise ConfigError(prefix, f"unknown method '{base}' (valid: {', '.join(METHOD_BASES)})")
@@ -127,9 +127,9 @@ def build_agent(base: str, config, task: TaskConfig, seed: int, core: GridCore |
     torch device for the learners' networks (``resolve_device`` turns ``auto`` into one)."""
     if base in REFERENCE_POLICIES:
         return make_reference_policy(base, seed=seed)
+    from hrgl_bench.agents.dqn.networks import ObsSpec
     from hrgl_bench.agents.flat import FlatDQNAgent
-    from hrgl_bench.agents.hierarchy import HierarchicalAgent
-    from hrgl_bench.agents.networks import ObsSpec
+    from hrgl_bench.agents.hierarchy.agent import HierarchicalAgent
 
     core = core or GridCore(task, 1, seed=seed)
     spec = ObsSpec.from_space(core.observation_shape.space())

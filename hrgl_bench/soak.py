@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 from hrgl_bench.envs.config import task_config_for_map
-from hrgl_bench.envs.grid_core import GridCore
+from hrgl_bench.envs.grid.core import GridCore
 
 MAX_REPORTED = 5
 """Violations described in full (all are counted)."""

@@ -6,7 +6,7 @@ Protocol
 Every complete job of a suite in a run directory (``OUT/<suite>/<method>/seed<S>/``) is evaluated on its own
 evaluation task (``eval_task``, else ``task``, from its ``config.json``):
 
-* **grid**: ``episodes`` greedy episodes on a one-env :class:`~hrgl_bench.envs.grid_core.GridCore`;
+* **grid**: ``episodes`` greedy episodes on a one-env :class:`~hrgl_bench.envs.grid.core.GridCore`;
 * **MuJoCo**: the same episodes (same seed, so the same starts, batteries and targets: the quadrotor task draws
   exactly as the grid core's env 0) on a :class:`~hrgl_bench.envs.quadrotor.env.QuadrotorCoverageTask` on the same
   TaskConfig, in one or both modes:
@@ -21,7 +21,7 @@ evaluation task (``eval_task``, else ``task``, from its ``config.json``):
 
 Episodes of job seed ``S`` use seed ``EVAL_SEED_BASE + S``, the runner's final-evaluation seed. Per job the episode
 metrics are averaged; the tables give, per method, the mean over seeds with a 95% stratified-bootstrap confidence
-interval (:func:`hrgl_bench.runner.stats.bootstrap_interval`). The transfer gap is paired: per seed, MuJoCo coverage
+interval (:func:`hrgl_bench.analysis.stats.bootstrap_interval`). The transfer gap is paired: per seed, MuJoCo coverage
 minus grid coverage of the same episodes, in percentage points.
 
 Robustness: the MuJoCo evaluation is repeated under each variant of
@@ -109,7 +109,7 @@ def waypoint_action(task, cell: int, *, land: bool = False) -> np.ndarray:
 
 
 class SubgoalWaypointPolicy:
-    """A :class:`~hrgl_bench.agents.hierarchy.HierarchicalAgent` whose subgoals are flown directly as waypoints.
+    """A :class:`~hrgl_bench.agents.hierarchy.agent.HierarchicalAgent` whose subgoals are flown directly as waypoints.
 
     The high level decides as on the grid: at the first action, when the vehicle's cell is the subgoal, or after
     ``horizon`` actions (default the agent's k); "return and land" is a commitment, as on the grid. Each action
@@ -127,7 +127,7 @@ class SubgoalWaypointPolicy:
     """
 
     def __init__(self, agent, horizon: int | None = None):
-        from hrgl_bench.agents.hierarchy import HierarchicalAgent
+        from hrgl_bench.agents.hierarchy.agent import HierarchicalAgent
 
         if not isinstance(agent, HierarchicalAgent):
             raise TransferError(f"subgoal mode needs a hierarchical agent (hrl, achmp, hrgl), got "
@@ -190,7 +190,7 @@ def build_policy(base: str, seed: int, task: TaskConfig, checkpoint: Path | None
                  method: str | None = None):
     """The policy of a job for ``mode``: a learned agent from its checkpoint, or a classical reference."""
     from hrgl_bench.agents.registry import make_reference_policy
-    from hrgl_bench.jobs import load_agent
+    from hrgl_bench.experiment.job import load_agent
 
     if mode == "subgoal" and base not in HIERARCHICAL:
         raise TransferError(f"subgoal mode needs a hierarchical method ({', '.join(HIERARCHICAL)}); "
@@ -210,7 +210,7 @@ def make_task(env: str, task: TaskConfig, mode: str, variant_name: str, episode_
               render_size: tuple[int, int] | None = None):
     """The one-env grid core or quadrotor task of an evaluation, seeded, with the variant's disturbances."""
     if env == GRID:
-        from hrgl_bench.envs.grid_core import GridCore
+        from hrgl_bench.envs.grid.core import GridCore
 
         return GridCore(task, 1, seed=episode_seed)
     from hrgl_bench.envs.quadrotor.disturbances import apply_disturbances, variant
@@ -230,7 +230,7 @@ StepCallback = Callable[[Any, Any, int], None]
 def play_episodes(policy, task, episodes: int, on_step: StepCallback | None = None) -> list[dict[str, Any]]:
     """Play ``episodes`` greedy episodes of ``policy`` on a one-env task; returns each episode's final metrics.
 
-    The loop :func:`hrgl_bench.evaluation.run_episodes` runs for one env, plus the step callback.
+    The loop :func:`hrgl_bench.experiment.evaluate.run_episodes` runs for one env, plus the step callback.
     """
     if task.num_envs != 1:
         raise ValueError(f"play_episodes drives one env, the task has {task.num_envs}")
@@ -288,7 +288,7 @@ class SuiteJobs:
 
 def load_suite_jobs(out: Path, suites: Sequence[str], methods: Sequence[str] | None = None) -> list[SuiteJobs]:
     """The complete jobs of ``suites`` in the run directory ``out`` (all methods, or those named)."""
-    from hrgl_bench.jobs import task_from_dict
+    from hrgl_bench.experiment.job import task_from_dict
     from hrgl_bench.runner import results as res
 
     try:
@@ -392,7 +392,7 @@ def plan_units(suites: Sequence[SuiteJobs], episodes: int, modes: Sequence[str],
 
 def _init_worker() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from hrgl_bench.agents.dqn import configure_torch
+    from hrgl_bench.agents.dqn.learner import configure_torch
 
     configure_torch(1)
 
@@ -432,7 +432,7 @@ def run_parallel(function: Callable, items: Sequence, workers: int,
 
 def job_metrics(records: Sequence[Mapping[str, Any]], milestone: float, max_steps: int) -> dict[str, float]:
     """Means over a job's episodes; milestone misses count as ``max_steps`` steps (as in the runner's tables)."""
-    from hrgl_bench.envs.grid_core import milestone_key
+    from hrgl_bench.envs.grid.core import milestone_key
 
     key = milestone_key(milestone)
     if any(key not in r for r in records):
@@ -465,7 +465,7 @@ def job_metrics(records: Sequence[Mapping[str, Any]], milestone: float, max_step
 
 def interval(values: Sequence[float]):
     """Mean over seeds and its 95% stratified-bootstrap CI (the runner's stats module)."""
-    from hrgl_bench.runner.stats import Interval, bootstrap_interval, mean
+    from hrgl_bench.analysis.stats import Interval, bootstrap_interval, mean
 
     clean = [float(v) for v in values if not math.isnan(float(v))]
     if not clean:
@@ -506,7 +506,7 @@ class TableRow:
     mode: str
     seeds: int
     cells: dict[str, Any]
-    """Column key to :class:`~hrgl_bench.runner.stats.Interval`."""
+    """Column key to :class:`~hrgl_bench.analysis.stats.Interval`."""
 
 
 @dataclass(frozen=True)
@@ -875,7 +875,7 @@ class RolloutReport:
 
 
 def _agent_of(policy):
-    from hrgl_bench.agents.hierarchy import HierarchicalAgent
+    from hrgl_bench.agents.hierarchy.agent import HierarchicalAgent
 
     inner = policy.agent if isinstance(policy, SubgoalWaypointPolicy) else policy
     return inner if isinstance(inner, HierarchicalAgent) else None
@@ -970,8 +970,8 @@ def render_rollout(policy, task_config: TaskConfig, *, video: Path | None, mcap:
 
     The renderer and its GL context are made here, in the calling process; the GL renderer is logged to ``err``.
     """
-    from hrgl_bench.logging.mcap_log import RolloutLogger
-    from hrgl_bench.video import MujocoFrameRenderer, VideoWriter
+    from hrgl_bench.media.mcap_log import RolloutLogger
+    from hrgl_bench.media.video import MujocoFrameRenderer, VideoWriter
 
     if video is None and mcap is None:
         raise ValueError("render_rollout needs a video path, an MCAP path or both")
@@ -1014,9 +1014,9 @@ def render_rollout(policy, task_config: TaskConfig, *, video: Path | None, mcap:
 def render_grid(policy, task_config: TaskConfig, video: Path, *, mcap: Path | None = None,
                 episode_seed: int = EVAL_SEED_BASE, fps: float = 5.0) -> RolloutReport:
     """One grid evaluation episode of ``policy`` as an MP4 (and an MCAP log), with its subgoal and landmarks."""
-    from hrgl_bench.envs.grid_core import GridCore
-    from hrgl_bench.logging.mcap_log import log_grid_rollout
-    from hrgl_bench.video import render_grid_rollout
+    from hrgl_bench.envs.grid.core import GridCore
+    from hrgl_bench.media.mcap_log import log_grid_rollout
+    from hrgl_bench.media.video import render_grid_rollout
 
     start = time.perf_counter()
 

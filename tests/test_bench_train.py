@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from hrgl_bench.agents.dqn import resolve_device
+from hrgl_bench.agents.dqn.learner import resolve_device
 from hrgl_bench.bench import format_training_rates, training_rates, update_floor
 
 

@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 from hrgl_bench import storage
 from hrgl_bench.envs.actions import check_discrete_action, check_discrete_actions
 from hrgl_bench.envs.config import TaskConfig, TaskConfigError
-from hrgl_bench.envs.grid_env import GridCoverageEnv, GridCoverageVectorEnv
+from hrgl_bench.envs.grid.env import GridCoverageEnv, GridCoverageVectorEnv
 from hrgl_bench.runner.suites import SuiteError, load_suite
 from hrgl_bench.storage import CheckpointError, read_checkpoint, write_checkpoint
 

@@ -10,13 +10,13 @@ from pathlib import Path
 import pytest
 import torch
 
-from hrgl_bench.agents.adjacency import adjacency_loss, policy_weighted_hinge
-from hrgl_bench.agents.landmarks import landmark_loss
+from hrgl_bench.agents.hierarchy.adjacency import adjacency_loss, policy_weighted_hinge
+from hrgl_bench.agents.hierarchy.landmarks import landmark_loss
 from hrgl_bench.envs.config import Action, RewardConfig, TaskConfig
-from hrgl_bench.envs.grid_env import GridCoverageEnv
-from hrgl_bench.envs.gridmap import parse_map_text
-from hrgl_bench.evaluation import EpisodeLog
-from hrgl_bench.training import summarise
+from hrgl_bench.envs.grid.env import GridCoverageEnv
+from hrgl_bench.experiment.evaluate import EpisodeLog
+from hrgl_bench.experiment.train import summarise
+from hrgl_bench.maps.gridmap import parse_map_text
 
 README = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
 
@@ -132,7 +132,7 @@ def test_the_gradient_reaches_q_only_and_scales_with_lambda():
 def test_the_high_levels_total_loss_is_td_plus_lambda_weighted_terms(monkeypatch):
     """``DoubleDQN.update`` adds the hierarchy's extra loss to L_TD, and the hierarchy's extra loss is
     ``lambda_adj L_adj + lambda_lm L_lm``: checked by swapping in terms of known value."""
-    from hrgl_bench.agents import hierarchy
+    from hrgl_bench.agents.hierarchy import agent as hierarchy
 
     calls = {}
 
@@ -176,7 +176,7 @@ def _hrgl_agent(**params):
 
 def _high_batch(agent):
     """A batch of two high-level transitions with pseudo-landmarks stored beside them."""
-    from hrgl_bench.envs.grid_core import GridCore
+    from hrgl_bench.envs.grid.core import GridCore
 
     core = GridCore(TaskConfig(map="urban", battery_range=(50, 100), global_pool=3), 2, seed=0)
     obs = {k: torch.from_numpy(v.copy()) for k, v in core.reset().items()}

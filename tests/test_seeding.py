@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hrgl_bench.envs.config import task_config_for_map
-from hrgl_bench.envs.grid_core import GridCore
+from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.seeding import PURPOSES, derived_seed, stream
 
 

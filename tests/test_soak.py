@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hrgl_bench.envs.grid_core import GridCore
+from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.soak import soak_grid, soak_mujoco
 
 

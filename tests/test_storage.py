@@ -15,7 +15,7 @@ import torch
 
 from hrgl_bench import storage
 from hrgl_bench.envs.config import TaskConfig
-from hrgl_bench.jobs import JobSpec, load_agent, save_agent
+from hrgl_bench.experiment.job import JobSpec, load_agent, save_agent
 from hrgl_bench.methods import build_agent, method_config
 from hrgl_bench.storage import (
     CheckpointError,

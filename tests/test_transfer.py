@@ -14,7 +14,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from hrgl_bench.envs.config import task_config_for_map  # noqa: E402
-from hrgl_bench.jobs import JobSpec, save_agent  # noqa: E402
+from hrgl_bench.experiment.job import JobSpec, save_agent  # noqa: E402
+from hrgl_bench.media.video import read_video  # noqa: E402
 from hrgl_bench.methods import build_agent, method_config  # noqa: E402
 from hrgl_bench.runner.run import RunOptions, run_benchmark  # noqa: E402
 from hrgl_bench.transfer import (  # noqa: E402
@@ -30,7 +31,6 @@ from hrgl_bench.transfer import (  # noqa: E402
     run_transfer,
     transfer_command,
 )
-from hrgl_bench.video import read_video  # noqa: E402
 
 # A one-map suite with a budget of seconds and short episodes: what the transfer code reads is what a real run
 # writes, only smaller.
@@ -225,7 +225,7 @@ def test_render_writes_a_decodable_mp4_and_mcap(tiny_run, tmp_path):
     assert math.floor(expected) + 1 <= rollout.frames <= math.ceil(expected) + 2
     assert frames[0].shape == (VIEW.height, 2 * VIEW.width, 3)
     assert all(float(f.std()) > 5.0 for f in frames)
-    from hrgl_bench.logging.mcap_log import read_mcap
+    from hrgl_bench.media.mcap_log import read_mcap
 
     contents = read_mcap(rollout.mcap)
     assert contents.topic_counts()["/action"] == rollout.metrics["steps"]
@@ -252,7 +252,7 @@ def test_render_bad_input(tiny_run, tmp_path, kwargs, match):
 
 
 def test_render_refuses_a_checkpoint_of_another_layout(tiny_run, tmp_path):
-    from hrgl_bench.jobs import CheckpointLayoutError
+    from hrgl_bench.experiment.job import CheckpointLayoutError
 
     other = task_config_for_map("urban", local_size=9)
     agent = build_agent("hrl", method_config("hrl", {}, 0), other, 0)

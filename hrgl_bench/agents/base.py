@@ -8,7 +8,7 @@ import numpy as np
 
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker
-from hrgl_bench.envs.gridmap import GridMap
+from hrgl_bench.maps.gridmap import GridMap
 
 
 @runtime_checkable

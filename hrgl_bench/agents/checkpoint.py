@@ -3,7 +3,8 @@ optionally, the replay buffer.
 
 The file format, its atomic writer and its reader are :mod:`hrgl_bench.storage`'s (tensors and JSON, read with
 ``torch.load(weights_only=True)``: loading never runs code); this module only decides what goes in. Benchmark
-agents are saved and loaded by :func:`hrgl_bench.jobs.save_agent` / :func:`~hrgl_bench.jobs.load_agent`.
+agents are saved and loaded by :func:`hrgl_bench.experiment.job.save_agent` /
+:func:`~hrgl_bench.experiment.job.load_agent`.
 
 Loading into an agent first checks that the checkpoint was made for the same observation layout,
 action count and network architecture, and raises :class:`CheckpointMismatchError` naming each
@@ -21,8 +22,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from hrgl_bench.agents.dqn import ARCHITECTURE_FIELDS, DoubleDQN, DQNConfig
-from hrgl_bench.agents.networks import ObsSpec
+from hrgl_bench.agents.dqn.learner import ARCHITECTURE_FIELDS, DoubleDQN, DQNConfig
+from hrgl_bench.agents.dqn.networks import ObsSpec
 from hrgl_bench.storage import read_checkpoint as read_checkpoint_file
 from hrgl_bench.storage import write_checkpoint
 

@@ -8,9 +8,9 @@ from typing import Any
 import numpy as np
 
 from hrgl_bench.agents.base import GridState
-from hrgl_bench.agents.dqn import DoubleDQN, DQNConfig
-from hrgl_bench.agents.networks import ObsSpec
-from hrgl_bench.envs.grid_core import StepResult
+from hrgl_bench.agents.dqn.learner import DoubleDQN, DQNConfig
+from hrgl_bench.agents.dqn.networks import ObsSpec
+from hrgl_bench.envs.grid.core import StepResult
 
 FLAT_KEYS = ("local", "global", "battery", "position")
 

@@ -47,10 +47,10 @@ from scipy.sparse.csgraph import breadth_first_order
 
 from hrgl_bench.agents.base import GridState
 from hrgl_bench.envs.config import MOVES, Action
-from hrgl_bench.envs.grid_core import sensor_cells
-from hrgl_bench.envs.gridmap import GridMap
+from hrgl_bench.envs.grid.core import sensor_cells
 from hrgl_bench.envs.masks import UNREACHABLE, ActionMasker
-from hrgl_bench.envs.visibility import cached_visibility, footprint_offsets
+from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.maps.visibility import cached_visibility, footprint_offsets
 
 COMPASS = (Action.NORTH, Action.EAST, Action.SOUTH, Action.WEST)
 """Move order of the neighbour table, and so the final tie-break between equally good next cells."""

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-# The line-of-sight rules of hrgl_bench.envs.visibility (named here so this module imports nothing heavy).
+# The line-of-sight rules of hrgl_bench.maps.visibility (named here so this module imports nothing heavy).
 LINE_OF_SIGHT_RULES = ("segment", "uavsim")
 
 
@@ -135,7 +135,7 @@ class TaskConfig:
     """With False the action set is N, E, S, W, LAND."""
     line_of_sight: str = "segment"
     """``"segment"`` (a cell is seen when the segment between cell centres crosses no obstacle's interior) or
-    ``"uavsim"`` (uavSim's shadowing rays); see :mod:`hrgl_bench.envs.visibility`."""
+    ``"uavsim"`` (uavSim's shadowing rays); see :mod:`hrgl_bench.maps.visibility`."""
     start_cell: tuple[int, int] | None = None
     """A fixed (row, col) start for every episode, e.g. to replay a uavSim scenario (with a fixed battery
     ``battery_range=(b, b)``); None draws a landing cell per episode."""

@@ -30,7 +30,7 @@ from typing import Literal
 import numpy as np
 
 from hrgl_bench.envs.config import MOVES, Action
-from hrgl_bench.envs.gridmap import GridMap
+from hrgl_bench.maps.gridmap import GridMap
 
 MaskRule = Literal["none", "refused", "return"]
 MASK_RULES: tuple[str, ...] = ("none", "refused", "return")

@@ -32,7 +32,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker, PaddedLayout
-from hrgl_bench.envs.gridmap import GridMap
+from hrgl_bench.maps.gridmap import GridMap
 
 LOCAL_CHANNELS = ("obstacle", "nfz", "landing", "target")
 GLOBAL_CHANNELS = ("obstacle", "nfz", "landing", "target", "uav")

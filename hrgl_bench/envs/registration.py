@@ -5,7 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 
 from hrgl_bench.envs.config import MAP_PRESETS, task_config_for_map
-from hrgl_bench.envs.gridmap import SHIPPED_MAPS
+from hrgl_bench.maps.gridmap import SHIPPED_MAPS
 
 NAMESPACE = "hrgl_bench"
 
@@ -15,7 +15,7 @@ def grid_env_id(map_name: str) -> str:
 
 
 def _make_grid_env(map_name: str, **kwargs):
-    from hrgl_bench.envs.grid_env import GridCoverageEnv
+    from hrgl_bench.envs.grid.env import GridCoverageEnv
 
     render_mode = kwargs.pop("render_mode", None)
     return GridCoverageEnv(task_config_for_map(map_name, **kwargs), render_mode=render_mode)
@@ -24,7 +24,7 @@ def _make_grid_env(map_name: str, **kwargs):
 def _make_grid_vector_env(map_name: str, num_envs: int = 1, copy: bool = True, **kwargs):
     """``gym.make_vec``'s entry point: ``copy`` (default True) as in gymnasium's vector envs; the rest are
     TaskConfig fields. gymnasium refuses ``vector_kwargs`` for a vector entry point, so ``copy`` is a keyword."""
-    from hrgl_bench.envs.grid_env import GridCoverageVectorEnv
+    from hrgl_bench.envs.grid.env import GridCoverageVectorEnv
 
     kwargs.pop("vectorization_mode", None)
     kwargs.pop("vector_kwargs", None)

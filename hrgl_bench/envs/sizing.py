@@ -11,8 +11,8 @@ import os
 from dataclasses import dataclass
 
 from hrgl_bench.envs.config import TaskConfig
-from hrgl_bench.envs.gridmap import MapError
 from hrgl_bench.envs.observation import STATIC_TABLE_BYTES, static_local_table_bytes
+from hrgl_bench.maps.gridmap import MapError
 
 MEMORY_ENV = "HRGL_BENCH_MEMORY_GB"
 GIB = 2**30
@@ -72,7 +72,7 @@ class CoreFootprint:
 
 
 def estimate_core_bytes(shape: tuple[int, int], config: TaskConfig, num_envs: int) -> CoreFootprint:
-    """What :class:`~hrgl_bench.envs.grid_core.GridCore` allocates for this map, task and env count."""
+    """What :class:`~hrgl_bench.envs.grid.core.GridCore` allocates for this map, task and env count."""
     h, w = shape
     cells = h * w
     footprint = (2 * config.sensor_half_size + 1) ** 2

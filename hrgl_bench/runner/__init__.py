@@ -4,8 +4,8 @@
 * :mod:`~hrgl_bench.runner.profiles`: the smoke, quick and paper budgets;
 * :mod:`~hrgl_bench.runner.executor`: where jobs run;
 * :mod:`~hrgl_bench.runner.results`: job directories, atomic writes and the resume rules;
-* :mod:`~hrgl_bench.runner.stats`: IQM and stratified-bootstrap confidence intervals;
-* :mod:`~hrgl_bench.runner.report` and :mod:`~hrgl_bench.runner.plots`: tables and figures;
+* :mod:`~hrgl_bench.analysis.stats`: IQM and stratified-bootstrap confidence intervals;
+* :mod:`~hrgl_bench.analysis.report` and :mod:`~hrgl_bench.analysis.plots`: tables and figures;
 * :mod:`~hrgl_bench.runner.run`, :mod:`~hrgl_bench.runner.commands`: the ``run``, ``report``, ``list`` and
   ``eval`` commands.
 """

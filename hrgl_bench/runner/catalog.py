@@ -62,10 +62,10 @@ def _eval_tasks(suite: Suite):
 def evaluate_checkpoint(checkpoint: Path, suite: Suite, episodes: int, seed: int, stream: TextIO,
                         json_out: Path | None = None) -> dict:
     """Play ``episodes`` greedy episodes of the saved agent on each of the suite's evaluation tasks."""
-    from hrgl_bench.envs.grid_core import GridCore
-    from hrgl_bench.evaluation import run_episodes
-    from hrgl_bench.jobs import load_agent
-    from hrgl_bench.training import summarise
+    from hrgl_bench.envs.grid.core import GridCore
+    from hrgl_bench.experiment.evaluate import run_episodes
+    from hrgl_bench.experiment.job import load_agent
+    from hrgl_bench.experiment.train import summarise
 
     results = {}
     for task in _eval_tasks(suite):

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from hrgl_bench.agents.dqn import DEVICES
+from hrgl_bench.agents.dqn.learner import DEVICES
 from hrgl_bench.runner.profiles import DEFAULT_PROFILE, PROFILES
 from hrgl_bench.runner.run import EXIT_OK, EXIT_OUTPUT, EXIT_USAGE, RunOptions, run_benchmark
 
@@ -104,8 +104,8 @@ def add_report_parser(sub: Subparsers) -> None:
 
 
 def _report(args: argparse.Namespace) -> int:
+    from hrgl_bench.analysis.report import table_markdown, write_report
     from hrgl_bench.runner import results as res
-    from hrgl_bench.runner.report import table_markdown, write_report
 
     try:
         report = write_report(args.dir, plots=args.plots)
@@ -156,7 +156,7 @@ def add_eval_parser(sub: Subparsers) -> None:
 
 
 def _eval(args: argparse.Namespace) -> int:
-    from hrgl_bench.jobs import CheckpointLayoutError
+    from hrgl_bench.experiment.job import CheckpointLayoutError
     from hrgl_bench.runner.catalog import evaluate_checkpoint
     from hrgl_bench.runner.suites import SuiteError, UnknownNameError, find_suite, load_suite
 

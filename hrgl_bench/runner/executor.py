@@ -27,10 +27,10 @@ from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import Any, Protocol
 
-from hrgl_bench.jobs import JobSpec
+from hrgl_bench.experiment.job import JobSpec
 from hrgl_bench.runner import results as res
 
-DEFAULT_JOB_FUNCTION = "hrgl_bench.jobs:run_job"
+DEFAULT_JOB_FUNCTION = "hrgl_bench.experiment.job:run_job"
 POLL_S = 0.2
 
 
@@ -93,7 +93,7 @@ def _resolve(dotted: str) -> Callable:
 def _limit_threads(threads: int) -> None:
     import torch
 
-    from hrgl_bench.agents.dqn import configure_torch
+    from hrgl_bench.agents.dqn.learner import configure_torch
 
     configure_torch(threads)
     # A reused worker has set it already; the first setting stays.

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from hrgl_bench.training import TrainConfig
+from hrgl_bench.experiment.train import TrainConfig
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from hrgl_bench import __version__, storage
-from hrgl_bench.jobs import JobOutcome, JobSpec, task_to_dict
+from hrgl_bench.experiment.job import JobOutcome, JobSpec, task_to_dict
 
 RUN_FORMAT = "hrgl-bench-run"
 RUN_FORMAT_VERSION = 1

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
-from hrgl_bench.agents.dqn import resolve_device
+from hrgl_bench.agents.dqn.learner import resolve_device
 from hrgl_bench.methods import LEARNED
 from hrgl_bench.runner import results as res
 from hrgl_bench.runner.executor import DEFAULT_JOB_FUNCTION, Executor, JobFinished, JobTask, make_executor
@@ -204,7 +204,7 @@ def _execute(options: RunOptions, suites: list[Suite], out: Path, plan: Plan, ou
 
 
 def _report(options: RunOptions, suites: list[Suite], out: Path, out_stream: TextIO, err: TextIO) -> int:
-    from hrgl_bench.runner.report import table_markdown, write_report
+    from hrgl_bench.analysis.report import table_markdown, write_report
 
     try:
         report = write_report(out, plots=options.plots)

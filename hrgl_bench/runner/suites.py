@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from hrgl_bench.envs.config import TaskConfig
-from hrgl_bench.jobs import JobSpec
+from hrgl_bench.experiment.job import JobSpec
 from hrgl_bench.methods import HIERARCHICAL, LEARNED, METHOD_BASES, ConfigError, dataclass_from_dict, method_config
 from hrgl_bench.runner.profiles import PROFILES, ProfileBudget
 from hrgl_bench.runner.tomlkeys import KeyLines
@@ -236,7 +236,7 @@ def resolved_params(base: str, learner: dict[str, Any], hierarchy: dict[str, Any
     """Layering: shared learner, each level's own defaults (:data:`LEVEL_DEFAULTS`), shared hierarchy (with k),
     profile overrides, then the method's own. A level's own default (the low level's learning rate) sits
     above the shared ``[learner]`` table; a suite changes it in ``[hierarchy.high]`` / ``[hierarchy.low]``."""
-    from hrgl_bench.agents.hierarchy import LEVEL_DEFAULTS
+    from hrgl_bench.agents.hierarchy.agent import LEVEL_DEFAULTS
 
     if base not in LEARNED:
         return copy.deepcopy(own)
@@ -420,7 +420,7 @@ def _task(check: _Checker, data: dict[str, Any], header: SuiteHeader,
 
 def _check_maps(check: _Checker, task: TaskConfig, maps: list[tuple[str, str]]) -> None:
     """Every map loads and passes validation with this task's sensor; all have one size."""
-    from hrgl_bench.envs.grid_core import GridCore
+    from hrgl_bench.envs.grid.core import GridCore
 
     shapes: dict[tuple[int, int], str] = {}
     for key, spec in maps:
@@ -442,7 +442,7 @@ def _no_runner_keys(check: _Checker, table: dict[str, Any], prefix: str) -> None
 
 
 def _learner(check: _Checker, data: dict[str, Any]) -> dict[str, Any]:
-    from hrgl_bench.agents.dqn import DQNConfig
+    from hrgl_bench.agents.dqn.learner import DQNConfig
 
     learner = check.table(data, "learner")
     _no_runner_keys(check, learner, "learner")
@@ -487,7 +487,7 @@ def refine_key(key: str, message: str, prefix: str, data: dict[str, Any]) -> str
 
 
 def _profiles(check: _Checker, data: dict[str, Any]) -> dict[str, ProfileBudget]:
-    from hrgl_bench.agents.dqn import DQNConfig
+    from hrgl_bench.agents.dqn.learner import DQNConfig
 
     table = check.table(data, "profiles")
     check.only_keys(table, tuple(PROFILES), "profiles")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from hrgl_bench.agents.adjacency import (
+from hrgl_bench.agents.hierarchy.adjacency import (
     AdjacencyConfig,
     AdjacencyMemory,
     AdjacencyNetwork,
@@ -21,7 +21,7 @@ from hrgl_bench.agents.adjacency import (
     contrastive_loss,
     normalised_coordinates,
 )
-from hrgl_bench.envs.gridmap import GridMap, parse_map_text
+from hrgl_bench.maps.gridmap import GridMap, parse_map_text
 
 # 9 x 9: a wall down column 4 with its only gap (the door) at the bottom row, far from the top rows.
 WALL_MAP = "\n".join(["L...#...T"] + ["....#...."] * 7 + ["........."]) + "\n"

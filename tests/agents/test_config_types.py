@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hrgl_bench.agents.adjacency import AdjacencyConfig
-from hrgl_bench.agents.dqn import DQNConfig
-from hrgl_bench.agents.hierarchy import HierarchyConfig, LandmarkConfig
+from hrgl_bench.agents.dqn.learner import DQNConfig
+from hrgl_bench.agents.hierarchy.adjacency import AdjacencyConfig
+from hrgl_bench.agents.hierarchy.agent import HierarchyConfig, LandmarkConfig
 from hrgl_bench.methods import ConfigError
 
 

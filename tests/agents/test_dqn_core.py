@@ -19,16 +19,16 @@ from hrgl_bench.agents.checkpoint import (
     read_checkpoint,
     save_checkpoint,
 )
-from hrgl_bench.agents.dqn import DoubleDQN, DQNConfig, configure_torch
-from hrgl_bench.agents.exploration import (
+from hrgl_bench.agents.dqn.exploration import (
     LinearSchedule,
     boltzmann_actions,
     boltzmann_probs,
     epsilon_greedy_actions,
     greedy_actions,
 )
-from hrgl_bench.agents.networks import KeySpec, ObsSpec, QNetwork, flatten_obs
-from hrgl_bench.agents.replay import ReplayBuffer
+from hrgl_bench.agents.dqn.learner import DoubleDQN, DQNConfig, configure_torch
+from hrgl_bench.agents.dqn.networks import KeySpec, ObsSpec, QNetwork, flatten_obs
+from hrgl_bench.agents.dqn.replay import ReplayBuffer
 
 NUM_ACTIONS = 5
 TINY = DQNConfig(hidden_sizes=(16,), batch_size=8, buffer_size=64, learning_starts=8, train_every=2, seed=3)

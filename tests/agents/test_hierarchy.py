@@ -7,17 +7,17 @@ import pytest
 import torch
 
 from hrgl_bench.agents.base import RandomPolicy
-from hrgl_bench.agents.hierarchy import HierarchicalAgent, HierarchyConfig
-from hrgl_bench.agents.networks import ObsSpec
-from hrgl_bench.agents.subgoals import build_subgoal_space
+from hrgl_bench.agents.dqn.networks import ObsSpec
+from hrgl_bench.agents.hierarchy.agent import HierarchicalAgent, HierarchyConfig
+from hrgl_bench.agents.hierarchy.subgoals import build_subgoal_space
 from hrgl_bench.envs.config import Action, TaskConfig
-from hrgl_bench.envs.grid_core import GridCore
-from hrgl_bench.envs.gridmap import parse_map_text
+from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.masks import distance_field
-from hrgl_bench.evaluation import run_episodes
-from hrgl_bench.jobs import CheckpointLayoutError, JobSpec, load_agent, save_agent
+from hrgl_bench.experiment.evaluate import run_episodes
+from hrgl_bench.experiment.job import CheckpointLayoutError, JobSpec, load_agent, save_agent
+from hrgl_bench.experiment.train import TrainConfig, train
+from hrgl_bench.maps.gridmap import parse_map_text
 from hrgl_bench.methods import ConfigError, build_agent, method_config
-from hrgl_bench.training import TrainConfig, train
 
 # Targets in four separate places around two buildings; a random walk from the pad sees few of them.
 TINY = """\

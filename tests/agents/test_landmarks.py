@@ -9,7 +9,7 @@ import pytest
 import scipy.ndimage
 import torch
 
-from hrgl_bench.agents.landmarks import (
+from hrgl_bench.agents.hierarchy.landmarks import (
     RandomNetworkDistillation,
     RNDConfig,
     TargetLandmarkQueue,

@@ -7,12 +7,12 @@ import pytest
 import torch
 from scipy.sparse.csgraph import dijkstra
 
-from hrgl_bench.agents.dqn import DoubleDQN, DQNConfig
-from hrgl_bench.agents.networks import KeySpec, ObsSpec
+from hrgl_bench.agents.dqn.learner import DoubleDQN, DQNConfig
+from hrgl_bench.agents.dqn.networks import KeySpec, ObsSpec
 from hrgl_bench.envs.config import TaskConfig
-from hrgl_bench.envs.grid_core import GridCore
-from hrgl_bench.envs.gridmap import parse_map_text
-from hrgl_bench.evaluation import run_episodes
+from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.experiment.evaluate import run_episodes
+from hrgl_bench.maps.gridmap import parse_map_text
 from hrgl_bench.methods import build_agent, method_config
 from hrgl_bench.runner.suites import load_suites
 from tests.agents.test_hierarchy import TINY, count_decisions, explore_steps, make_agent, tiny_core
@@ -90,9 +90,9 @@ def test_subgoals_whose_round_trip_does_not_fit_the_battery_are_masked():
 
 
 def test_a_pretrained_low_level_is_made_once_and_shared(tmp_path, monkeypatch):
-    from hrgl_bench.agents import pretrain
-    from hrgl_bench.jobs import JobSpec, run_job
-    from hrgl_bench.training import TrainConfig
+    from hrgl_bench.agents.hierarchy import pretrain
+    from hrgl_bench.experiment.job import JobSpec, run_job
+    from hrgl_bench.experiment.train import TrainConfig
 
     calls = []
     original = pretrain.pretrain_low_level
@@ -147,7 +147,7 @@ def test_the_losses_weigh_only_the_subgoals_the_high_level_may_pick():
 
 @pytest.mark.parametrize("use_target", [True, False])
 def test_the_target_landmark_switch_adds_or_removes_the_queue_from_planning(use_target, monkeypatch):
-    from hrgl_bench.agents import landmarks as lm
+    from hrgl_bench.agents.hierarchy import landmarks as lm
 
     agent = make_agent("hrgl", landmarks={"use_coverage": False, "use_target": use_target})
     core = tiny_core()

@@ -8,7 +8,7 @@ import pytest
 
 from hrgl_bench.envs.actions import check_discrete_action, check_discrete_actions
 from hrgl_bench.envs.config import Action, TaskConfig
-from hrgl_bench.envs.grid_env import GridCoverageEnv, GridCoverageVectorEnv
+from hrgl_bench.envs.grid.env import GridCoverageEnv, GridCoverageVectorEnv
 from hrgl_bench.envs.registration import grid_env_id
 
 INT_DTYPES = [np.dtype(c) for c in np.typecodes["AllInteger"]]

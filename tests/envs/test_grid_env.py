@@ -9,11 +9,11 @@ from gymnasium.utils.env_checker import check_env
 
 import hrgl_bench  # noqa: F401  (registers the environments)
 from hrgl_bench.envs.config import Action, RewardConfig, TaskConfig
-from hrgl_bench.envs.grid_core import GridCore
-from hrgl_bench.envs.grid_env import GridCoverageEnv, GridCoverageVectorEnv
-from hrgl_bench.envs.gridmap import SHIPPED_MAPS, MapError, parse_map_text
+from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.envs.grid.env import GridCoverageEnv, GridCoverageVectorEnv
 from hrgl_bench.envs.registration import grid_env_id
-from hrgl_bench.envs.visibility import visible_mask
+from hrgl_bench.maps.gridmap import SHIPPED_MAPS, MapError, parse_map_text
+from hrgl_bench.maps.visibility import visible_mask
 
 N, E, S, W, HOVER, LAND = (int(a) for a in Action)
 

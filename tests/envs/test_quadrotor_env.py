@@ -9,9 +9,8 @@ from gymnasium.utils.env_checker import check_env
 from hrgl_bench.agents.base import GridState
 from hrgl_bench.agents.registry import make_reference_policy
 from hrgl_bench.envs.config import Action, TaskConfig, task_config_for_map
-from hrgl_bench.envs.grid_core import GridCore
-from hrgl_bench.envs.grid_env import GridCoverageEnv
-from hrgl_bench.envs.gridmap import SHIPPED_MAPS, GridMap, load_map, parse_map_text
+from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.envs.grid.env import GridCoverageEnv
 from hrgl_bench.envs.quadrotor import MapFrame, SceneParams, build_scene
 from hrgl_bench.envs.quadrotor.bench import format_quadrotor_rates, measure_map
 from hrgl_bench.envs.quadrotor.env import (
@@ -23,8 +22,9 @@ from hrgl_bench.envs.quadrotor.env import (
 )
 from hrgl_bench.envs.quadrotor.registration import quadrotor_env_id
 from hrgl_bench.envs.quadrotor.sensing import CameraModel, CameraSensor
-from hrgl_bench.envs.visibility import visible_mask
-from hrgl_bench.evaluation import run_episodes
+from hrgl_bench.experiment.evaluate import run_episodes
+from hrgl_bench.maps.gridmap import SHIPPED_MAPS, GridMap, load_map, parse_map_text
+from hrgl_bench.maps.visibility import visible_mask
 
 NOMINAL = QuadrotorConfig().altitude
 

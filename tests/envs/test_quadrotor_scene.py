@@ -6,7 +6,6 @@ import mujoco
 import numpy as np
 import pytest
 
-from hrgl_bench.envs.gridmap import GridMap, parse_map_text
 from hrgl_bench.envs.quadrotor import (
     MapFrame,
     SceneParams,
@@ -18,6 +17,7 @@ from hrgl_bench.envs.quadrotor import (
     set_geom_rgba,
 )
 from hrgl_bench.envs.quadrotor.scene import GROUP_NFZ
+from hrgl_bench.maps.gridmap import GridMap, parse_map_text
 
 SMALL_MAP = """\
 name: small

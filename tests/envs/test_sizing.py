@@ -8,10 +8,10 @@ from pathlib import Path
 import pytest
 
 from hrgl_bench.envs.config import TaskConfig, task_config_for_map
-from hrgl_bench.envs.grid_core import GridCore
-from hrgl_bench.envs.gridmap import MapError
+from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.map_bench import city_text, run_map_benchmark
 from hrgl_bench.envs.sizing import MEMORY_ENV, estimate_core_bytes
+from hrgl_bench.maps.gridmap import MapError
 
 
 def test_a_512_map_loads_validates_and_builds_64_envs_within_10_s_and_2_gb() -> None:

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from hrgl_bench.envs.config import RewardConfig, TaskConfig, TaskConfigError
-from hrgl_bench.envs.grid_core import GridCore
-from hrgl_bench.envs.gridmap import MapError
+from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.registration import grid_env_id
+from hrgl_bench.maps.gridmap import MapError
 
 BAD = [
     # (overrides, field named first in the message, words in it)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from hrgl_bench.jobs import run_job
+from hrgl_bench.experiment.job import run_job
 
 
 class InjectedFault(RuntimeError):

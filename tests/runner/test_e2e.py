@@ -11,7 +11,7 @@ import pytest
 
 from hrgl_bench import __version__
 from hrgl_bench.cli import build_parser
-from hrgl_bench.jobs import CheckpointLayoutError
+from hrgl_bench.experiment.job import CheckpointLayoutError
 from hrgl_bench.methods import LEARNED
 from hrgl_bench.runner.catalog import evaluate_checkpoint
 from hrgl_bench.runner.suites import load_suite

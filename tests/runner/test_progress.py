@@ -7,10 +7,10 @@ import io
 from rich.console import Console
 
 from hrgl_bench.envs.config import TaskConfig
-from hrgl_bench.jobs import JobSpec
+from hrgl_bench.experiment.job import JobSpec
+from hrgl_bench.experiment.train import TrainConfig
 from hrgl_bench.runner.executor import JobFinished, JobProgress, JobResult, JobStarted, JobTask
 from hrgl_bench.runner.progress import LiveDisplay, LogDisplay, RunTracker, format_duration, job_work
-from hrgl_bench.training import TrainConfig
 
 
 def task(method: str, base: str, seed: int) -> JobTask:

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from hrgl_bench.analysis.report import table_markdown, write_report
 from hrgl_bench.runner import results as res
-from hrgl_bench.runner.report import table_markdown, write_report
 from hrgl_bench.runner.run import EXIT_OK, EXIT_USAGE, RunOptions, run_benchmark
 from hrgl_bench.storage import CheckpointError
 
@@ -92,7 +92,7 @@ def test_a_corrupt_suite_file_is_named(run_copy):
 
 def test_a_changed_checkpoint_is_refused_by_eval_render_and_transfer(run_copy):
     from hrgl_bench.envs.config import TaskConfig
-    from hrgl_bench.jobs import load_agent
+    from hrgl_bench.experiment.job import load_agent
     from hrgl_bench.transfer import load_suite_jobs
 
     job = run_copy / "urban" / "flat" / "seed0"

@@ -19,9 +19,9 @@ import numpy as np
 from dm_env import specs
 
 from hrgl_bench.envs.config import TaskConfig
-from hrgl_bench.envs.grid_env import make_task_config
-from hrgl_bench.envs.gridmap import GridMap
+from hrgl_bench.envs.grid.env import make_task_config
 from hrgl_bench.envs.quadrotor.env import ActionMode, QuadrotorConfig, QuadrotorCoverageTask, split_overrides
+from hrgl_bench.maps.gridmap import GridMap
 
 
 def box_spec(space: gym.spaces.Box, name: str) -> specs.BoundedArray:

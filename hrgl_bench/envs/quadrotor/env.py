@@ -1,6 +1,6 @@
 """The coverage task flown by the MuJoCo quadrotor: :class:`QuadrotorCoverageTask` and its gymnasium env.
 
-The grid's task (:mod:`hrgl_bench.envs.grid_core`) in continuous flight. The map, the task parameters
+The grid's task (:mod:`hrgl_bench.envs.grid.core`) in continuous flight. The map, the task parameters
 (:class:`~hrgl_bench.envs.config.TaskConfig`), the safety controller's move table, the coverage bookkeeping and
 the observation builder are the grid's own objects; only flight, sensing and the battery are new.
 
@@ -123,16 +123,16 @@ from hrgl_bench.envs.actions import check_discrete_action
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker
 from hrgl_bench.envs.episodes import EpisodeStarts
-from hrgl_bench.envs.generator import target_eligible_cells
-from hrgl_bench.envs.grid_core import StepResult, build_move_tables, load_core_map, milestone_key, task_masker
-from hrgl_bench.envs.grid_env import make_task_config
-from hrgl_bench.envs.gridmap import GridMap, MapError
+from hrgl_bench.envs.grid.core import StepResult, build_move_tables, load_core_map, milestone_key, task_masker
+from hrgl_bench.envs.grid.env import make_task_config
 from hrgl_bench.envs.observation import ObservationBuilder, layout_for
 from hrgl_bench.envs.quadrotor import flight
 from hrgl_bench.envs.quadrotor.controller import ControllerParams, WaypointFollower
 from hrgl_bench.envs.quadrotor.scene import SceneModel, SceneParams, build_scene, set_geom_rgba
 from hrgl_bench.envs.quadrotor.sensing import CameraModel, CameraSensor
 from hrgl_bench.envs.quadrotor.vehicle import AIRFRAME_BODY, VehicleParams, load_vehicle_mjcf
+from hrgl_bench.maps.generator import target_eligible_cells
+from hrgl_bench.maps.gridmap import GridMap, MapError
 
 VEHICLE_STATE_SIZE = 13
 # MuJoCo's bad-value warnings, checked every control tick: on each it resets the data (or zeroes a bad ctrl),
@@ -421,7 +421,7 @@ class QuadrotorCoverageTask:
     """One quadrotor coverage environment with the grid core's interface at ``num_envs = 1``.
 
     It satisfies :class:`~hrgl_bench.agents.base.GridState` (``config, map, num_envs, num_actions, pos,
-    battery, coverage``) and mirrors :class:`~hrgl_bench.envs.grid_core.GridCore`'s ``reset / observe / step /
+    battery, coverage``) and mirrors :class:`~hrgl_bench.envs.grid.core.GridCore`'s ``reset / observe / step /
     step_one / metrics / metrics_of / done``, so the grid's policies and episode runner drive it unchanged.
     ``battery`` is a float number of grid action units (see the module docstring).
     """

@@ -33,8 +33,8 @@ import mujoco
 import numpy as np
 from dm_control import mjcf
 
-from hrgl_bench.envs.gridmap import GridMap
 from hrgl_bench.envs.quadrotor.vehicle import AIRFRAME_BODY, FREE_JOINT, VehicleParams, load_vehicle_mjcf
+from hrgl_bench.maps.gridmap import GridMap
 
 GROUP_SOLID, GROUP_NFZ, GROUP_MARKINGS, GROUP_VEHICLE_COLLISION = 0, 1, 2, 3
 VEHICLE_NAMESPACE = "quadrotor"

@@ -50,9 +50,9 @@ import mujoco
 import numpy as np
 
 from hrgl_bench.envs.coverage import CoverageTracker
-from hrgl_bench.envs.gridmap import GridMap
 from hrgl_bench.envs.quadrotor.scene import GROUP_SOLID, MapFrame
-from hrgl_bench.envs.visibility import footprint_offsets
+from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.maps.visibility import footprint_offsets
 
 SIGHT_GEOMGROUP = np.array([int(g == GROUP_SOLID) for g in range(mujoco.mjNGROUP)], dtype=np.uint8)
 """``geomgroup`` flags of the rays: only the ground and the obstacle boxes stop them."""

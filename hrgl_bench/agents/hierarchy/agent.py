@@ -1,0 +1,811 @@
+"""The hierarchical agent family: the HRL baseline, ACHMP and HRGL (paper sections 2.1, 3 and 4).
+
+* **High level**: a Double DQN on ``global``, ``battery`` and ``position``. Its actions are the subgoals
+  of :class:`~hrgl_bench.agents.hierarchy.subgoals.SubgoalSpace` plus "return and land". It decides again after
+  ``subgoal_horizon`` (k) low-level steps, or earlier when the subgoal is reached, and learns from SMDP
+  transitions: the discounted sum of extrinsic rewards over the option, bootstrapped with gamma**steps.
+  "Return and land" is a commitment: it lasts until the episode ends, never cut at k.
+* **Low level**: a goal-conditioned Double DQN on ``local``, ``battery`` and ``goal`` (the subgoal's
+  offset over the map size, and a return flag) over the moves and hover. Its intrinsic reward is
+  ``-||position - subgoal|| / max(H, W)`` plus ``arrival_bonus`` on arrival. Under "return and land",
+  once it stands on its landing subgoal the hierarchy issues LAND.
+* **ACHMP** adds the adjacency network psi and, on the high level's Boltzmann policy
+  ``pi(g|s) = softmax(Q(s, .) / T)``, the loss ``L_adj = E_s sum_g pi(g|s) max(0, ||psi(s) - psi(g)|| - eps)``.
+  A DDQN has no actor to penalise, so this is our formulation of the paper's adjacency constraint; the
+  ``hard`` mode masks non-adjacent subgoals instead (an ablation).
+* **HRGL** adds coverage landmarks (farthest point sampling over visited cells), target landmarks (an RND
+  novelty queue of states in uncovered target blocks), the dynamic goal (the largest uncovered component
+  of the pooled target map), a Dijkstra plan over psi-distances whose first landmark gives a pseudo-
+  landmark, and ``L_lm`` of the same hinge form toward it. The pseudo-landmark is computed when the high
+  level decides and stored beside its transition, so each update reuses it rather than replanning.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import torch
+
+from hrgl_bench.agents.base import GridState
+from hrgl_bench.agents.dqn.learner import DoubleDQN, DQNConfig
+from hrgl_bench.agents.dqn.networks import ObsSpec
+from hrgl_bench.agents.flat import subset
+from hrgl_bench.agents.hierarchy import adjacency as adj
+from hrgl_bench.agents.hierarchy import landmarks as lm
+from hrgl_bench.agents.hierarchy.subgoals import SubgoalSpace, build_subgoal_space
+from hrgl_bench.envs.config import Action
+from hrgl_bench.envs.grid.core import StepResult, sensor_cells
+from hrgl_bench.envs.masks import ActionMasker, distance_field
+from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.seeding import derived_seed, stream
+from hrgl_bench.typed import check_fields
+
+Method = Literal["hrl", "achmp", "hrgl"]
+METHODS: tuple[str, ...] = ("hrl", "achmp", "hrgl")
+HIGH_KEYS = ("global", "battery", "position")
+LOW_KEYS = ("local", "battery", "goal")
+GOAL_FEATURES = 7
+
+LEVEL_DEFAULTS: dict[str, dict[str, Any]] = {
+    "high": {"hidden_sizes": (256, 256), "learning_starts": 200, "train_every": 2},
+    "low": {"hidden_sizes": (256, 256), "lr": 3e-4},
+}
+"""Each level's own DQN settings. They sit above a suite's shared ``[learner]`` table (the suite changes a
+level's own setting in ``[hierarchy.high]`` / ``[hierarchy.low]``), so the shared table cannot silently
+replace them."""
+
+
+@dataclass(frozen=True)
+class LandmarkConfig:
+    """HRGL's landmark guidance (paper section 4)."""
+
+    coverage_landmarks: int = 20
+    """Landmarks drawn by farthest point sampling over visited cells (HIGL: 20)."""
+    target_landmarks: int = 10
+    """Landmarks taken from the top of the RND novelty queue."""
+    queue_size: int = 50
+    """Capacity of each env's target-landmark priority queue."""
+    use_coverage: bool = True
+    """Ablation switch (paper Fig. 11): without coverage landmarks."""
+    use_target: bool = True
+    """Ablation switch (paper Fig. 11): without target landmarks."""
+    space: Literal["psi", "xy"] = "psi"
+    """Space in which coverage landmarks are spread out."""
+    goal_strategy: Literal["largest", "nearest"] = "largest"
+    """Which uncovered component's centroid is the dynamic goal."""
+    pseudo_step: float = 2.0
+    """Pseudo-landmark step delta from the UAV toward the first landmark, in global blocks (x g cells)."""
+    cut_threshold: float = 3.0
+    """Planning-graph edges longer than this psi-distance are cut (each node keeps its best edge)."""
+    refresh_every: int = 2_000
+    """Env steps between recomputing the coverage landmarks."""
+    loss_space: Literal["psi", "cell"] = "psi"
+    """The landmark loss's distance: psi-space hinge, or squared distance in cell space."""
+    rnd_lr: float = 1e-3
+    """Learning rate of the RND predictor."""
+    rnd_update_every: int = 8
+    """Env steps whose visited cells are pooled into one RND predictor update (one Adam step per env step
+    cost about as much as the rest of HRGL's bookkeeping together)."""
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+        counts = {"coverage_landmarks": self.coverage_landmarks, "target_landmarks": self.target_landmarks,
+                  "queue_size": self.queue_size, "refresh_every": self.refresh_every,
+                  "rnd_update_every": self.rnd_update_every}
+        bad = [f"{k} must be >= {0 if 'landmarks' in k else 1}, got {v}" for k, v in counts.items()
+               if v < (0 if "landmarks" in k else 1)]
+        if self.pseudo_step <= 0 or self.cut_threshold <= 0 or self.rnd_lr <= 0:
+            bad.append("pseudo_step, cut_threshold and rnd_lr must be > 0")
+        if bad:
+            raise ValueError("invalid LandmarkConfig: " + "; ".join(bad))
+
+
+@dataclass(frozen=True)
+class HierarchyConfig:
+    """One hierarchical method's hyper-parameters; the suite sets the shared ones once for all methods."""
+
+    method: Method = "hrl"
+    """'hrl' (baseline), 'achmp' (adds the adjacency loss) or 'hrgl' (adds landmarks and the landmark loss)."""
+    subgoal_horizon: int = 10
+    """k: low-level steps per high-level decision at most."""
+    arrival_bonus: float = 1.0
+    """Intrinsic reward for reaching the subgoal."""
+    hindsight: bool = True
+    """Also store each option's low-level transitions relabelled with the cell it actually ended in. On urban
+    this lifted the low level's arrival rate at 12.8k env steps from 49% to 84% (random subgoals, k = 25)."""
+    high: DQNConfig = field(default_factory=lambda: DQNConfig(**LEVEL_DEFAULTS["high"]))
+    low: DQNConfig = field(default_factory=lambda: DQNConfig(**LEVEL_DEFAULTS["low"]))
+    random_subgoal_steps: int = 0
+    """Prefill: for this many env steps of training the high level picks uniformly among the subgoals it may
+    pick (its transitions still train it), so its replay starts with options spread over the map."""
+    voluntary_return: bool = True
+    """Whether the high level may choose return-and-land while a subgoal still fits the battery. Under the
+    task's ``return`` mask rule an option ends with the flight home whenever the budget demands it, so
+    choosing to land early can only lose coverage; False removes that choice (it stays the only action
+    when no subgoal fits)."""
+    pretrain_low_steps: int = 0
+    """Start the low level from a goal-reaching low level pretrained for this many env steps on random
+    subgoals, shared by every hierarchical method and seed of a suite run (:mod:`hrgl_bench.agents.hierarchy.pretrain`);
+    0 trains it from scratch in every job."""
+    scripted_return: bool = True
+    """Fly return-and-land down the map's home-distance field (the shortest path, as the planners do)
+    instead of by the learned low level."""
+    adjacency: adj.AdjacencyConfig = field(default_factory=adj.AdjacencyConfig)
+    lambda_adj: float = 1.0
+    """Weight of the adjacency loss (ACHMP, HRGL); 0 turns it off (the paper's Fig. 10 sweep)."""
+    adjacency_mode: Literal["soft", "hard"] = "soft"
+    """'soft' adds L_adj to the TD loss; 'hard' masks non-adjacent subgoals when acting (ablation)."""
+    lambda_lm: float = 1.0
+    """Weight of the landmark loss (HRGL)."""
+    landmarks: LandmarkConfig = field(default_factory=LandmarkConfig)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"unknown hierarchical method '{self.method}' (valid: {', '.join(METHODS)})")
+        check_fields(self)
+        if self.subgoal_horizon < 1:
+            raise ValueError(f"subgoal_horizon must be >= 1, got {self.subgoal_horizon}")
+        if self.lambda_adj < 0 or self.lambda_lm < 0:
+            raise ValueError("lambda_adj and lambda_lm must be >= 0")
+        if self.pretrain_low_steps < 0:
+            raise ValueError(f"pretrain_low_steps must be >= 0, got {self.pretrain_low_steps}")
+        if self.random_subgoal_steps < 0:
+            raise ValueError(f"random_subgoal_steps must be >= 0, got {self.random_subgoal_steps}")
+
+    @property
+    def uses_adjacency(self) -> bool:
+        return self.method in ("achmp", "hrgl")
+
+    @property
+    def uses_landmarks(self) -> bool:
+        return self.method == "hrgl"
+
+
+@dataclass
+class _Episodes:
+    """Per-env option bookkeeping for one batched core (training and evaluation cores each get one)."""
+
+    n: int
+    hl_spec: ObsSpec
+    max_len: int
+    subgoal: np.ndarray = field(init=False)
+    hl_action: np.ndarray = field(init=False)
+    returning: np.ndarray = field(init=False)
+    option_steps: np.ndarray = field(init=False)
+    option_return: np.ndarray = field(init=False)
+    needs_decision: np.ndarray = field(init=False)
+    pseudo: np.ndarray = field(init=False)
+    hl_obs: dict[str, np.ndarray] = field(init=False)
+    trajectory: np.ndarray = field(init=False)
+    length: np.ndarray = field(init=False)
+    queues: list = field(init=False)
+
+    def __post_init__(self) -> None:
+        n = self.n
+        self.subgoal = np.zeros(n, dtype=np.int64)
+        self.hl_action = np.zeros(n, dtype=np.int64)
+        self.returning = np.zeros(n, dtype=bool)
+        self.option_steps = np.zeros(n, dtype=np.int32)
+        self.acted = np.zeros(n, dtype=np.int32)  # actions since the option began, counted by act()
+        self.option_return = np.zeros(n, dtype=np.float64)
+        self.needs_decision = np.ones(n, dtype=bool)
+        self.decided = np.zeros(n, dtype=bool)  # the episode's current option came from a high-level decision
+        self.pseudo = np.full((n, 2), np.nan, dtype=np.float32)
+        self.hl_obs = {k.name: np.zeros((n, *k.shape), dtype=k.dtype) for k in self.hl_spec.keys}
+        self.trajectory = np.zeros((n, self.max_len), dtype=np.int64)
+        self.length = np.zeros(n, dtype=np.int64)
+        self.queues = []
+        self.last_low_obs: dict[str, np.ndarray] | None = None
+        self.last_low_action = np.zeros(n, dtype=np.int64)
+        self.scripted = np.zeros(n, dtype=bool)
+        self.last_low_mask: np.ndarray | None = None
+        self.sensor: np.ndarray | None = None  # (H*W, F) camera cells per cell, for the flight home
+        self.hindsight: _OptionHistory | None = None
+
+
+@dataclass
+class _OptionHistory:
+    """The current option's low-level steps per env, kept for hindsight relabelling at its end."""
+
+    local: np.ndarray
+    next_local: np.ndarray
+    battery: np.ndarray
+    next_battery: np.ndarray
+    pos: np.ndarray
+    next_pos: np.ndarray
+    action: np.ndarray
+    next_mask: np.ndarray
+    count: np.ndarray
+
+    @classmethod
+    def allocate(cls, n: int, horizon: int, local_shape: tuple[int, ...], num_actions: int) -> _OptionHistory:
+        local = np.zeros((n, horizon, *local_shape), dtype=np.uint8)
+        battery = np.zeros((n, horizon, 1), dtype=np.float32)
+        cells = np.zeros((n, horizon), dtype=np.int64)
+        return cls(local, local.copy(), battery, battery.copy(), cells, cells.copy(), cells.copy(),
+                   np.ones((n, horizon, num_actions), dtype=bool), np.zeros(n, dtype=np.int64))
+
+    def record(self, rows: np.ndarray, obs: dict, next_obs: dict, pos: np.ndarray, next_pos: np.ndarray,
+               action: np.ndarray, next_mask: np.ndarray) -> None:
+        keep = self.count[rows] < self.local.shape[1]
+        rows, slot = rows[keep], self.count[rows[keep]]
+        self.local[rows, slot] = obs["local"][keep]
+        self.next_local[rows, slot] = next_obs["local"][keep]
+        self.battery[rows, slot] = obs["battery"][keep]
+        self.next_battery[rows, slot] = next_obs["battery"][keep]
+        self.pos[rows, slot] = pos[keep]
+        self.next_pos[rows, slot] = next_pos[keep]
+        self.action[rows, slot] = action[keep]
+        self.next_mask[rows, slot] = next_mask[keep]
+        self.count[rows] += 1
+
+
+def _live_envs(state: GridState) -> np.ndarray:
+    """(N,) bool: envs whose episode is running (states without a ``done`` flag: all)."""
+    done = getattr(state, "done", None)
+    return np.ones(state.num_envs, dtype=bool) if done is None else ~np.asarray(done, dtype=bool)
+
+
+def _budget(state: GridState) -> np.ndarray:
+    """(N,) actions each env may still take (the battery, or fewer before ``max_steps``)."""
+    budget = getattr(state, "budget", None)
+    return np.asarray(budget() if budget is not None else state.battery)
+
+
+class HierarchicalAgent:
+    """HRL / ACHMP / HRGL over any env that yields the shared observation and exposes :class:`GridState`."""
+
+    learns = True
+
+    def __init__(self, gmap: GridMap, obs_spec: ObsSpec, actions: tuple[Action, ...], pool: int,
+                 config: HierarchyConfig | None = None, device: torch.device | str = "cpu"):
+        self.config = config = config or HierarchyConfig()
+        self.name = config.method
+        self.map = gmap
+        h, w = gmap.shape
+        self.shape = (h, w)
+        self.subgoals: SubgoalSpace = build_subgoal_space(gmap, pool)
+        self.actions = actions
+        self.land_index = actions.index(Action.LAND)
+        self.low_actions = np.array([i for i, a in enumerate(actions) if a != Action.LAND], dtype=np.int64)
+        self.high_spec = ObsSpec(tuple(k for k in obs_spec.keys if k.name in HIGH_KEYS))
+        low_base = ObsSpec(tuple(k for k in obs_spec.keys if k.name in ("local", "battery")))
+        self.low_spec = low_base.with_key("goal", (GOAL_FEATURES,), "float32")
+        self._near = np.float32(1.0 / max(1, self.low_spec["local"].shape[-1] // 2))
+        # Every component draws from its own stream of the seed (hrgl_bench.seeding): seed s's low level
+        # shares nothing with seed s + 1's high level, as it did with seed + 1 offsets.
+        self.high = DoubleDQN(self.high_spec, self.subgoals.num_actions,
+                              dataclasses.replace(config.high, seed=derived_seed(config.seed, "high")), device)
+        self.low = DoubleDQN(self.low_spec, len(self.low_actions),
+                             dataclasses.replace(config.low, seed=derived_seed(config.seed, "low")), device)
+        self._scale = np.float32(1.0 / max(h, w))
+        self._norm = np.array([max(h - 1, 1), max(w - 1, 1)], dtype=np.float32)
+        self._subgoal_rc = np.stack(np.divmod(self.subgoals.cells, w), axis=1).astype(np.float32)
+        self._contexts: dict[int, _Episodes] = {}
+        # The return rule's tables: the home-distance field and, per subgoal, its distance field, so a
+        # decision can check that a subgoal's round trip fits the battery.
+        self.masker = ActionMasker.for_map(gmap, actions, "return")
+        self._subgoal_dist = np.stack([distance_field(gmap, np.array([c])) for c in self.subgoals.cells])
+        self._subgoal_reserve = self.masker.reserve(self.subgoals.cells)
+        # Under the return rule the losses' pi ranges over the subgoals that fit the battery; the battery
+        # observation is the battery over the largest budget, set when a task is first seen.
+        self._loss_battery_scale: float | None = None
+        self._prefill_rng = np.random.default_rng(stream(config.seed, "prefill"))
+        self._pseudo_side = np.full((config.high.buffer_size, 2), np.nan, dtype=np.float32)
+        adjacency = dataclasses.replace(config.adjacency, seed=derived_seed(config.seed, "adjacency"))
+        self.adjacency = adj.AdjacencyTrainer(self.shape, adjacency) if config.uses_adjacency else None
+        self.rnd = (lm.RandomNetworkDistillation(self.shape, lm.RNDConfig(lr=config.landmarks.rnd_lr,
+                                                                          seed=derived_seed(config.seed, "rnd")))
+                    if config.uses_landmarks else None)
+        self._coverage_landmarks = np.empty(0, dtype=np.int64)
+        self._rnd_cells: list[np.ndarray] = []  # visited cells awaiting the next RND update
+        self._landmarks_at = -1
+        self.last_metrics: dict[str, float] = {}
+
+    # ------------------------------------------------------------------ episode bookkeeping
+
+    def _context(self, state: GridState) -> _Episodes:
+        key = id(state)
+        ctx = self._contexts.get(key)
+        if ctx is None or ctx.n != state.num_envs:
+            ctx = _Episodes(state.num_envs, self.high_spec, state.config.battery_range[1] + 2)
+            if self.config.uses_landmarks:
+                ctx.queues = [lm.TargetLandmarkQueue(self.config.landmarks.queue_size)
+                              for _ in range(state.num_envs)]
+            self._contexts[key] = ctx
+            if self._return_rule(state):
+                self._loss_battery_scale = float(state.config.battery_range[1])
+        return ctx
+
+    def begin_episodes(self, state: GridState, envs: np.ndarray) -> None:
+        ctx = self._context(state)
+        ctx.needs_decision[envs] = True
+        ctx.decided[envs] = False
+        ctx.returning[envs] = False
+        ctx.option_steps[envs] = 0
+        ctx.option_return[envs] = 0.0
+        ctx.trajectory[envs, 0] = state.pos[envs]
+        ctx.length[envs] = 1
+        if ctx.hindsight is not None:
+            ctx.hindsight.count[envs] = 0
+        for i in np.asarray(envs).tolist():
+            if ctx.queues:
+                ctx.queues[i].clear()
+
+    # ------------------------------------------------------------------ acting
+
+    def act(self, obs: dict[str, np.ndarray], state: GridState, explore: bool = False, *,
+            expire_options: bool = True) -> np.ndarray:
+        """One action per env. ``expire_options=False`` leaves the re-decision rule to the caller (a
+        wrapper that flies subgoals itself sets ``needs_decision`` on its own schedule)."""
+        ctx = self._context(state)
+        live = _live_envs(state)
+        budget = _budget(state)
+        returns = self._return_rule(state)
+        # Options also expire here, not only in observe(): evaluation never calls observe(), and without
+        # this a greedy high level would pick one subgoal per episode.
+        if expire_options:
+            ctx.needs_decision |= ~ctx.returning & ((state.pos == ctx.subgoal)
+                                                    | (ctx.acted >= self.config.subgoal_horizon))
+        if returns:
+            # An option that reaches the return threshold ends with the flight home (and so does the episode).
+            forced = ~ctx.returning & live & self.masker.must_return(state.pos, budget)
+            if forced.any():
+                self._begin_return(ctx, np.flatnonzero(forced), state.pos)
+        # Envs whose episode has ended (evaluation leaves them idle) make no decisions.
+        rows = np.flatnonzero(ctx.needs_decision & live)
+        if len(rows):
+            high_obs = subset(obs, self.high_spec.names, rows)
+            mask = self.decision_mask(state.pos[rows], budget[rows], returns)
+            if self._hard_adjacency():
+                mask &= self._hard_mask(high_obs)
+            if explore and self.low.env_steps < self.config.random_subgoal_steps:
+                choice = self._random_choice(mask)
+            else:
+                choice = self.high.act(high_obs, explore, mask)
+            self._start_options(ctx, rows, choice, high_obs, state)
+        low_obs = self._low_obs(obs, state.pos, ctx)
+        low_mask = self._low_mask(state)
+        low_choice = self.low.act(low_obs, explore, low_mask)
+        actions = self.low_actions[low_choice]
+        ctx.scripted = ctx.returning & (state.pos == ctx.subgoal)
+        if self.config.scripted_return:
+            ctx.scripted = ctx.returning.copy()
+            if ctx.scripted.any():
+                home = np.flatnonzero(ctx.scripted)
+                actions[home] = self.masker.home_step(state.pos[home], self._view_gains(ctx, state, home))
+        actions[ctx.returning & (state.pos == ctx.subgoal)] = self.land_index
+        ctx.last_low_obs = {k: v.copy() for k, v in low_obs.items()}
+        ctx.last_low_action = low_choice
+        ctx.last_pos = state.pos.copy()
+        ctx.acted += 1
+        return actions
+
+    def _view_gains(self, ctx: _Episodes, state: GridState, rows: np.ndarray) -> np.ndarray:
+        """(len(rows), A) uncovered targets the camera would see after each action: the flight home takes the
+        shortest path that sees the most on the way, as the planners' does."""
+        if ctx.sensor is None:
+            ctx.sensor = sensor_cells(state.map, state.config, state.coverage)
+        seen = ctx.sensor[self.masker.next_cell[state.pos[rows]]]  # (R, A, F) padded cells
+        return state.coverage.uncovered[rows[:, None, None], seen].sum(axis=2).astype(np.float64)
+
+    def _random_choice(self, mask: np.ndarray) -> np.ndarray:
+        """A uniform pick among each row's allowed high-level actions (the prefill's exploration)."""
+        scores = self._prefill_rng.random(mask.shape) * mask
+        return np.argmax(scores, axis=1).astype(np.int64)
+
+    def _begin_return(self, ctx: _Episodes, rows: np.ndarray, pos: np.ndarray) -> None:
+        """Switch ``rows`` to the flight home inside their current option (no new high-level decision)."""
+        ctx.returning[rows] = True
+        ctx.subgoal[rows] = self.subgoals.nearest_landing[pos[rows]]
+        ctx.needs_decision[rows] = False
+
+    def _start_options(self, ctx: _Episodes, rows: np.ndarray, choice: np.ndarray,
+                       high_obs: dict[str, np.ndarray], state: GridState) -> None:
+        land = choice == self.subgoals.land_action
+        pos = state.pos[rows]
+        target = self.subgoals.cells[np.minimum(choice, self.subgoals.num_subgoals - 1)]
+        ctx.subgoal[rows] = np.where(land, self.subgoals.nearest_landing[pos], target)
+        ctx.hl_action[rows] = choice
+        ctx.returning[rows] = land
+        ctx.option_steps[rows] = 0
+        ctx.acted[rows] = 0
+        ctx.option_return[rows] = 0.0
+        ctx.needs_decision[rows] = False
+        ctx.decided[rows] = True
+        for key, value in high_obs.items():
+            ctx.hl_obs[key][rows] = value
+        if self.config.uses_landmarks:
+            ctx.pseudo[rows] = self._pseudo_landmarks(rows, pos, high_obs, state, ctx)
+
+    def _return_rule(self, state: GridState) -> bool:
+        """Whether the task masks by return feasibility: then subgoals must fit the battery and options end
+        with the flight home when the budget demands it."""
+        return state.config.action_mask == "return"
+
+    def decision_mask(self, pos: np.ndarray, budget: np.ndarray | None = None, returns: bool = False) -> np.ndarray:
+        """Valid high-level actions: every subgoal but the cell the UAV stands on, and return-and-land.
+
+        Without the first rule a greedy high level can pick the subgoal it already reached again and again,
+        each option ending after one step, and the UAV stays put for the rest of the episode. With
+        ``returns`` (the task's ``return`` mask rule) a subgoal must also fit the battery: flying there and
+        then home and landing, with the return threshold not yet reached on arrival
+        (``budget - dist(pos, g) >= reserve(g) + 2``, :meth:`ActionMasker.must_return`); without
+        ``voluntary_return``, return-and-land is left only where no subgoal fits."""
+        n = self.subgoals.num_subgoals
+        mask = np.ones((len(pos), self.subgoals.num_actions), dtype=bool)
+        mask[:, :n] = self.subgoals.cells[None, :] != pos[:, None]
+        if returns and budget is not None:
+            left = np.floor(np.asarray(budget, dtype=np.float64)).astype(np.int64)[:, None]
+            trip = self._subgoal_dist[:, pos].T.astype(np.int64)  # (N, n): moves from pos to each subgoal
+            mask[:, :n] &= left - trip >= self._subgoal_reserve[None, :] + 2
+            if not self.config.voluntary_return:
+                mask[:, n] = ~mask[:, :n].any(axis=1)
+        return mask
+
+    def _low_mask(self, state: GridState) -> np.ndarray | None:
+        """The task's action mask over the low level's actions (None when the task masks nothing)."""
+        if state.config.action_mask == "none":
+            return None
+        mask = state.action_masks()[:, self.low_actions]
+        mask[~mask.any(axis=1)] = True  # only LAND allowed: the hierarchy lands or flies home itself
+        return mask
+
+    def _low_obs(self, obs: dict[str, np.ndarray], pos: np.ndarray, ctx: _Episodes) -> dict[str, np.ndarray]:
+        return {"local": obs["local"], "battery": obs["battery"],
+                "goal": self.goal_features(pos, ctx.subgoal, ctx.returning)}
+
+    def goal_features(self, cells: np.ndarray, goals: np.ndarray, returning: np.ndarray | bool) -> np.ndarray:
+        """The low level's goal input: the offset to the subgoal over the map size, the same offset over
+        the local crop's half-size clipped to [-1, 1], its signs, and the return flag. The saturated and
+        sign terms give the MLP a goal signal as strong as the ~1,000 map inputs beside it."""
+        w = self.shape[1]
+        dr = (goals // w - cells // w).astype(np.float32)
+        dc = (goals % w - cells % w).astype(np.float32)
+        feat = np.empty((len(cells), GOAL_FEATURES), dtype=np.float32)
+        feat[:, 0] = dr * self._scale
+        feat[:, 1] = dc * self._scale
+        feat[:, 2] = np.clip(dr * self._near, -1.0, 1.0)
+        feat[:, 3] = np.clip(dc * self._near, -1.0, 1.0)
+        feat[:, 4] = np.sign(dr)
+        feat[:, 5] = np.sign(dc)
+        feat[:, 6] = returning
+        return feat
+
+    # ------------------------------------------------------------------ learning
+
+    def observe(self, obs: dict[str, np.ndarray], actions: np.ndarray, result: StepResult,
+                next_obs: dict[str, np.ndarray], state: GridState) -> None:
+        """Store the low level's transitions and the high level's finished options."""
+        ctx = self._context(state)
+        pos = state.pos
+        arrived = pos == ctx.subgoal
+        intrinsic = self._intrinsic(pos, ctx.subgoal, arrived)
+        learned = ~ctx.scripted
+        next_low = self._low_obs(next_obs, pos, ctx)
+        rows = np.flatnonzero(learned)
+        if len(rows):
+            before = subset(ctx.last_low_obs, LOW_KEYS, rows)
+            after = subset(next_low, LOW_KEYS, rows)
+            next_mask = self._low_mask(state)
+            next_mask = None if next_mask is None else next_mask[rows]
+            self.low.observe(before, ctx.last_low_action[rows], intrinsic[rows], after,
+                             (arrived | result.terminated)[rows], next_mask=next_mask)
+            if self.config.hindsight:
+                recorded = next_mask if next_mask is not None else np.ones((len(rows), len(self.low_actions)), bool)
+                self._history(ctx).record(rows, before, after, ctx.last_pos[rows], pos[rows],
+                                          ctx.last_low_action[rows], recorded)
+        gamma = self.high.config.gamma
+        ctx.option_return += (gamma ** ctx.option_steps) * result.reward
+        ctx.option_steps += 1
+        ended = result.terminated | result.truncated
+        ended |= ~ctx.returning & (arrived | (ctx.option_steps >= self.config.subgoal_horizon))
+        self._record_trajectories(ctx, pos, result)
+        if self.rnd is not None:
+            self._offer_target_states(ctx, pos, state)
+        if ended.any():
+            finished = np.flatnonzero(ended)
+            if self.config.hindsight:
+                self._relabel(ctx, finished, pos, result)
+            self._finish_options(ctx, finished, next_obs, result, state)
+
+    def _history(self, ctx: _Episodes) -> _OptionHistory:
+        if ctx.hindsight is None:
+            local_shape = self.low_spec["local"].shape
+            ctx.hindsight = _OptionHistory.allocate(ctx.n, self.config.subgoal_horizon, local_shape,
+                                                    len(self.low_actions))
+        return ctx.hindsight
+
+    def _relabel(self, ctx: _Episodes, rows: np.ndarray, pos: np.ndarray, result: StepResult) -> None:
+        """Store the finished options' steps again with the cell each option actually ended in as its goal
+        (hindsight relabelling, HER's "final" strategy), so failed options still teach goal reaching."""
+        history = self._history(ctx)
+        counts = history.count[rows]
+        history.count[rows] = 0
+        steps = np.arange(history.local.shape[1])
+        valid = steps[None, :] < counts[:, None]
+        if not valid.any():
+            return
+        env_rows = np.repeat(rows, counts)
+        goal = pos[env_rows]
+        before_pos = history.pos[rows][valid]
+        after_pos = history.next_pos[rows][valid]
+        reached = after_pos == goal
+        before = {"local": history.local[rows][valid], "battery": history.battery[rows][valid],
+                  "goal": self.goal_features(before_pos, goal, False)}
+        after = {"local": history.next_local[rows][valid], "battery": history.next_battery[rows][valid],
+                 "goal": self.goal_features(after_pos, goal, False)}
+        reward = self._intrinsic(after_pos, goal, reached)
+        # Relabels are not new experience: they do not advance the env-step count the schedules read.
+        self.low.observe(before, history.action[rows][valid], reward, after, reached,
+                         next_mask=history.next_mask[rows][valid], env_steps=0)
+
+    def _intrinsic(self, pos: np.ndarray, subgoal: np.ndarray, arrived: np.ndarray) -> np.ndarray:
+        w = self.shape[1]
+        pr, pc = np.divmod(pos, w)
+        gr, gc = np.divmod(subgoal, w)
+        distance = np.sqrt((pr - gr) ** 2 + (pc - gc) ** 2) * self._scale
+        return (-distance + self.config.arrival_bonus * arrived).astype(np.float32)
+
+    def _finish_options(self, ctx: _Episodes, rows: np.ndarray, next_obs: dict[str, np.ndarray],
+                        result: StepResult, state: GridState) -> None:
+        ctx.needs_decision[rows] = True
+        rows = rows[ctx.decided[rows]]  # a flight home begun before any decision is no high-level option
+        if not len(rows):
+            return
+        gamma = self.high.config.gamma
+        write = (self.high.replay.pos + np.arange(len(rows))) % self.high.replay.capacity
+        self._pseudo_side[write] = ctx.pseudo[rows]
+        next_mask = self.decision_mask(state.pos[rows], _budget(state)[rows], self._return_rule(state))
+        self.high.observe(subset(ctx.hl_obs, self.high_spec.names, rows), ctx.hl_action[rows],
+                          ctx.option_return[rows], subset(next_obs, self.high_spec.names, rows),
+                          result.terminated[rows], discount=gamma ** ctx.option_steps[rows].astype(np.float64),
+                          next_mask=next_mask)
+
+    def _record_trajectories(self, ctx: _Episodes, pos: np.ndarray, result: StepResult) -> None:
+        if self.adjacency is None:
+            return
+        room = ctx.length < ctx.max_len
+        idx = np.flatnonzero(room)
+        ctx.trajectory[idx, ctx.length[idx]] = pos[idx]
+        ctx.length[idx] += 1
+        ended = np.flatnonzero(result.terminated | result.truncated)
+        if len(ended):
+            self.adjacency.observe([ctx.trajectory[i, :ctx.length[i]] for i in ended.tolist()],
+                                   self.high.env_steps)
+
+    def update(self) -> dict[str, float] | None:
+        """Run the gradient updates both levels (and psi, RND) owe; returns merged metrics or None."""
+        metrics: dict[str, float] = {}
+        low = self.low.maybe_update()
+        if low:
+            metrics.update({f"low/{k}": v for k, v in low.items()})
+        if self.adjacency is not None:
+            trained = self.adjacency.maybe_train(self.low.env_steps)
+            if trained:
+                metrics.update({f"adjacency/{k}": v for k, v in trained.items()})
+        if self.config.uses_landmarks:
+            self._refresh_coverage_landmarks()
+        high = self.high.maybe_update(self._high_extra_loss if self.config.uses_adjacency else None)
+        if high:
+            metrics.update({f"high/{k}": v for k, v in high.items()})
+        if metrics:
+            self.last_metrics = metrics
+        return metrics or None
+
+    # ------------------------------------------------------------------ ACHMP
+
+    def _psi_ready(self) -> bool:
+        return self.adjacency is not None and self.adjacency.epochs_trained > 0
+
+    def _hard_adjacency(self) -> bool:
+        return self.config.adjacency_mode == "hard" and self._psi_ready()
+
+    def _embed_rc(self, rc: np.ndarray) -> torch.Tensor:
+        """psi of (row, col) cell coordinates, which may lie between cells."""
+        with torch.no_grad():
+            return self.adjacency.network.embed_positions(np.asarray(rc, dtype=np.float32), self.shape)
+
+    def _psi_subgoals(self) -> torch.Tensor:
+        return self._embed_rc(self._subgoal_rc)
+
+    def _hard_mask(self, high_obs: dict[str, np.ndarray]) -> np.ndarray:
+        with torch.no_grad():
+            psi_s = self.adjacency.network(torch.from_numpy(np.ascontiguousarray(high_obs["position"])))
+        mask = adj.adjacency_mask(psi_s, self._psi_subgoals(), self.adjacency.epsilon)
+        full = np.ones((len(psi_s), self.subgoals.num_actions), dtype=bool)  # return-and-land stays valid
+        full[:, : self.subgoals.num_subgoals] = mask.numpy()
+        return full
+
+    def _high_extra_loss(self, batch, q_all: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
+        zero = q_all.sum() * 0.0
+        if not self._psi_ready():
+            return zero, {}
+        # psi, RND and the landmark tables live on the CPU; the loss is built there (.cpu() is differentiable)
+        # and handed back on the Q-network's device.
+        device = q_all.device
+        q_all = q_all.cpu()
+        position = batch.obs["position"].cpu()
+        battery = batch.obs["battery"].cpu() if "battery" in batch.obs else None
+        temperature = self.high.config.temperature
+        eps = self.adjacency.epsilon
+        with torch.no_grad():
+            psi_s = self.adjacency.network(position.float())
+        # pi is taken over the subgoals the high level may pick there: return-and-land and the subgoal
+        # under the UAV are left out of the softmax. Were return-and-land in it unpenalised, the loss
+        # would lower every subgoal's Q against it and the greedy policy would land at once.
+        psi_g = self._psi_subgoals()
+        valid = self._loss_mask(position, battery)
+        total, metrics = zero.cpu(), {}
+        if self.config.lambda_adj > 0 and self.config.adjacency_mode == "soft":
+            l_adj = adj.adjacency_loss(q_all, temperature, psi_s, psi_g, eps, valid)
+            total = total + self.config.lambda_adj * l_adj
+            metrics["loss_adj"] = float(l_adj.detach())
+        if self.config.uses_landmarks and self.config.lambda_lm > 0:
+            pseudo = torch.from_numpy(self._pseudo_side[batch.indices])
+            has = ~torch.isnan(pseudo[:, 0])
+            if has.any():
+                l_lm = self._landmark_loss(q_all[has], pseudo[has], psi_g, temperature, eps, valid[has])
+                total = total + self.config.lambda_lm * l_lm
+                metrics["loss_lm"] = float(l_lm.detach())
+        return total.to(device), metrics
+
+    def _landmark_loss(self, q, pseudo_norm, psi_g, temperature, eps, valid) -> torch.Tensor:
+        if self.config.landmarks.loss_space == "cell":
+            # Squared cell distance: the margin is the pseudo-landmark step itself, squared.
+            margin = float(self.config.landmarks.pseudo_step * self.subgoals.pool) ** 2
+            pseudo_cells = pseudo_norm * torch.from_numpy(self._norm)
+            return lm.landmark_loss(q, temperature, None, None, margin, valid, space="cell",
+                                    pseudo_cells=pseudo_cells, subgoal_cells=torch.from_numpy(self._subgoal_rc))
+        with torch.no_grad():
+            psi_pseudo = self.adjacency.network(pseudo_norm)
+        return lm.landmark_loss(q, temperature, psi_pseudo, psi_g, eps, valid)
+
+    def _loss_mask(self, position: torch.Tensor, battery: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, A) bool: the subgoals a state's policy may pick (see :meth:`_decision_mask`), land excluded."""
+        rc = torch.round(position.float() * torch.from_numpy(self._norm)).long()
+        cells = (rc[:, 0] * self.shape[1] + rc[:, 1]).numpy()
+        budget = None
+        if self._loss_battery_scale is not None and battery is not None:
+            budget = np.rint(battery.reshape(-1).numpy() * self._loss_battery_scale)
+        mask = self.decision_mask(cells, budget, budget is not None)
+        mask[:, self.subgoals.land_action] = False
+        # A state whose budget fits no subgoal (the flight home) still needs a policy to weigh: the
+        # position-only rule's subgoals.
+        none = ~mask.any(axis=1)
+        if none.any():
+            mask[none] = self.decision_mask(cells[none])
+            mask[none, self.subgoals.land_action] = False
+        return torch.from_numpy(mask)
+
+    # ------------------------------------------------------------------ HRGL
+
+    def _offer_target_states(self, ctx: _Episodes, pos: np.ndarray, state: GridState) -> None:
+        """Offer each UAV's cell to its env's queue when its block still holds uncovered targets."""
+        coverage = state.coverage
+        blocks = coverage.block_ids[coverage.layout.flat_to_padded(pos)]
+        inside = coverage.block_uncovered[np.arange(len(pos)), blocks] > 0
+        self._rnd_cells.append(pos.copy())
+        if len(self._rnd_cells) >= self.config.landmarks.rnd_update_every:
+            self.rnd.update(np.concatenate(self._rnd_cells))
+            self._rnd_cells = []
+        rows = np.flatnonzero(inside)
+        if len(rows):
+            novelty = self.rnd.novelty(pos[rows])
+            for i, cell, score in zip(rows.tolist(), pos[rows].tolist(), novelty.tolist(), strict=True):
+                ctx.queues[i].offer(np.array([cell]), np.array([score]))
+
+    def _refresh_coverage_landmarks(self) -> None:
+        cfg = self.config.landmarks
+        if not cfg.use_coverage or not self._psi_ready():
+            return
+        steps = self.low.env_steps
+        if self._landmarks_at >= 0 and steps - self._landmarks_at < cfg.refresh_every:
+            return
+        visited = np.flatnonzero(self.adjacency.memory.visited)
+        if len(visited) == 0:
+            return
+        rc = np.stack(np.divmod(visited, self.shape[1]), axis=1).astype(np.float32)
+        points = self._embed_rc(rc).numpy() if cfg.space == "psi" else rc
+        k = min(cfg.coverage_landmarks, len(visited))
+        self._coverage_landmarks = visited[lm.farthest_point_sampling(points, k, start=0)]
+        self._landmarks_at = steps
+
+    def _pseudo_landmarks(self, rows: np.ndarray, pos: np.ndarray, high_obs: dict[str, np.ndarray],
+                          state: GridState, ctx: _Episodes) -> np.ndarray:
+        """Per deciding env, the pseudo-landmark in normalised (row, col), or NaN without guidance."""
+        out = np.full((len(rows), 2), np.nan, dtype=np.float32)
+        if not self._psi_ready():
+            return out
+        cfg = self.config.landmarks
+        w = self.shape[1]
+        pool = self.subgoals.pool
+        coverage = state.coverage
+        for j, (env, cell) in enumerate(zip(rows.tolist(), pos.tolist(), strict=True)):
+            goal = lm.dynamic_goal(high_obs["global"][j, 3], strategy=cfg.goal_strategy,
+                                   position=(cell // w / pool, cell % w / pool))
+            if goal is None:
+                continue
+            gr = min(int(goal[0]), self.subgoals.global_shape[0] - 1)
+            gc = min(int(goal[1]), self.subgoals.global_shape[1] - 1)
+            goal_cell = int(self.subgoals.cells[gr * self.subgoals.global_shape[1] + gc])
+            nodes = [cell]
+            if cfg.use_coverage:
+                nodes += self._coverage_landmarks.tolist()
+            if cfg.use_target and ctx.queues:
+                queue = ctx.queues[env]
+                queue.drop_covered(self._uncovered_blocks_of(coverage, env))
+                nodes += [int(c) for c in queue.top(cfg.target_landmarks)]
+            nodes.append(goal_cell)
+            rc = np.stack(np.divmod(np.array(nodes), w), axis=1).astype(np.float32)
+            path = lm.plan_first_landmark(self._embed_rc(rc).numpy(), 0, len(nodes) - 1, cfg.cut_threshold)
+            first = path[1] if len(path) > 1 else path[0]
+            pseudo = lm.pseudo_landmark(rc[0], rc[first], cfg.pseudo_step * pool)
+            out[j] = np.asarray(pseudo, dtype=np.float32) / self._norm
+        return out
+
+    def _uncovered_blocks_of(self, coverage, env: int) -> np.ndarray:
+        """Flat-cell mask: True where the cell's block still holds uncovered targets in ``env``."""
+        h, w = self.shape
+        padded = coverage.layout.flat_to_padded(np.arange(h * w))
+        return coverage.block_uncovered[env, coverage.block_ids[padded]] > 0
+
+    # ------------------------------------------------------------------ inspection (videos, logs, transfer)
+
+    def current_subgoals(self, state: GridState) -> np.ndarray:
+        """Each env's current subgoal as a flat cell index, shape (N,); the landing cell while returning."""
+        return self._context(state).subgoal.copy()
+
+    def returning(self, state: GridState) -> np.ndarray:
+        """Whether each env's current option is return-and-land, shape (N,)."""
+        return self._context(state).returning.copy()
+
+    def current_landmarks(self, state: GridState, env: int = 0) -> np.ndarray:
+        """HRGL's landmarks for ``env`` as flat cells: the coverage landmarks, then that env's target landmarks
+        (best first), as the next decision would plan over them; empty for HRL and ACHMP."""
+        if not self.config.uses_landmarks:
+            return np.empty(0, dtype=np.int64)
+        cfg = self.config.landmarks
+        cells = [self._coverage_landmarks] if cfg.use_coverage else []
+        ctx = self._context(state)
+        if cfg.use_target and ctx.queues:
+            cells.append(ctx.queues[env].top(cfg.target_landmarks))
+        return np.concatenate(cells).astype(np.int64) if cells else np.empty(0, dtype=np.int64)
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def env_steps(self) -> int:
+        return self.low.env_steps
+
+    @property
+    def gradient_updates(self) -> int:
+        return self.low.updates + self.high.updates
+
+    def state_dict(self) -> dict[str, Any]:
+        state = {"high": self.high.state_dict(), "low": self.low.state_dict(),
+                 "pseudo_side": self._pseudo_side.copy(), "coverage_landmarks": self._coverage_landmarks.copy(),
+                 "landmarks_at": self._landmarks_at}
+        if self.adjacency is not None:
+            state["adjacency"] = self.adjacency.state_dict()
+        if self.rnd is not None:
+            state["rnd"] = {"module": self.rnd.state_dict(), "optimizer": self.rnd.optimizer.state_dict(),
+                            "pending": [c.copy() for c in self._rnd_cells]}
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.high.load_state_dict(state["high"])
+        self.low.load_state_dict(state["low"])
+        self._pseudo_side[:] = state["pseudo_side"]
+        self._coverage_landmarks = np.asarray(state["coverage_landmarks"], dtype=np.int64)
+        self._landmarks_at = int(state["landmarks_at"])
+        if self.adjacency is not None:
+            self.adjacency.load_state_dict(state["adjacency"])
+        if self.rnd is not None:
+            self.rnd.load_state_dict(state["rnd"]["module"])
+            self.rnd.optimizer.load_state_dict(state["rnd"]["optimizer"])
+            self._rnd_cells = [np.asarray(c, dtype=np.int64) for c in state["rnd"].get("pending", [])]

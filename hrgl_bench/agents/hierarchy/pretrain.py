@@ -1,0 +1,105 @@
+"""A goal-reaching low level, pretrained once per map and suite run and shared by every hierarchical method.
+
+The low level of HRL, ACHMP and HRGL is the same goal-conditioned DDQN; only the high levels differ. Learning
+to reach subgoals from scratch in every job spends most of a small budget on navigation and leaves the high
+level choosing among subgoals its low level cannot reach yet. With ``HierarchyConfig.pretrain_low_steps > 0``
+a job starts its low level from weights trained for that many env steps on uniformly random reachable
+subgoals with hindsight relabelling (an HRL agent whose high level only explores). The weights are a
+function of the task and the low level's settings alone, so every method and seed of a suite run shares one
+copy, cached under the run directory (``<out>/<suite>/pretrained/low-<key>.pt``) and made by whichever job
+gets there first (a file lock keeps parallel workers from training it twice). Tables state it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fcntl
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.seeding import stream
+from hrgl_bench.storage import CheckpointError, read_checkpoint, write_checkpoint
+
+PRETRAIN_SEED = 0
+"""The pretraining's own seed: one shared low level per suite run, whatever the jobs' seeds."""
+PRETRAINED_KIND = "pretrained_low_level"
+"""The checkpoint kind of the cached weights (:mod:`hrgl_bench.storage`)."""
+
+_MEMORY: dict[str, dict[str, Any]] = {}  # key -> weights, for jobs that run without a run directory
+
+
+def pretrain_key(task: TaskConfig, config) -> str:
+    """A digest of everything the pretrained weights depend on."""
+    low = dataclasses.asdict(config.low)
+    low.pop("seed", None)
+    data = {"task": dataclasses.asdict(task), "low": low, "k": config.subgoal_horizon,
+            "arrival_bonus": config.arrival_bonus, "hindsight": config.hindsight,
+            "scripted_return": config.scripted_return, "steps": config.pretrain_low_steps,
+            "num_envs": PRETRAIN_ENVS, "seed": PRETRAIN_SEED}
+    text = json.dumps(data, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+PRETRAIN_ENVS = 8
+
+
+def pretrain_low_level(task: TaskConfig, config) -> dict[str, Any]:
+    """Train a low level for ``config.pretrain_low_steps`` env steps on random subgoals; returns its weights
+    (online and target networks and the optimiser state)."""
+    from hrgl_bench.envs.grid.core import GridCore
+    from hrgl_bench.methods import build_agent
+
+    steps = config.pretrain_low_steps
+    own = dataclasses.replace(config, method="hrl", seed=PRETRAIN_SEED, random_subgoal_steps=steps + 1,
+                              pretrain_low_steps=0)
+    core = GridCore(task, PRETRAIN_ENVS, seed=stream(PRETRAIN_SEED, "pretrain"))
+    agent = build_agent("hrl", own, task, PRETRAIN_SEED, core=core)
+    obs = core.reset()
+    agent.begin_episodes(core, np.arange(core.num_envs))
+    done_steps = 0
+    while done_steps < steps:
+        actions = agent.act(obs, core, explore=True)
+        before = {k: v.copy() for k, v in obs.items()}
+        result = core.step(actions)
+        agent.observe(before, actions, result, core.observe(), core)
+        agent.low.maybe_update()  # the low level only: the high level here just explores
+        done_steps += core.num_envs
+        finished = np.flatnonzero(result.terminated | result.truncated)
+        if len(finished):
+            core.reset(finished, observe=False)
+            agent.begin_episodes(core, finished)
+        obs = core.observe()
+    state = agent.low.state_dict()
+    return {"online": state["online"], "target": state["target"], "optimizer": state["optimizer"],
+            "env_steps": done_steps, "updates": agent.low.updates}
+
+
+def pretrained_low_level(task: TaskConfig, config, cache_dir: Path | None) -> tuple[dict[str, Any], str]:
+    """The shared pretrained weights for ``(task, config)``: loaded from ``cache_dir`` when another job made
+    them, else trained now (and saved there). Returns the weights and the cache key."""
+    key = pretrain_key(task, config)
+    if cache_dir is None:
+        if key not in _MEMORY:
+            _MEMORY[key] = pretrain_low_level(task, config)
+        return _MEMORY[key], key
+    cache_dir = Path(cache_dir)
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    path = cache_dir / f"low-{key}.pt"
+    with open(cache_dir / f"low-{key}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # one job trains, the others wait and then load its file
+        try:
+            if path.is_file():
+                try:
+                    return read_checkpoint(path, PRETRAINED_KIND), key
+                except CheckpointError:  # a torn or foreign file is rebuilt, never trusted
+                    path.unlink()
+            weights = pretrain_low_level(task, config)
+            write_checkpoint(path, PRETRAINED_KIND, weights)  # the project's checkpoint format and atomic writer
+            return weights, key
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)

@@ -1,0 +1,281 @@
+"""Per-suite tables (the paper's Tables 1 and 2) from a run directory: Markdown, CSV and JSON.
+
+For every method: final coverage rate, arrival rate at the suite's milestone and mean steps to it, each
+as the interquartile mean over seeds with its 95% stratified-bootstrap confidence interval
+(:mod:`hrgl_bench.analysis.stats`). A seed's score is the mean over its final-evaluation episodes; an
+episode that never reaches the milestone counts as the suite's max steps. The hierarchical methods come
+first, then the reference rows (flat DDQN, greedy, boustrophedon, random); the better of greedy and
+boustrophedon is marked as the reference ceiling. A line quotes the paper's own numbers where it has them.
+
+Tables are built only from what is on disk, so ``hrgl-bench report DIR`` gives the same tables as the run
+that wrote DIR, from any machine.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hrgl_bench.analysis.stats import TRIM, Interval, bootstrap_interval, iqm
+from hrgl_bench.runner import results as res
+
+CLASSICAL = ("greedy", "boustrophedon")
+MIN_TRIMMED_RUNS = int(np.ceil(1 / TRIM))
+"""Seeds the interquartile mean needs before it trims a run from each end (4: floor(0.25 n) >= 1)."""
+REPORT_DIR = "report"
+PLOTS_DIR = "plots"
+
+
+@dataclass(frozen=True)
+class Metric:
+    key: str
+    title: str
+    """Column title of the final-evaluation table."""
+    curve_title: str
+    """Axis title of the learning curve."""
+    percent: bool
+
+
+def suite_metrics(milestone: float) -> list[Metric]:
+    return [Metric("coverage", "Final coverage", "coverage rate", True),
+            Metric("landed", "Landed", "landing rate", True),
+            Metric("crashed", "Crashed", "crash rate", True),
+            Metric(f"arrival_{milestone:.2f}", f"Arrival at {milestone:.0%}", f"arrival rate at {milestone:.0%}", True),
+            Metric(f"steps_to_{milestone:.2f}", f"Steps to {milestone:.0%}", f"steps to {milestone:.0%}", False)]
+
+
+@dataclass
+class MetricSummary:
+    interval: Interval
+    mean: float
+    values: list[float]
+
+    def as_dict(self) -> dict[str, Any]:
+        i = self.interval
+        return {"iqm": i.point, "ci_low": i.low, "ci_high": i.high, "mean": self.mean, "values": self.values}
+
+
+@dataclass
+class MethodRow:
+    name: str
+    label: str
+    base: str
+    role: str
+    seeds: list[int]
+    metrics: dict[str, MetricSummary]
+    ceiling: bool = False
+
+
+@dataclass
+class SuiteTable:
+    suite: str
+    meta: dict[str, Any]
+    profile: str
+    metrics: list[Metric]
+    rows: list[MethodRow]
+    incomplete: list[str] = field(default_factory=list)
+    budget: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def milestone(self) -> float:
+        return float(self.meta["milestone"])
+
+
+def _summary(values: list[float], seed: int) -> MetricSummary:
+    arr = np.asarray(values, dtype=np.float64)
+    interval = bootstrap_interval(arr, iqm, seed=seed) if len(arr) else Interval(math.nan, math.nan, math.nan, 0)
+    return MetricSummary(interval, float(arr.mean()) if len(arr) else math.nan, [float(v) for v in arr])
+
+
+def build_table(suite: res.SuiteResults, profile: str) -> SuiteTable:
+    metrics = suite_metrics(float(suite.meta["milestone"]))
+    by_method: dict[str, list[res.JobRecord]] = {}
+    for job in suite.jobs:
+        by_method.setdefault(job.method, []).append(job)
+    ordered = sorted(suite.meta["methods"], key=lambda m: m["role"] != "method")
+    rows = []
+    for m in ordered:
+        jobs = sorted(by_method.get(m["name"], []), key=lambda j: j.seed)
+        # A method with only failed jobs keeps its row (n/a), one never run into this directory has none.
+        if not jobs and not any(path.split("/")[1] == m["name"] for path in suite.incomplete):
+            continue
+        summaries = {metric.key: _summary([j.final["final"][metric.key] for j in jobs], seed=index)
+                     for index, metric in enumerate(metrics)}
+        rows.append(MethodRow(m["name"], m["label"], m["base"], m["role"], [j.seed for j in jobs], summaries))
+    _mark_ceiling(rows)
+    budget = suite.jobs[0].config["job"]["train"] | {"final_episodes": suite.jobs[0].config["job"]["final_episodes"]} \
+        if suite.jobs else {}
+    pretrained = {int(j.final["pretrained_low"]["env_steps"]) for j in suite.jobs if j.final.get("pretrained_low")}
+    if pretrained:
+        budget["pretrained_low_steps"] = max(pretrained)
+    return SuiteTable(suite.name, suite.meta, profile, metrics, rows, suite.incomplete, budget)
+
+
+def _mark_ceiling(rows: list[MethodRow]) -> None:
+    classical = [r for r in rows if r.base in CLASSICAL and r.seeds]
+    if classical:
+        best = max(classical, key=lambda r: r.metrics["coverage"].interval.point)
+        best.ceiling = True
+
+
+def build_tables(run: res.RunResults) -> list[SuiteTable]:
+    profile = str(run.manifest.get("profile", "?"))
+    return [build_table(s, profile) for s in run.suites.values()]
+
+
+# --- Markdown -------------------------------------------------------------------------------------------------
+
+
+def _cell(metric: Metric, summary: MetricSummary) -> str:
+    i = summary.interval
+    if i.n == 0 or math.isnan(i.point):
+        return "n/a"
+    if metric.percent:
+        return f"{i.point:.1%} [{100 * i.low:.1f}, {100 * i.high:.1f}]"
+    return f"{i.point:.1f} [{i.low:.1f}, {i.high:.1f}]"
+
+
+def _row_label(row: MethodRow) -> str:
+    return f"{row.label} (reference ceiling)" if row.ceiling else row.label
+
+
+def paper_line(meta: dict[str, Any]) -> str:
+    paper = meta.get("paper")
+    if not paper:
+        figures = f"; see its {meta['figures']}" if meta.get("figures") else ""
+        return f"Paper: no published numbers for this suite{figures}."
+    milestone = float(meta["milestone"])
+    labels = {m["name"]: m["label"] for m in meta["methods"]}
+    parts = []
+    for name, figs in paper["figures"].items():
+        items = []
+        if figs.get("coverage") is not None:
+            items.append(f"{figs['coverage']:.1%} final coverage")
+        if figs.get("arrival") is not None:
+            items.append(f"{figs['arrival']:.1%} arrival at {milestone:.0%}")
+        if figs.get("steps") is not None:
+            items.append(f"{figs['steps']:g} steps to {milestone:.0%}")
+        parts.append(f"{labels.get(name, name)} {', '.join(items)}")
+    return f"Paper ({paper['source']}): " + "; ".join(parts) + "."
+
+
+def table_markdown(table: SuiteTable) -> str:
+    meta = table.meta
+    title = f"### {table.suite}: {meta.get('description') or table.suite}"
+    if meta.get("figures"):
+        title += f" ({meta['figures']})"
+    seeds = sorted({len(r.seeds) for r in table.rows if r.seeds})
+    budget = table.budget
+    lines = [title, "",
+             f"Profile `{table.profile}`: {budget.get('total_env_steps', '?')} training env steps per learned job, "
+             f"{budget.get('final_episodes', '?')} final-evaluation episodes per seed, "
+             f"{'/'.join(map(str, seeds)) or 0} seed{'' if seeds == [1] else 's'} per method.", ""]
+    if budget.get("pretrained_low_steps"):
+        lines += [f"The hierarchical methods start from one goal-reaching low level pretrained for "
+                  f"{budget['pretrained_low_steps']} env steps on random subgoals (shared by every hierarchical "
+                  "method and seed of the run; not counted in the training steps above).", ""]
+    header = ["Method", "Seeds", *(m.title for m in table.metrics)]
+    lines.append("| " + " | ".join(header) + " |")
+    lines.append("|" + "|".join("---" for _ in header) + "|")
+    for row in table.rows:
+        cells = [_row_label(row), str(len(row.seeds)), *(_cell(m, row.metrics[m.key]) for m in table.metrics)]
+        lines.append("| " + " | ".join(cells) + " |")
+    milestone = table.milestone
+    ceiling = (" The reference ceiling is the better of greedy and boustrophedon by final coverage."
+               if any(r.ceiling for r in table.rows) else "")
+    lines += ["",
+              f"Each cell: interquartile mean over seeds [95% stratified-bootstrap CI]; a seed's value is the mean "
+              f"over its final-evaluation episodes. Steps to {milestone:.0%}: an episode that never reaches "
+              f"{milestone:.0%} coverage counts as the max steps ({meta['max_steps']}).{ceiling}",
+              paper_line(meta)]
+    few = [r.label for r in table.rows if 0 < len(r.seeds) < MIN_TRIMMED_RUNS]
+    if few:
+        lines.append(f"With fewer than {MIN_TRIMMED_RUNS} seeds the interquartile mean trims nothing and is the plain "
+                     f"mean ({', '.join(few)}).")
+    if meta.get("generalisation"):
+        gen = meta["generalisation"]
+        lines.append(f"Generalisation: trained on {', '.join(gen['train_maps'])}; final evaluation on the unseen "
+                     f"{', '.join(gen['eval_maps'])} (learning curves are on the training maps).")
+    if table.incomplete:
+        lines.append(f"Not in the table ({len(table.incomplete)} incomplete or failed jobs): "
+                     + ", ".join(table.incomplete))
+    return "\n".join(lines) + "\n"
+
+
+# --- CSV and JSON ---------------------------------------------------------------------------------------------
+
+
+def table_csv(table: SuiteTable) -> str:
+    buffer = io.StringIO()
+    keys = [m.key for m in table.metrics]
+    header = ["suite", "profile", "method", "label", "base", "role", "seeds", "reference_ceiling"]
+    for key in keys:
+        header += [f"{key}_iqm", f"{key}_ci_low", f"{key}_ci_high", f"{key}_mean"]
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    for row in table.rows:
+        values: list[Any] = [table.suite, table.profile, row.name, row.label, row.base, row.role, len(row.seeds),
+                             row.ceiling]
+        for key in keys:
+            s = row.metrics[key]
+            values += [s.interval.point, s.interval.low, s.interval.high, s.mean]
+        writer.writerow(values)
+    return buffer.getvalue()
+
+
+def table_json(table: SuiteTable) -> dict[str, Any]:
+    return {
+        "suite": table.suite, "profile": table.profile, "milestone": table.milestone,
+        "max_steps": table.meta["max_steps"], "misses_count_as": table.meta["max_steps"],
+        "statistic": "interquartile mean over seeds, 95% stratified-bootstrap percentile CI",
+        "metrics": [{"key": m.key, "title": m.title} for m in table.metrics],
+        "budget": table.budget,
+        "rows": [{"method": r.name, "label": r.label, "base": r.base, "role": r.role, "seeds": r.seeds,
+                  "reference_ceiling": r.ceiling, "metrics": {k: s.as_dict() for k, s in r.metrics.items()}}
+                 for r in table.rows],
+        "paper": table.meta.get("paper"), "paper_line": paper_line(table.meta), "incomplete": table.incomplete,
+    }
+
+
+@dataclass
+class ReportOutput:
+    markdown: str
+    files: list[Path]
+    tables: list[SuiteTable]
+
+
+def write_report(out: Path, suites: list[str] | None = None, *, plots: bool = True) -> ReportOutput:
+    """Tables (and plots) of the run in ``out``; raises OutputError when they cannot be written."""
+    out = Path(out)
+    run = res.load_run(out, suites)
+    tables = build_tables(run)
+    report_dir = out / REPORT_DIR
+    files: list[Path] = []
+    sections = []
+    for table in tables:
+        md = table_markdown(table)
+        sections.append(md)
+        for suffix, text in ((".md", md), (".csv", table_csv(table))):
+            path = report_dir / f"{table.suite}{suffix}"
+            res.write_or_raise(lambda p=path, t=text: res.atomic_write_text(p, t), out)
+            files.append(path)
+        path = report_dir / f"{table.suite}.json"
+        res.write_or_raise(lambda p=path, t=table: res.atomic_write_json(p, table_json(t)), out)
+        files.append(path)
+    markdown = "\n".join(sections)
+    if tables:
+        path = report_dir / "tables.md"
+        res.write_or_raise(lambda: res.atomic_write_text(path, markdown), out)
+        files.append(path)
+    if plots:
+        from hrgl_bench.analysis.plots import plot_suite
+
+        for name, suite in run.suites.items():
+            res.write_or_raise(lambda s=suite, n=name: files.extend(plot_suite(s, out / PLOTS_DIR / n)), out)
+    return ReportOutput(markdown, files, tables)

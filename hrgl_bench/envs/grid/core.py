@@ -1,0 +1,282 @@
+"""The batched grid coverage core: N environments stepped in lockstep with numpy, no per-env loop.
+
+Step semantics (paper 2.2, uavSim where the paper is silent):
+
+1. The action is applied. A move into an obstacle, an NFZ or off the map leaves the UAV in place and
+   counts as a safety-controller activation, as does LAND off a landing zone. LAND on a landing zone
+   lands and ends the episode. HOVER stays.
+2. Every action, LAND included, costs one unit of battery.
+3. Unless it just landed, the UAV's camera covers the targets it sees from its new cell. The view at
+   reset does not count: nothing is seen before the first action.
+4. Reward: ``coverage`` per newly covered cell, ``step`` unless the step ended landed, ``blocked`` per
+   safety activation, ``crash`` when the battery is empty and the UAV has not landed.
+5. The episode terminates on landing or an empty battery (a crash if not landed), and truncates at
+   ``max_steps``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hrgl_bench.envs.actions import check_discrete_actions
+from hrgl_bench.envs.config import Action, TaskConfig
+from hrgl_bench.envs.coverage import CoverageTracker
+from hrgl_bench.envs.episodes import EpisodeStarts
+from hrgl_bench.envs.masks import ActionMasker, home_distances, move_tables
+from hrgl_bench.envs.observation import ObservationBuilder, layout_for
+from hrgl_bench.maps.gridmap import GridMap, MapChecks, load_task_map, validate_map
+from hrgl_bench.maps.visibility import cached_visibility, footprint_offsets
+
+
+@dataclass(frozen=True)
+class MoveTables:
+    """Per (cell, action): the next cell and whether the safety controller refuses the action."""
+
+    next_cell: np.ndarray
+    refused: np.ndarray
+    lands: np.ndarray
+
+
+def build_move_tables(gmap: GridMap, actions: tuple[Action, ...]) -> MoveTables:
+    return MoveTables(*move_tables(gmap, actions))
+
+
+def task_masker(config: TaskConfig, gmap: GridMap, moves: MoveTables) -> ActionMasker:
+    """The task's action-mask rule over its move tables (the grid core and the MuJoCo task both use it)."""
+    return ActionMasker(config.action_mask, moves.next_cell, moves.refused, moves.lands, home_distances(gmap))
+
+
+def sensor_cells(gmap: GridMap, config: TaskConfig, coverage: CoverageTracker) -> np.ndarray:
+    """``(H*W, F)`` padded indices each cell's camera sees; unseen offsets point at the padding cell."""
+    h, w = gmap.shape
+    table = cached_visibility(gmap, config.sensor_half_size, config.line_of_sight)
+    offsets = footprint_offsets(config.sensor_half_size)
+    rows, cols = np.divmod(np.arange(h * w), w)
+    cells = coverage.layout.to_padded(rows[:, None] + offsets[None, :, 0], cols[:, None] + offsets[None, :, 1])
+    return np.where(table, cells, coverage.layout.padding_cell)
+
+
+def load_core_map(config: TaskConfig, num_envs: int, gmap: GridMap | None = None) -> GridMap:
+    """The task's map (or ``gmap``), validated for the task and checked to fit in memory with ``num_envs``."""
+    if gmap is None:
+        return load_task_map(config, num_envs)
+    validate_map(gmap, checks=MapChecks.for_task(config, num_envs))
+    return gmap
+
+
+@dataclass
+class StepResult:
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    newly_covered: np.ndarray
+    refused: np.ndarray
+
+
+class GridCore:
+    """N coverage environments on one map. Arrays are indexed by env; positions are flat cells."""
+
+    def __init__(self, config: TaskConfig, num_envs: int, seed: int | np.random.SeedSequence | None = None,
+                 gmap: GridMap | None = None):
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.config = config
+        self.map = load_core_map(config, num_envs, gmap)
+        self.num_envs = num_envs
+        self.actions = config.actions
+        self.num_actions = len(self.actions)
+        self.moves = build_move_tables(self.map, self.actions)
+        self.masker = task_masker(config, self.map, self.moves)
+        self.coverage = CoverageTracker(layout_for(self.map, config), num_envs, config.global_pool,
+                                        config.milestones)
+        self.observer = ObservationBuilder(self.map, config, self.coverage.layout)
+        self.sensor = sensor_cells(self.map, config, self.coverage)
+        self.landing_cells = np.flatnonzero(self.map.landing)
+        self.max_steps = config.max_steps if config.max_steps is not None else np.iinfo(np.int32).max
+        self._obs = self.observer.allocate(num_envs)
+        self.starts = EpisodeStarts(config, self.map, num_envs)
+        self.pos = np.zeros(num_envs, dtype=np.int64)
+        self.battery = np.zeros(num_envs, dtype=np.int32)
+        self.steps = np.zeros(num_envs, dtype=np.int32)
+        self.landed = np.zeros(num_envs, dtype=bool)
+        self.crashed = np.zeros(num_envs, dtype=bool)
+        self.done = np.ones(num_envs, dtype=bool)
+        self.safety_activations = np.zeros(num_envs, dtype=np.int32)
+        self.return_reward = np.zeros(num_envs, dtype=np.float64)
+        self.start_cell = np.zeros(num_envs, dtype=np.int64)
+        self.start_battery = np.zeros(num_envs, dtype=np.int32)
+        self._reward = config.reward
+        # Reward terms fixed by (cell, action): the step cost unless landing, and the safety penalty.
+        self._action_reward = (config.reward.step * ~self.moves.lands
+                               + config.reward.blocked * self.moves.refused).astype(np.float64)
+        self._milestone_keys = [milestone_key(m) for m in config.milestones]
+        self.seed(seed)
+
+    def seed(self, seed: int | np.random.SeedSequence | None) -> None:
+        """Env i draws from its own generator: seeded ``seed + i`` for an int, as gymnasium vector envs do,
+        or the i-th child of a ``SeedSequence`` (see :meth:`EpisodeStarts.seed`)."""
+        self.starts.seed(seed)
+
+    @property
+    def observation_shape(self):
+        return self.observer.shape
+
+    def reset(self, envs: np.ndarray | None = None, observe: bool = True) -> dict[str, np.ndarray] | None:
+        """Start new episodes in ``envs`` (all when None); returns the observation buffers if asked."""
+        envs = np.arange(self.num_envs) if envs is None else np.asarray(envs, dtype=np.int64).reshape(-1)
+        if len(envs):
+            self.battery[envs], self.pos[envs] = self.starts.draw(envs)
+            self.start_battery[envs], self.start_cell[envs] = self.battery[envs], self.pos[envs]
+            self.steps[envs] = 0
+            self.landed[envs] = False
+            self.crashed[envs] = False
+            self.done[envs] = False
+            self.safety_activations[envs] = 0
+            self.return_reward[envs] = 0.0
+            self.coverage.reset(envs, self.starts.targets(envs))
+        return self.observe() if observe else None
+
+    def observe(self) -> dict[str, np.ndarray]:
+        return self.observer.build(self._obs, self.pos, self.coverage, self.battery)
+
+    def budget(self) -> np.ndarray:
+        """(N,) actions each env may still take: its battery, or the steps left before ``max_steps``."""
+        return np.minimum(self.battery, self.max_steps - self.steps)
+
+    def action_masks(self) -> np.ndarray:
+        """(N, A) bool: the actions allowed now under the task's ``action_mask`` rule (:mod:`.masks`)."""
+        return self.masker(self.pos, self.budget())
+
+    def check_actions(self, actions) -> np.ndarray:
+        """The batch as int64 of shape (num_envs,), checked by value (:mod:`hrgl_bench.envs.actions`)."""
+        return check_discrete_actions(actions, self.num_envs, self.num_actions)
+
+    def step(self, actions, active: np.ndarray | None = None, *, checked: bool = False) -> StepResult:
+        """Advance every env (or only ``active`` ones) by one action.
+
+        ``checked=True`` skips action validation for callers that have already validated them.
+        """
+        if not checked:
+            actions = self.check_actions(actions)
+        live = ~self.done if active is None else np.asarray(active, dtype=bool)
+        stale = self.done if active is None else self.done & live
+        if stale.any():
+            raise RuntimeError(f"env(s) {np.flatnonzero(stale).tolist()} stepped after their episode "
+                               "ended; call reset first")
+        all_live = active is None
+        pos = self.pos
+        key = pos * self.num_actions + actions
+        moves = self.moves
+        next_cell = moves.next_cell.take(key)
+        refused = moves.refused.take(key)
+        lands = moves.lands.take(key)
+        reward = self._action_reward.take(key)
+        if not all_live:
+            next_cell = np.where(live, next_cell, pos)
+            refused &= live
+            lands &= live
+            reward *= live
+        self.pos = next_cell
+        spent = np.int32(1) if all_live else live.astype(np.int32)
+        self.battery -= spent
+        self.steps += spent
+        self.landed |= lands
+        self.safety_activations += refused
+        cells = self.sensor[next_cell]
+        sensing = ~lands if all_live else live & ~lands
+        if not sensing.all():
+            cells = np.where(sensing[:, None], cells, self.coverage.layout.padding_cell)
+        newly = self.coverage.apply_view(cells, self.steps)
+        empty = self.battery <= 0
+        if not all_live:
+            empty &= live
+        terminated = lands | empty
+        if empty.any():
+            crashed = empty & ~self.landed
+            self.crashed |= crashed
+            reward += self._reward.crash * crashed
+        if newly.any():
+            reward += self._reward.coverage * newly
+        truncated = self.steps >= self.max_steps
+        if truncated.any():
+            truncated &= ~terminated
+            if not all_live:
+                truncated &= live
+        self.return_reward += reward
+        self.done |= terminated | truncated
+        return StepResult(reward, terminated, truncated, newly, refused)
+
+    def step_one(self, action: int, env: int = 0) -> tuple[float, bool, bool]:
+        """Step one env with Python scalars: the same rules and tables as :meth:`step`, minus the
+        per-call array overhead that dominates at N = 1. Returns (reward, terminated, truncated)."""
+        if self.done[env]:
+            raise RuntimeError(f"env {env} stepped after its episode ended; call reset first")
+        key = int(self.pos[env]) * self.num_actions + action
+        moves = self.moves
+        cell = int(moves.next_cell.flat[key])
+        lands = bool(moves.lands.flat[key])
+        refused = bool(moves.refused.flat[key])
+        reward = float(self._action_reward.flat[key])
+        self.pos[env] = cell
+        self.battery[env] -= 1
+        self.steps[env] += 1
+        steps = int(self.steps[env])
+        if refused:
+            self.safety_activations[env] += 1
+        if lands:
+            self.landed[env] = True
+        else:
+            reward += self._reward.coverage * self.coverage.apply_view_one(env, self.sensor[cell], steps)
+        terminated = lands or int(self.battery[env]) <= 0
+        if terminated and not lands and not self.landed[env]:
+            self.crashed[env] = True
+            reward += self._reward.crash
+        truncated = not terminated and steps >= self.max_steps
+        self.return_reward[env] += reward
+        if terminated or truncated:
+            self.done[env] = True
+        return reward, terminated, truncated
+
+    def metrics(self) -> dict[str, np.ndarray]:
+        """Per-env episode metrics (uavSim's names where they exist)."""
+        cov = self.coverage.coverage_rate
+        out = {
+            "coverage": cov,
+            "landed": self.landed.copy(),
+            "crashed": self.crashed.copy(),
+            "cral": cov * self.landed,
+            "steps": self.steps.copy(),
+            "battery": self.battery.copy(),
+            "safety_activations": self.safety_activations.copy(),
+            "return": self.return_reward.copy(),
+            "start_cell": self.start_cell.copy(),
+            "start_battery": self.start_battery.copy(),
+        }
+        for k, key in enumerate(self._milestone_keys):
+            out[key] = self.coverage.milestone_step[:, k].copy()
+        return out
+
+    def metrics_of(self, env: int) -> dict[str, float | int | bool]:
+        """The :meth:`metrics` of one env as Python scalars, without building the batched arrays."""
+        cov = self.coverage
+        coverage = int(cov.covered[env]) / int(cov.total[env])
+        landed = bool(self.landed[env])
+        out = {
+            "coverage": coverage, "landed": landed, "crashed": bool(self.crashed[env]),
+            "cral": coverage * landed, "steps": int(self.steps[env]), "battery": int(self.battery[env]),
+            "safety_activations": int(self.safety_activations[env]), "return": float(self.return_reward[env]),
+            "start_cell": int(self.start_cell[env]), "start_battery": int(self.start_battery[env]),
+        }
+        for key, step in zip(self._milestone_keys, cov.milestone_step[env].tolist(), strict=True):
+            out[key] = step
+        return out
+
+    def cell_of(self, env: int) -> tuple[int, int]:
+        return tuple(int(v) for v in divmod(int(self.pos[env]), self.map.shape[1]))
+
+
+def milestone_key(milestone: float) -> str:
+    """Info key of the first step at which coverage reached ``milestone`` (-1 while not reached)."""
+    return f"steps_to_{milestone:.2f}"

@@ -1,0 +1,189 @@
+"""Gymnasium interfaces over :class:`~hrgl_bench.envs.grid.core.GridCore`.
+
+``GridCoverageEnv`` is one environment; ``GridCoverageVectorEnv`` is N in lockstep with next-step
+autoreset. Both produce the observation documented in :mod:`hrgl_bench.envs.observation` and the
+per-episode metrics of :meth:`GridCore.metrics` in ``info``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from hrgl_bench.envs.actions import check_discrete_action
+from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.maps.gridmap import GridMap
+
+
+def make_task_config(config: TaskConfig | None, overrides: dict[str, Any]) -> TaskConfig:
+    config = config or TaskConfig()
+    if isinstance(overrides.get("battery_range"), list):
+        overrides["battery_range"] = tuple(overrides["battery_range"])
+    return config.with_overrides(**overrides) if overrides else config
+
+
+class GridCoverageEnv(gym.Env):
+    """UAV coverage path planning on a grid map (paper section 2.2).
+
+    The UAV starts on a random landing cell with a random battery budget and must cover as many target
+    cells as its camera can see, then land on a landing zone before the battery runs out.
+
+    * Actions: ``Discrete(6)`` north, east, south, west, hover, land (``Discrete(5)`` without hover).
+    * Observation: ``Dict(local, global, battery, position)``; see :mod:`hrgl_bench.envs.observation`.
+    * Reward: uavSim's constants (see :class:`~hrgl_bench.envs.config.RewardConfig`).
+    * Termination: landing, or an empty battery (a crash unless landed). Truncation: ``max_steps``.
+    * ``info``: coverage, landed, crashed, cral, steps, battery, safety_activations, return,
+      ``steps_to_<milestone>`` (-1 until reached) and ``action_mask``, the (A,) bool actions allowed next
+      under ``TaskConfig.action_mask`` (also :meth:`action_masks`, the method sb3-contrib's MaskablePPO
+      reads).
+
+    Keyword arguments are :class:`~hrgl_bench.envs.config.TaskConfig` fields, e.g. ``map="mahan"``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 8}
+
+    def __init__(self, config: TaskConfig | None = None, render_mode: str | None = None,
+                 gmap: GridMap | None = None, **overrides: Any):
+        self.config = make_task_config(config, overrides)
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                             f"got {render_mode!r}")
+        self.render_mode = render_mode
+        self.core = GridCore(self.config, 1, gmap=gmap)
+        self.map = self.core.map
+        self.observation_space = self.core.observation_shape.space()
+        self.action_space = gym.spaces.Discrete(self.core.num_actions)
+        self._trajectory: list[tuple[int, int]] = []
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.core.seed(seed)
+        obs = self.core.reset()
+        self._trajectory = [self.core.cell_of(0)]
+        return _first(obs), self._info()
+
+    def step(self, action):
+        if self.core.done[0]:
+            raise RuntimeError("step() called after the episode ended; call reset() first")
+        reward, terminated, truncated = self.core.step_one(self._checked_action(action))
+        if self.render_mode is not None:
+            self._trajectory.append(self.core.cell_of(0))
+        obs = _first(self.core.observe())
+        return obs, reward, terminated, truncated, self._info()
+
+    def _checked_action(self, action) -> int:
+        return check_discrete_action(action, self.core.num_actions)
+
+    def _info(self) -> dict[str, Any]:
+        info = self.core.metrics_of(0)
+        info["action_mask"] = self.action_masks()
+        return info
+
+    def action_masks(self) -> np.ndarray:
+        """(A,) bool: the actions allowed in the current state (see :mod:`hrgl_bench.envs.masks`)."""
+        core = self.core
+        return core.masker.mask_one(int(core.pos[0]), min(int(core.battery[0]), core.max_steps - int(core.steps[0])))
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from hrgl_bench.envs.grid.render import render_map_rgb
+
+        return render_map_rgb(self.map, uncovered=self.core.coverage.uncovered_map(0),
+                              targets=self.core.coverage.target_map(0),
+                              position=self.core.cell_of(0), trajectory=self._trajectory,
+                              footprint_half_size=self.config.sensor_half_size)
+
+
+def _first(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    return {key: value[0].copy() for key, value in obs.items()}
+
+
+class GridCoverageVectorEnv(VectorEnv):
+    """N grid coverage environments in one batched numpy core, with next-step autoreset.
+
+    On the step after an env terminates or truncates, that env is reset instead of stepped: its action is
+    ignored (but still checked), its reward is 0 and its observation is the new episode's first.
+
+    ``copy=True`` (the default, as gymnasium's own vector envs) returns fresh observation arrays on every call,
+    so code that keeps ``obs`` across steps (replay buffers, CleanRL's ``obs = next_obs``) sees what it stored.
+    ``copy=False`` is the fast path: the arrays are the core's buffers, overwritten by the next ``step`` or
+    ``reset``; copy what you keep. With ``gym.make_vec`` pass it as a keyword: ``gym.make_vec(id, num_envs=N,
+    copy=False)``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 8, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int, config: TaskConfig | None = None, copy: bool = True,
+                 render_mode: str | None = None, gmap: GridMap | None = None, **overrides: Any):
+        self.config = make_task_config(config, overrides)
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if not isinstance(copy, bool | np.bool_):
+            raise ValueError(f"copy must be True or False, got {copy!r}")
+        self.num_envs = int(num_envs)
+        self.core = GridCore(self.config, self.num_envs, gmap=gmap)
+        self.copy = bool(copy)
+        self.render_mode = render_mode
+        self.single_observation_space = self.core.observation_shape.space()
+        self.single_action_space = gym.spaces.Discrete(self.core.num_actions)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._needs_reset = np.zeros(num_envs, dtype=bool)
+        self._zeros = np.zeros(num_envs, dtype=bool)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self.core.seed(seed)
+            self.action_space.seed(seed)
+        obs = self.core.reset()
+        self._needs_reset[:] = False
+        return self._out(obs), self._info()
+
+    def step(self, actions):
+        # Checked before the autoreset branch, so a bad batch is refused on every step alike.
+        actions = self.core.check_actions(actions)
+        resetting = self._needs_reset
+        if resetting.any():
+            self.core.reset(np.flatnonzero(resetting), observe=False)
+            safe = np.where(resetting, 0, actions)
+            result = self.core.step(safe, active=~resetting, checked=True)
+        else:
+            result = self.core.step(actions, checked=True)
+        self._needs_reset = result.terminated | result.truncated
+        obs = self.core.observe()
+        return (self._out(obs), result.reward, result.terminated, result.truncated, self._info())
+
+    def _out(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {k: v.copy() for k, v in obs.items()} if self.copy else obs
+
+    def _info(self) -> dict[str, Any]:
+        info: dict[str, Any] = {}
+        mask = np.ones(self.num_envs, dtype=bool)
+        for key, value in self.core.metrics().items():
+            info[key] = value
+            info[f"_{key}"] = mask
+        info["action_mask"] = self.action_masks()
+        info["_action_mask"] = mask
+        return info
+
+    def action_masks(self) -> np.ndarray:
+        """(N, A) bool: the actions allowed in each env's current state (an env about to autoreset shows its
+        finished state's mask; its next action is ignored)."""
+        return self.core.action_masks()
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from hrgl_bench.envs.grid.render import render_map_rgb
+
+        return tuple(render_map_rgb(self.core.map, uncovered=self.core.coverage.uncovered_map(i),
+                                    targets=self.core.coverage.target_map(i), position=self.core.cell_of(i),
+                                    footprint_half_size=self.config.sensor_half_size)
+                     for i in range(self.num_envs))

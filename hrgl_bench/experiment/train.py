@@ -1,0 +1,135 @@
+"""The training loop shared by every learning agent: N envs in lockstep, one forward pass per step."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from hrgl_bench.agents.base import GridState
+from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.envs.grid.core import GridCore, StepResult
+from hrgl_bench.experiment.evaluate import EpisodeLog, run_episodes
+from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.seeding import stream
+
+
+class LearningAgent(Protocol):
+    name: str
+    learns: bool
+
+    def begin_episodes(self, state: GridState, envs: np.ndarray) -> None: ...
+    def act(self, obs: dict[str, np.ndarray], state: GridState, explore: bool = False) -> np.ndarray: ...
+    def observe(self, obs: dict[str, np.ndarray], actions: np.ndarray, result: StepResult,
+                next_obs: dict[str, np.ndarray], state: GridState) -> None: ...
+    def update(self) -> dict[str, float] | None: ...
+    @property
+    def env_steps(self) -> int: ...
+    @property
+    def gradient_updates(self) -> int: ...
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How long and how wide one training job runs, and how often it is evaluated."""
+
+    total_env_steps: int = 20_000
+    """Environment transitions over all N envs."""
+    num_envs: int = 8
+    """Environments stepped in lockstep."""
+    eval_every: int = 2_000
+    """Env steps between learning-curve evaluations."""
+    eval_episodes: int = 10
+    """Greedy episodes per learning-curve point."""
+    eval_envs: int = 10
+    """Envs of the evaluation core."""
+    seed: int = 0
+
+
+@dataclass
+class CurvePoint:
+    env_steps: int
+    wall_time: float
+    metrics: dict[str, float]
+
+
+@dataclass
+class TrainResult:
+    curve: list[CurvePoint] = field(default_factory=list)
+    wall_time: float = 0.0
+    env_steps: int = 0
+    gradient_updates: int = 0
+    train_episodes: int = 0
+
+
+def summarise(log: EpisodeLog, milestones: tuple[float, ...], max_steps: int) -> dict[str, float]:
+    """Mean coverage, landing, cral; per milestone the arrival rate and mean steps (misses count max_steps)."""
+    out = {key: log.mean(key) for key in ("coverage", "landed", "crashed", "cral", "steps", "return")}
+    for m in milestones:
+        steps = log.column(f"steps_to_{m:.2f}")
+        arrived = steps >= 0
+        out[f"arrival_{m:.2f}"] = float(arrived.mean())
+        out[f"steps_to_{m:.2f}"] = float(np.where(arrived, steps, max_steps).mean())
+    return out
+
+
+def evaluate(agent, config: TaskConfig, episodes: int, num_envs: int, seed: int | np.random.SeedSequence,
+             gmap: GridMap | None = None) -> dict[str, float]:
+    core = GridCore(config, min(num_envs, episodes), seed=seed, gmap=gmap)
+    log = run_episodes(agent, core, episodes, explore=False)
+    return summarise(log, config.milestones, config.max_steps or config.battery_range[1])
+
+
+def train(agent: LearningAgent, config: TaskConfig, train_config: TrainConfig,
+          on_point: Callable[[CurvePoint], None] | None = None, gmap: GridMap | None = None) -> TrainResult:
+    """Train ``agent`` for ``train_config.total_env_steps`` transitions, evaluating along the way.
+
+    The training envs and the learning-curve episodes draw from the seed's own streams
+    (:mod:`hrgl_bench.seeding`): disjoint across seeds, and the same curve episodes for every method of a
+    seed. ``gmap`` overrides ``config.map`` with a ready map (tests and generated maps)."""
+    core = GridCore(config, train_config.num_envs, seed=stream(train_config.seed, "train-envs"), gmap=gmap)
+    eval_seed = stream(train_config.seed, "curve-eval")
+    obs = core.reset()
+    agent.begin_episodes(core, np.arange(core.num_envs))
+    result = TrainResult()
+    start = time.perf_counter()
+    next_eval = 0
+    steps = 0
+
+    def checkpoint_curve() -> None:
+        metrics = evaluate(agent, config, train_config.eval_episodes, train_config.eval_envs, eval_seed, gmap)
+        point = CurvePoint(steps, time.perf_counter() - start, metrics)
+        result.curve.append(point)
+        if on_point is not None:
+            on_point(point)
+
+    while steps < train_config.total_env_steps:
+        if steps >= next_eval:
+            checkpoint_curve()
+            next_eval += train_config.eval_every
+        actions = agent.act(obs, core, explore=True)
+        before = {k: v.copy() for k, v in obs.items()}
+        step = core.step(actions)
+        next_obs = core.observe()
+        agent.observe(before, actions, step, next_obs, core)
+        agent.update()
+        steps += core.num_envs
+        finished = np.flatnonzero(step.terminated | step.truncated)
+        if len(finished):
+            result.train_episodes += len(finished)
+            core.reset(finished, observe=False)
+            agent.begin_episodes(core, finished)
+        obs = core.observe()
+    checkpoint_curve()
+    result.wall_time = time.perf_counter() - start
+    result.env_steps = steps
+    result.gradient_updates = agent.gradient_updates
+    return result
+
+
+def describe_throughput(result: TrainResult) -> dict[str, Any]:
+    return {"env_steps_per_s": result.env_steps / max(result.wall_time, 1e-9),
+            "updates_per_s": result.gradient_updates / max(result.wall_time, 1e-9)}

@@ -1,0 +1,801 @@
+"""Rollout videos: an H.264 MP4 writer, frame composition, grid rollout rendering and headless MuJoCo frames.
+
+* :class:`VideoWriter` pipes RGB frames into the ffmpeg that imageio-ffmpeg bundles (libx264, yuv420p). Odd frame
+  sizes are padded by one black row/column, since yuv420p needs even sizes; frames are never rescaled.
+* :func:`render_grid_rollout` draws every step of a grid rollout with
+  :func:`hrgl_bench.envs.grid.render.render_map_rgb` (covered cells tinted, the trajectory trail, the footprint)
+  plus the
+  current subgoal and landmarks an ``overlay_fn`` reports.
+* :class:`MujocoFrameRenderer` renders named cameras of a MuJoCo model offscreen (``MUJOCO_GL=egl`` headless:
+  Mesa's llvmpipe on CPU machines, the GPU's EGL on NVIDIA ones) and puts the views side by side. Its GL context
+  is created on the first frame, in the process that renders, and the object refuses to be pickled: an EGL
+  context cannot cross a process boundary, so vector-env workers must build their own renderer.
+* :func:`gl_renderer_string` / :func:`gl_info` report which GL implementation renders, so a software fallback
+  is visible; the renderer logs it too (a warning when it is a software rasteriser).
+
+Speed (see :func:`benchmark_render_fps`): shadows, reflections and multisample antialiasing are off by default;
+on llvmpipe each of them costs about half the frame rate or more.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+from hrgl_bench.envs.grid.render import TITLE_PX, render_map_rgb
+
+logger = logging.getLogger(__name__)
+
+
+def ensure_headless_gl() -> None:
+    """Choose EGL when ``MUJOCO_GL`` is unset and there is no display. MuJoCo reads the variable when it is first
+    imported, so this only helps before that import."""
+    if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+        os.environ["MUJOCO_GL"] = "egl"
+
+
+ensure_headless_gl()
+
+Frame = np.ndarray
+Cell = tuple[int, int]
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer")
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# MP4 writing
+# ---------------------------------------------------------------------------------------------------------------
+
+def check_frame(frame: np.ndarray) -> np.ndarray:
+    arr = np.asarray(frame)
+    if arr.dtype != np.uint8 or arr.ndim != 3 or arr.shape[2] != 3:
+        raise ValueError(f"expected an (H, W, 3) uint8 RGB frame, got {arr.dtype} {arr.shape}")
+    return arr
+
+
+def pad_to(frame: Frame, width: int, height: int, colour: Sequence[int] = (0, 0, 0)) -> Frame:
+    """``frame`` on a ``width`` x ``height`` canvas of ``colour``, anchored top-left (never cropped)."""
+    arr = check_frame(frame)
+    h, w = arr.shape[:2]
+    if h > height or w > width:
+        raise ValueError(f"a {w}x{h} frame does not fit in {width}x{height}")
+    if (h, w) == (height, width):
+        return arr
+    canvas = np.empty((height, width, 3), dtype=np.uint8)
+    canvas[:] = np.asarray(colour, dtype=np.uint8)
+    canvas[:h, :w] = arr
+    return canvas
+
+
+def even_size(width: int, height: int) -> tuple[int, int]:
+    return width + width % 2, height + height % 2
+
+
+class VideoWriter:
+    """Write RGB frames of one fixed ``size = (width, height)`` to an H.264 MP4 at ``fps``.
+
+    ``crf`` is x264's constant rate factor (lower is better quality; 23 is x264's default) and ``preset`` its
+    speed preset; "superfast" encodes 1280x480 at about 170 fps here, so it takes a small share of the CPU that
+    rendering needs (the ffmpeg process runs beside the renderer). Use as a context manager or call
+    :meth:`close`, which waits for ffmpeg to finish the file.
+    """
+
+    def __init__(self, path: str | Path, fps: float, size: tuple[int, int], *, crf: int = 23,
+                 preset: str = "superfast"):
+        import imageio_ffmpeg
+
+        width, height = (int(v) for v in size)
+        if width < 1 or height < 1:
+            raise ValueError(f"size must be positive (width, height), got {size}")
+        if fps <= 0:
+            raise ValueError(f"fps must be positive, got {fps}")
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.fps = float(fps)
+        self.size = (width, height)
+        self.encoded_size = even_size(width, height)
+        self.frames = 0
+        # ffmpeg writes a hidden file beside the target, renamed over it once the video is complete, so an
+        # interrupted render never leaves a torn MP4 under the real name (as every other file the project writes).
+        self._partial = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix}")
+        # macro_block_size=1: ffmpeg must not rescale frames; sizes are made even above instead.
+        self._gen = imageio_ffmpeg.write_frames(
+            str(self._partial), self.encoded_size, fps=self.fps, codec="libx264", pix_fmt_in="rgb24",
+            pix_fmt_out="yuv420p", macro_block_size=1, quality=None, ffmpeg_log_level="error",
+            output_params=["-crf", str(int(crf)), "-preset", preset, "-movflags", "+faststart"])
+        self._gen.send(None)
+        self._closed = False
+
+    def write(self, frame: Frame) -> None:
+        if self._closed:
+            raise RuntimeError(f"{self.path}: the video writer is closed")
+        arr = check_frame(frame)
+        if (arr.shape[1], arr.shape[0]) != self.size:
+            raise ValueError(f"frame is {arr.shape[1]}x{arr.shape[0]}, the video {self.size[0]}x{self.size[1]}")
+        self._gen.send(np.ascontiguousarray(pad_to(arr, *self.encoded_size)).tobytes())
+        self.frames += 1
+
+    def close(self) -> None:
+        """Finish the file and move it to its name."""
+        if not self._closed:
+            self._closed = True
+            self._gen.close()
+            os.replace(self._partial, self.path)
+
+    def abort(self) -> None:
+        """Stop ffmpeg and remove the unfinished file; the target name is left as it was."""
+        if not self._closed:
+            self._closed = True
+            with contextlib.suppress(Exception):
+                self._gen.close()
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self._partial)
+
+    def __enter__(self) -> VideoWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def read_video(path: str | Path) -> tuple[dict[str, Any], list[Frame]]:
+    """Decode an MP4 back into ``(metadata, frames)`` with the bundled ffmpeg (for checks and tests)."""
+    import imageio_ffmpeg
+
+    reader = imageio_ffmpeg.read_frames(str(path))
+    meta = reader.__next__()
+    width, height = meta["size"]
+    frames = [np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 3) for buf in reader]
+    return meta, frames
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Frame composition
+# ---------------------------------------------------------------------------------------------------------------
+
+def side_by_side(*frames: Frame, gap: int = 0, colour: Sequence[int] = (0, 0, 0)) -> Frame:
+    """Frames left to right, top-aligned on a canvas as tall as the tallest, ``gap`` pixels apart."""
+    if not frames:
+        raise ValueError("side_by_side needs at least one frame")
+    arrs = [check_frame(f) for f in frames]
+    height = max(a.shape[0] for a in arrs)
+    width = sum(a.shape[1] for a in arrs) + gap * (len(arrs) - 1)
+    canvas = np.empty((height, width, 3), dtype=np.uint8)
+    canvas[:] = np.asarray(colour, dtype=np.uint8)
+    x = 0
+    for a in arrs:
+        canvas[: a.shape[0], x: x + a.shape[1]] = a
+        x += a.shape[1] + gap
+    return canvas
+
+
+def overlay_text(frame: Frame, text: str, xy: tuple[int, int] = (4, 4), *,
+                 colour: Sequence[int] = (255, 255, 255), background: Sequence[int] | None = (0, 0, 0),
+                 padding: int = 2) -> Frame:
+    """A copy of ``frame`` with ``text`` (may hold newlines) at ``xy``, on a ``background`` box unless None."""
+    img = Image.fromarray(check_frame(frame).copy())
+    draw = ImageDraw.Draw(img)
+    font = ImageFont.load_default()
+    box = draw.multiline_textbbox(xy, text, font=font)
+    if background is not None:
+        draw.rectangle([box[0] - padding, box[1] - padding, box[2] + padding, box[3] + padding],
+                       fill=tuple(int(v) for v in background))
+    draw.multiline_text(xy, text, fill=tuple(int(v) for v in colour), font=font)
+    return np.asarray(img, dtype=np.uint8).copy()
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Grid rollouts
+# ---------------------------------------------------------------------------------------------------------------
+
+SUBGOAL_RGB = (0, 200, 255)
+LANDMARK_RGB = (150, 20, 190)
+PLAN_LINE_RGB = (0, 200, 255)
+
+
+def _cell_centre_px(cell: Cell, cell_px: int, top: int) -> tuple[float, float]:
+    # The same pixel centre render_map_rgb uses for the UAV and the trail.
+    return (cell[1] + 0.5) * cell_px - 0.5, top + (cell[0] + 0.5) * cell_px - 0.5
+
+
+def draw_plan(frame: Frame, *, cell_px: int, top: int, position: Cell | None = None, subgoal: Cell | None = None,
+              landmarks: Sequence[Cell] = ()) -> Frame:
+    """Draw landmarks (small diamonds), the subgoal (a ring) and a line from ``position`` to the subgoal onto a
+    :func:`render_map_rgb` frame whose map starts ``top`` pixels down."""
+    img = Image.fromarray(check_frame(frame).copy())
+    draw = ImageDraw.Draw(img)
+    width = max(1, cell_px // 8)
+    d = max(2.0, cell_px * 0.3)
+    for cell in landmarks:
+        x, y = _cell_centre_px(cell, cell_px, top)
+        draw.polygon([(x, y - d), (x + d, y), (x, y + d), (x - d, y)], fill=LANDMARK_RGB, outline=(255, 255, 255))
+    if subgoal is not None:
+        gx, gy = _cell_centre_px(subgoal, cell_px, top)
+        if position is not None:
+            draw.line([_cell_centre_px(position, cell_px, top), (gx, gy)], fill=PLAN_LINE_RGB, width=width)
+        r = max(3.0, cell_px * 0.45)
+        draw.ellipse([gx - r, gy - r, gx + r, gy + r], outline=SUBGOAL_RGB, width=max(2, cell_px // 5))
+    return np.asarray(img, dtype=np.uint8).copy()
+
+
+def grid_step_frame(step, *, cell_px: int = 16, trail: int | None = None,
+                    overlay: Mapping[str, Any] | None = None, title: bool = True) -> Frame:
+    """One video frame of a :class:`~hrgl_bench.media.mcap_log.GridStep`: the map with coverage, the last
+    ``trail`` cells of the path (all when None), the UAV and its footprint, and the overlay's plan."""
+    core = step.core
+    path = step.trajectory if trail is None else step.trajectory[-(trail + 1):]
+    caption = (f"{core.map.name} ep {step.episode} step {step.step} "
+               f"cov {step.metrics['coverage']:.0%}") if title else None
+    frame = render_map_rgb(core.map, uncovered=step.uncovered, position=step.cell, trajectory=path,
+                           footprint_half_size=core.config.sensor_half_size, cell_px=cell_px, title=caption,
+                           targets=step.targets)
+    if overlay:
+        frame = draw_plan(frame, cell_px=cell_px, top=TITLE_PX if title else 0, position=step.cell,
+                          subgoal=overlay.get("subgoal_cell"), landmarks=overlay.get("landmarks") or ())
+    return frame
+
+
+@dataclass
+class VideoReport:
+    path: Path
+    frames: int
+    size: tuple[int, int]
+    fps: float
+    wall_seconds: float
+    episodes: list[dict[str, Any]] = field(default_factory=list)
+    gl_renderer: str | None = None
+
+
+def render_grid_rollout(policy, core_or_map: Any, out_path: str | Path, *, episodes: int = 1, fps: float = 5.0,
+                        cell_px: int = 16, seed: int = 0, trail: int | None = None,
+                        overlay_fn: Callable[[Any], Mapping[str, Any]] | None = None) -> VideoReport:
+    """Roll ``policy`` out on a grid core (or a map name: a one-env core with the map's default task, seeded
+    ``seed``) and write one frame per step, episodes back to back, to an MP4.
+
+    ``overlay_fn(step) -> {"subgoal_cell": (r, c) | None, "landmarks": [(r, c), ...]}`` is called with each
+    :class:`~hrgl_bench.media.mcap_log.GridStep` and supplies what the policy plans (policies keep that in their
+    own state; a closure over the agent can read it). Without it no plan is drawn.
+    """
+    from hrgl_bench.media.mcap_log import grid_core_for, iter_grid_steps
+
+    core = grid_core_for(core_or_map, seed)
+    start = time.perf_counter()
+    writer: VideoWriter | None = None
+    report = VideoReport(Path(out_path), 0, (0, 0), float(fps), 0.0)
+    try:
+        for step in iter_grid_steps(policy, core, episodes):
+            overlay = overlay_fn(step) if overlay_fn is not None else None
+            frame = grid_step_frame(step, cell_px=cell_px, trail=trail, overlay=overlay)
+            if writer is None:
+                writer = VideoWriter(out_path, fps, (frame.shape[1], frame.shape[0]))
+                report.size = writer.size
+            writer.write(frame)
+            if step.done:
+                report.episodes.append(dict(step.metrics))
+    finally:
+        if writer is not None:
+            writer.close()
+            report.frames = writer.frames
+    report.wall_seconds = time.perf_counter() - start
+    return report
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# MuJoCo rendering
+# ---------------------------------------------------------------------------------------------------------------
+
+_PROBE_XML = "<mujoco><visual><global offwidth='16' offheight='16'/></visual><worldbody/></mujoco>"
+
+
+def _gl_strings() -> dict[str, str]:
+    """GL_RENDERER / GL_VENDOR / GL_VERSION of the current context (PyOpenGL, installed with dm-control)."""
+    from OpenGL import GL
+
+    def read(name: int) -> str:
+        value = GL.glGetString(name)
+        return value.decode("utf-8", "replace") if isinstance(value, bytes) else str(value or "")
+
+    return {"renderer": read(GL.GL_RENDERER), "vendor": read(GL.GL_VENDOR), "version": read(GL.GL_VERSION)}
+
+
+def gl_backend() -> str:
+    """The GL backend this module opens contexts with: ``MUJOCO_GL`` when set, else ``glfw`` with a display and
+    ``egl`` without. Chosen here, not by ``mujoco.Renderer``, because MuJoCo fixes its choice when it is first
+    imported, and an import before ``MUJOCO_GL`` was set would otherwise leave a headless process with GLFW."""
+    backend = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if backend in ("egl", "osmesa", "glfw"):
+        return backend
+    if backend:
+        raise RuntimeError(f"MUJOCO_GL={backend!r} is not a backend for offscreen rendering here "
+                           "(use egl, osmesa or glfw)")
+    return "glfw" if os.environ.get("DISPLAY") else "egl"
+
+
+def _gl_context(width: int, height: int):
+    backend = gl_backend()
+    try:
+        if backend == "egl":
+            from mujoco.egl import GLContext
+        elif backend == "osmesa":
+            from mujoco.osmesa import GLContext
+        else:
+            from mujoco.glfw import GLContext
+        context = GLContext(width, height)
+        context.make_current()
+    except Exception as exc:
+        raise RuntimeError(f"cannot create an offscreen GL context with MUJOCO_GL={backend}: "
+                           f"{type(exc).__name__}: {exc}") from exc
+    return context
+
+
+class OffscreenView:
+    """One offscreen GL context with a MuJoCo scene and render context: what ``mujoco.Renderer`` holds, but on the
+    context :func:`gl_backend` picks. ``multisamples`` sets the framebuffer's MSAA samples, a model option read
+    only while the render context is made (set for that moment, then restored)."""
+
+    def __init__(self, model, width: int, height: int, multisamples: int = 0, max_geom: int = 10_000):
+        import mujoco
+
+        self.model, self.width, self.height = model, int(width), int(height)
+        self._gl = _gl_context(self.width, self.height)
+        old = int(model.vis.quality.offsamples)
+        model.vis.quality.offsamples = int(multisamples)
+        try:
+            self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        finally:
+            model.vis.quality.offsamples = old
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
+        self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
+        self.option = mujoco.MjvOption()
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._pixels = np.empty((self.height, self.width, 3), dtype=np.uint8)
+
+    def update_scene(self, data, camera: str) -> None:
+        import mujoco
+
+        camera_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if camera_id < 0:
+            raise ValueError(f"camera {camera!r} is not in the model")
+        self._camera.fixedcamid = camera_id
+        mujoco.mjv_updateScene(self.model, data, self.option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL.value,
+                               self.scene)
+
+    def render(self) -> Frame:
+        """The scene as an ``(height, width, 3)`` uint8 image, top row first."""
+        import mujoco
+
+        self._gl.make_current()
+        mujoco.mjr_render(self._rect, self.scene, self._context)
+        mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
+        return self._pixels[::-1].copy()  # GL's rows run bottom-up
+
+    def gl_strings(self) -> dict[str, str]:
+        self._gl.make_current()
+        return _gl_strings()
+
+    def close(self) -> None:
+        if self._gl is not None:
+            self._gl.make_current()
+            self._context.free()
+            self._gl.free()
+            self._gl = None
+
+    def __del__(self) -> None:
+        # A view dropped without close() would leak its GL context; at interpreter exit the GL libraries may
+        # already be gone, so failures here are ignored.
+        with contextlib.suppress(Exception):
+            self.close()
+
+
+def gl_info() -> dict[str, str]:
+    """Renderer, vendor and version of the GL that MuJoCo renders with here, and the backend; opens and frees a
+    tiny offscreen context."""
+    import mujoco
+
+    view = OffscreenView(mujoco.MjModel.from_xml_string(_PROBE_XML), 16, 16)
+    try:
+        info = view.gl_strings()
+    finally:
+        view.close()
+    info["backend"] = gl_backend()
+    return info
+
+
+def gl_renderer_string() -> str:
+    """``GL_RENDERER`` of MuJoCo's offscreen context, e.g. ``llvmpipe (LLVM 15.0.6, 256 bits)`` under Mesa."""
+    return gl_info()["renderer"]
+
+
+def is_software_renderer(renderer: str) -> bool:
+    return any(name in renderer.lower() for name in SOFTWARE_RENDERERS)
+
+
+def _log_renderer(renderer: str) -> None:
+    if is_software_renderer(renderer):
+        logger.warning("MuJoCo renders on a software GL implementation: %s (expect tens of fps at 640x480)",
+                       renderer)
+    else:
+        logger.info("MuJoCo renders on GL renderer: %s", renderer)
+
+
+DEFAULT_CAMERAS = ("top", "quadrotor/chase")
+TRAIL_RGBA = (0.63, 0.12, 0.67, 1.0)
+# Translucent, so a subgoal just ahead of the vehicle does not hide the chase view.
+SUBGOAL_RGBA = (0.0, 0.8, 1.0, 0.6)
+VEHICLE_RGBA = (1.0, 0.47, 0.0, 1.0)
+VEHICLE_BODY = "quadrotor/airframe"
+LANDMARK_RGBA = (0.6, 0.1, 0.75, 0.7)
+MARKER_EXTENT_FRACTION = 0.025
+# The trail is drawn as GL lines of this width: 300 capsules would cost llvmpipe more than the scene itself.
+TRAIL_WIDTH_PX = 3.0
+# Markers glow a little so they keep their colour on the shaded side, where plain lighting turns them near black.
+MARKER_EMISSION = 0.6
+
+
+class MujocoFrameRenderer:
+    """Render ``cameras`` of ``model`` at ``width`` x ``height`` each and join them side by side.
+
+    Created lazily: no GL context exists until the first :meth:`render` (or :attr:`gl_renderer`), so build this
+    object in the process that renders. It cannot be pickled (``__getstate__`` raises), because the EGL context it
+    owns cannot cross a process boundary; give vector-env workers the model and let each make its own.
+
+    Args:
+        model: the compiled MjModel. Its offscreen buffer (``<visual><global offwidth offheight>``) must be at
+            least ``width`` x ``height``.
+        cameras: camera names (the scene's top-down ``top`` and the vehicle's ``quadrotor/chase`` by default).
+        shadows, reflections: MuJoCo's render flags; off by default because on llvmpipe they cost most of the
+            frame rate.
+        multisamples: offscreen MSAA samples; 0 by default (4x MSAA halves llvmpipe's frame rate).
+        target_geom_ids: ``(H, W)`` target geom ids (``SceneModel.target_geom_ids(model)``, -1 off-target), needed
+            to draw coverage from the ``uncovered`` layer passed to :meth:`render`. Covered and uncovered targets are
+            then drawn as few merged boxes (the per-cell target geoms are hidden while each frame's scene is built,
+            and the model is left as it was): hundreds of per-cell boxes cost llvmpipe a third of the top view's
+            frame time.
+        marker_size: radius of the subgoal sphere, m (default 2.5 % of the model's extent, a few pixels in the
+            top view); landmark cubes and the trail scale with it.
+        max_trail_segments: longer trails are thinned evenly to this many segments.
+        vehicle_body: body drawn as an orange ball in the ``vehicle_cameras`` views, where the real vehicle is a few
+            pixels (the top view); default: the scene's airframe when the model has it, else none.
+    """
+
+    def __init__(self, model, width: int = 640, height: int = 480, cameras: Sequence[str] = DEFAULT_CAMERAS, *,
+                 shadows: bool = False, reflections: bool = False, multisamples: int = 0,
+                 target_geom_ids: np.ndarray | None = None, target_rgba: Sequence[float] = (0.95, 0.78, 0.1, 1.0),
+                 covered_rgba: Sequence[float] = (0.2, 0.75, 0.3, 1.0), marker_size: float | None = None,
+                 max_trail_segments: int = 300, vehicle_body: str | None = VEHICLE_BODY,
+                 vehicle_cameras: Sequence[str] = ("top",)):
+        import mujoco
+
+        if not cameras:
+            raise ValueError("at least one camera is needed")
+        missing = [c for c in cameras if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, c) < 0]
+        if missing:
+            names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
+            raise ValueError(f"camera(s) {missing} not in the model (it has {names})")
+        off_w, off_h = int(model.vis.global_.offwidth), int(model.vis.global_.offheight)
+        if width > off_w or height > off_h:
+            raise ValueError(f"{width}x{height} exceeds the model's offscreen buffer {off_w}x{off_h} "
+                             "(<visual><global offwidth offheight>)")
+        self.model = model
+        self.width, self.height = int(width), int(height)
+        self.cameras = tuple(cameras)
+        self.shadows, self.reflections, self.multisamples = shadows, reflections, int(multisamples)
+        self.target_geom_ids = None if target_geom_ids is None else np.asarray(target_geom_ids)
+        self.target_rgba, self.covered_rgba = tuple(target_rgba), tuple(covered_rgba)
+        self.marker_size = float(marker_size) if marker_size is not None else MARKER_EXTENT_FRACTION * float(
+            model.stat.extent)
+        self.max_trail_segments = int(max_trail_segments)
+        self._vehicle_id = _vehicle_body_id(model, vehicle_body)
+        self.vehicle_cameras = frozenset(vehicle_cameras)
+        self._renderer = None
+        self._gl_renderer: str | None = None
+        self._last_uncovered: np.ndarray | None = None
+        self._target_boxes: list[tuple[np.ndarray, np.ndarray, Sequence[float]]] = []
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) of the side-by-side frame."""
+        return self.width * len(self.cameras), self.height
+
+    @property
+    def gl_renderer(self) -> str:
+        """The GL_RENDERER string of this renderer's context (creates the context if needed)."""
+        self._ensure()
+        assert self._gl_renderer is not None
+        return self._gl_renderer
+
+    def __getstate__(self):
+        raise TypeError("MujocoFrameRenderer owns an offscreen GL (EGL) context, which cannot be pickled or sent to "
+                        "another process; create the renderer inside the worker that renders (it makes its context "
+                        "lazily on the first frame)")
+
+    def _ensure(self):
+        if self._renderer is None:
+            import mujoco
+
+            renderer = OffscreenView(self.model, self.width, self.height, self.multisamples)
+            flags = renderer.scene.flags
+            flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(self.shadows)
+            flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = int(self.reflections)
+            self._gl_renderer = renderer.gl_strings()["renderer"]
+            _log_renderer(self._gl_renderer)
+            self._renderer = renderer
+        return self._renderer
+
+    def render_views(self, data, *, uncovered: np.ndarray | None = None, trail: np.ndarray | None = None,
+                     subgoal: Sequence[float] | None = None, landmarks: Sequence[Sequence[float]] | None = None,
+                     cameras: Sequence[str] | None = None) -> list[Frame]:
+        """One ``(height, width, 3)`` uint8 image per camera (``cameras``, default all) of the state in ``data``.
+
+        ``uncovered`` recolours the target cells (needs ``target_geom_ids``); ``trail`` ``(N, 3)`` world points are
+        drawn as a tube, ``subgoal`` as a sphere and ``landmarks`` as cubes, all in world coordinates (a grid cell's
+        centre is ``MapFrame.cell_to_xy`` at the flight altitude).
+        """
+        import mujoco
+
+        renderer = self._ensure()
+        if uncovered is not None:
+            self._update_target_boxes(np.asarray(uncovered, dtype=bool))
+        views = []
+        for camera in self.cameras if cameras is None else cameras:
+            self._update_scene(renderer, data, camera, hide_targets=uncovered is not None)
+            if uncovered is not None:
+                for centre, half, colour in self._target_boxes:
+                    _add_shape(renderer.scene, mujoco.mjtGeom.mjGEOM_BOX, half, centre, colour, emission=0.0)
+            self._add_markers(renderer.scene, trail, subgoal, landmarks)
+            if self._vehicle_id >= 0 and camera in self.vehicle_cameras:
+                _add_shape(renderer.scene, mujoco.mjtGeom.mjGEOM_SPHERE, [0.8 * self.marker_size] * 3,
+                           data.xpos[self._vehicle_id], VEHICLE_RGBA)
+            views.append(renderer.render())
+        return views
+
+    def render(self, data, *, caption: str | None = None, **markers: Any) -> Frame:
+        """The views of :meth:`render_views` side by side, with ``caption`` written top-left if given."""
+        frame = side_by_side(*self.render_views(data, **markers))
+        return overlay_text(frame, caption) if caption else frame
+
+    def _update_scene(self, renderer, data, camera: str, *, hide_targets: bool) -> None:
+        if not hide_targets:
+            renderer.update_scene(data, camera)
+            return
+        # MuJoCo leaves geoms of alpha 0 out of the scene; the alpha goes back once the scene is built.
+        ids = self._target_ids
+        alpha = self.model.geom_rgba[ids, 3].copy()
+        self.model.geom_rgba[ids, 3] = 0.0
+        try:
+            renderer.update_scene(data, camera)
+        finally:
+            self.model.geom_rgba[ids, 3] = alpha
+
+    def _update_target_boxes(self, uncovered: np.ndarray) -> None:
+        if self.target_geom_ids is None:
+            raise ValueError("drawing coverage needs target_geom_ids (SceneModel.target_geom_ids(model))")
+        if uncovered.shape != self.target_geom_ids.shape:
+            raise ValueError(f"uncovered has shape {uncovered.shape}, the target ids {self.target_geom_ids.shape}")
+        if self._last_uncovered is not None and np.array_equal(uncovered, self._last_uncovered):
+            return
+        targets = self.target_geom_ids >= 0
+        self._target_boxes = [
+            *_merged_boxes(self.model, self.target_geom_ids, targets & uncovered, self.target_rgba),
+            *_merged_boxes(self.model, self.target_geom_ids, targets & ~uncovered, self.covered_rgba)]
+        self._last_uncovered = uncovered.copy()
+
+    @property
+    def _target_ids(self) -> np.ndarray:
+        assert self.target_geom_ids is not None
+        return self.target_geom_ids[self.target_geom_ids >= 0]
+
+    def _add_markers(self, scene, trail, subgoal, landmarks) -> None:
+        import mujoco
+
+        size = self.marker_size
+        if trail is not None:
+            points = _thin_trail(np.asarray(trail, dtype=np.float64).reshape(-1, 3), self.max_trail_segments)
+            for a, b in zip(points[:-1], points[1:], strict=True):
+                geom = _next_geom(scene)
+                if geom is None:
+                    break
+                # The slot still holds last frame's geom (maybe a textured mesh); mjv_connector sets only the
+                # shape and pose, so everything else is reset first.
+                mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
+                                    np.asarray(TRAIL_RGBA, dtype=np.float32))
+                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, TRAIL_WIDTH_PX, a, b)
+                geom.emission = MARKER_EMISSION
+        for point in landmarks or ():
+            _add_shape(scene, mujoco.mjtGeom.mjGEOM_BOX, [0.6 * size] * 3, point, LANDMARK_RGBA)
+        if subgoal is not None:
+            _add_shape(scene, mujoco.mjtGeom.mjGEOM_SPHERE, [size] * 3, subgoal, SUBGOAL_RGBA)
+
+    def close(self) -> None:
+        """Free the GL context (a later render makes a new one)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> MujocoFrameRenderer:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close()
+
+
+def _vehicle_body_id(model, name: str | None) -> int:
+    """Body id of ``name``; -1 for None, or for the default airframe name in a model without it."""
+    import mujoco
+
+    if name is None:
+        return -1
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+    if body < 0 and name != VEHICLE_BODY:
+        raise ValueError(f"body {name!r} is not in the model")
+    return body
+
+
+def _merged_boxes(model, ids: np.ndarray, mask: np.ndarray,
+                  colour: Sequence[float]) -> list[tuple[np.ndarray, np.ndarray, Sequence[float]]]:
+    """(centre, half size, colour) of boxes covering the target geoms of ``mask``'s cells, merged into
+    rectangles; each box spans its corner cells' geoms."""
+    from hrgl_bench.envs.quadrotor.scene import merge_obstacle_rectangles
+
+    boxes = []
+    for rect in merge_obstacle_rectangles(mask, np.zeros(mask.shape, dtype=np.float32)):
+        first = ids[rect.row, rect.col]
+        last = ids[rect.row + rect.n_rows - 1, rect.col + rect.n_cols - 1]
+        a, b = model.geom_pos[first], model.geom_pos[last]
+        half = np.abs(b - a) / 2 + model.geom_size[first]
+        boxes.append(((a + b) / 2, half, colour))
+    return boxes
+
+
+def _thin_trail(points: np.ndarray, max_segments: int) -> np.ndarray:
+    """At most ``max_segments + 1`` points, evenly spaced along the index, the first and last kept."""
+    if len(points) <= max_segments + 1:
+        return points
+    keep = np.unique(np.linspace(0, len(points) - 1, max_segments + 1).round().astype(int))
+    return points[keep]
+
+
+def _next_geom(scene):
+    """The scene's next free geom slot (counted as used), or None when the scene is full."""
+    if scene.ngeom >= scene.maxgeom:
+        return None
+    geom = scene.geoms[scene.ngeom]
+    scene.ngeom += 1
+    return geom
+
+
+def _add_shape(scene, geom_type, size: Sequence[float], pos: Sequence[float], colour: Sequence[float], *,
+               emission: float = MARKER_EMISSION) -> None:
+    import mujoco
+
+    geom = _next_geom(scene)
+    if geom is not None:
+        mujoco.mjv_initGeom(geom, geom_type, np.asarray(size, dtype=np.float64), np.asarray(pos, dtype=np.float64),
+                            np.eye(3).ravel(), np.asarray(colour, dtype=np.float32))
+        geom.emission = emission
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Benchmarks
+# ---------------------------------------------------------------------------------------------------------------
+
+def _rate(count: int, seconds: float) -> float:
+    return count / seconds if seconds > 0 else float("inf")
+
+
+def _fps(render: Callable[[int], Any], frames: int) -> float:
+    """Frames per second of ``render(i)`` over ``frames`` calls, after one untimed warm-up call."""
+    render(0)
+    start = time.perf_counter()
+    for i in range(frames):
+        render(i)
+    return _rate(frames, time.perf_counter() - start)
+
+
+def _benchmark_overlay(model, target_geom_ids: np.ndarray | None,
+                       frames: int) -> Callable[[int], dict[str, Any]]:
+    """Render arguments of frame i for the benchmark: a 300-point trail, a subgoal and 20 landmarks, and, with
+    target ids, a coverage layer that changes every frame (the merged target boxes are rebuilt each time)."""
+    rng = np.random.default_rng(0)
+    half = float(model.stat.extent) / 2
+    trail = np.column_stack([np.linspace(-half, half, 300), np.sin(np.linspace(0, 6, 300)) * half / 2,
+                             np.full(300, 10.0)])
+    landmarks = [(float(x), float(y), 10.0) for x, y in rng.uniform(-half, half, size=(20, 2))]
+    layers = None
+    if target_geom_ids is not None:
+        order = rng.permutation(np.flatnonzero(target_geom_ids.ravel() >= 0))
+        layers = [np.isin(np.arange(target_geom_ids.size), order[: len(order) * i // max(frames, 1)],
+                          invert=True).reshape(target_geom_ids.shape) for i in range(frames)]
+
+    def overlay(i: int) -> dict[str, Any]:
+        out: dict[str, Any] = {"trail": trail[: 2 + i % 299], "subgoal": (0.0, 0.0, 10.0), "landmarks": landmarks}
+        if layers is not None:
+            out["uncovered"] = layers[i % len(layers)]
+        return out
+
+    return overlay
+
+
+def benchmark_render_fps(model, width: int = 640, height: int = 480, frames: int = 60,
+                         cameras: Sequence[str] = DEFAULT_CAMERAS, *,
+                         target_geom_ids: np.ndarray | None = None) -> dict[str, Any]:
+    """Frames per second of rendering ``model`` headless, with a video's overlays (trail, subgoal, landmarks and,
+    given ``target_geom_ids``, coverage): each camera alone, the side-by-side frame, H.264 encoding of those
+    frames alone, and the whole pipeline (render + encode to MP4, what a video costs).
+
+    ``seconds_per_minute_at_30fps`` is the wall time the pipeline needs for a 60 s flight video at 30 fps
+    (1800 frames), physics excluded.
+    """
+    import mujoco
+
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    overlay = _benchmark_overlay(model, target_geom_ids, frames)
+    out: dict[str, Any] = {"width": width, "height": height, "frames": frames, "views": {}}
+    with MujocoFrameRenderer(model, width, height, cameras, target_geom_ids=target_geom_ids) as renderer, \
+            tempfile.TemporaryDirectory() as tmp:
+        out["gl_renderer"] = renderer.gl_renderer
+        for camera in cameras:
+            out["views"][camera] = _fps(lambda i, cam=camera: renderer.render_views(data, cameras=(cam,),
+                                                                                    **overlay(i)), frames)
+        composed: list[Frame] = []
+        out["side_by_side_fps"] = _fps(lambda i: composed.append(renderer.render(data, **overlay(i))), frames)
+        with VideoWriter(Path(tmp) / "encode.mp4", 30, renderer.size) as writer:
+            out["encode_fps"] = _fps(lambda i: writer.write(composed[i % len(composed)]), frames)
+        with VideoWriter(Path(tmp) / "pipeline.mp4", 30, renderer.size) as writer:
+            out["pipeline_fps"] = _fps(lambda i: writer.write(renderer.render(data, **overlay(i))), frames)
+    out["seconds_per_minute_at_30fps"] = 1800 / out["pipeline_fps"]
+    return out
+
+
+def benchmark_mcap_overhead(steps: int = 2000, map_name: str = "urban", *,
+                            image_size: tuple[int, int] | None = None) -> dict[str, Any]:
+    """Per-step cost of :class:`~hrgl_bench.media.mcap_log.RolloutLogger` on a random walk over ``map_name``.
+
+    Every step logs pose, action, metrics and a changed coverage layer (the worst case: the layer is re-sent
+    each step), plus a subgoal change every 10 steps and, with ``image_size = (width, height)``, a JPEG frame.
+    Only the logger's own calls are timed.
+    """
+    from hrgl_bench.maps.gridmap import load_map
+    from hrgl_bench.media.mcap_log import RolloutLogger
+
+    gmap = load_map(map_name)
+    rng = np.random.default_rng(0)
+    h, w = gmap.shape
+    uncovered = gmap.target.copy()
+    # A picture of the map stands in for a camera frame: noise would make JPEG sizes meaningless.
+    image = None if image_size is None else np.asarray(
+        Image.fromarray(render_map_rgb(gmap, cell_px=8)).resize(image_size), dtype=np.uint8)
+    elapsed = 0.0
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.mcap"
+        log = RolloutLogger(path, gmap)
+        for step in range(steps):
+            r, c = int(rng.integers(h)), int(rng.integers(w))
+            uncovered[r, c] = not uncovered[r, c]
+            metrics = {"coverage": float(step) / steps, "battery": steps - step, "landed": False}
+            subgoal = (r // 10 * 10, c // 10 * 10) if step % 10 == 0 else None
+            start = time.perf_counter()
+            log.log_step(step * 1_000_000_000, log.cell_position(r, c), 0.0, step % 6, metrics,
+                         uncovered=uncovered, subgoal_cell=subgoal, image=image)
+            elapsed += time.perf_counter() - start
+        start = time.perf_counter()
+        log.close()  # the last chunk, the index and the summary count too
+        elapsed += time.perf_counter() - start
+        size = path.stat().st_size
+    return {"steps": steps, "map": map_name, "image_size": image_size, "us_per_step": 1e6 * elapsed / steps,
+            "bytes_per_step": size / steps, "file_bytes": size}

@@ -1,0 +1,216 @@
+"""Rollout videos: the MP4 writer, frame helpers, grid rollout rendering and headless (EGL) MuJoCo frames."""
+
+import os
+
+# MuJoCo picks its GL backend when first imported; these tests render headless.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import pickle  # noqa: E402
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from hrgl_bench.agents.registry import make_reference_policy  # noqa: E402
+from hrgl_bench.envs.config import task_config_for_map  # noqa: E402
+from hrgl_bench.envs.grid.core import GridCore  # noqa: E402
+from hrgl_bench.envs.grid.render import TITLE_PX  # noqa: E402
+from hrgl_bench.envs.quadrotor.scene import build_scene  # noqa: E402
+from hrgl_bench.maps.gridmap import load_map  # noqa: E402
+from hrgl_bench.media.video import (  # noqa: E402
+    MujocoFrameRenderer,
+    VideoWriter,
+    benchmark_mcap_overhead,
+    benchmark_render_fps,
+    draw_plan,
+    gl_backend,
+    gl_info,
+    gl_renderer_string,
+    overlay_text,
+    read_video,
+    render_grid_rollout,
+    side_by_side,
+)
+
+BATTERY = 12
+VIEW_W, VIEW_H = 160, 120
+
+
+def _core() -> GridCore:
+    return GridCore(task_config_for_map("urban", battery_range=(BATTERY, BATTERY)), 1, seed=0)
+
+
+def _not_blank(frame: np.ndarray) -> bool:
+    return float(frame.std()) > 5.0
+
+
+# -- writer and composition ------------------------------------------------------------------------------------
+
+def test_video_writer_round_trip_pads_odd_sizes(tmp_path):
+    path = tmp_path / "odd.mp4"
+    frames = []
+    for i in range(7):
+        frame = np.zeros((21, 33, 3), dtype=np.uint8)
+        frame[:, : 4 + 4 * i] = (220, 40, 40)
+        frames.append(frame)
+    with VideoWriter(path, 10, (33, 21)) as writer:
+        for frame in frames:
+            writer.write(frame)
+        with pytest.raises(ValueError, match="the video 33x21"):
+            writer.write(np.zeros((20, 33, 3), dtype=np.uint8))
+    meta, decoded = read_video(path)
+    assert meta["codec"] == "h264" and meta["pix_fmt"].startswith("yuv420p")
+    assert len(decoded) == 7 and decoded[0].shape == (22, 34, 3)  # one black row and column for yuv420p
+    # Lossy, but the red band's width survives.
+    assert decoded[6][10, 25, 0] > 150 and decoded[0][10, 25, 0] < 60
+
+
+def test_side_by_side_and_overlay_text():
+    a = np.full((10, 4, 3), 255, dtype=np.uint8)
+    b = np.full((6, 5, 3), 100, dtype=np.uint8)
+    joined = side_by_side(a, b, gap=2)
+    assert joined.shape == (10, 11, 3)
+    assert (joined[:, :4] == 255).all() and (joined[:6, 6:] == 100).all() and (joined[6:, 6:] == 0).all()
+    text = overlay_text(np.zeros((40, 120, 3), dtype=np.uint8), "step 3\ncov 40%")
+    assert text.shape == (40, 120, 3) and text.max() > 200
+    with pytest.raises(ValueError):
+        side_by_side()
+
+
+def test_draw_plan_marks_subgoal_and_landmarks():
+    frame = np.full((TITLE_PX + 64, 64, 3), 222, dtype=np.uint8)
+    drawn = draw_plan(frame, cell_px=16, top=TITLE_PX, position=(0, 0), subgoal=(3, 3), landmarks=[(1, 2)])
+    assert not np.array_equal(drawn, frame)
+    cy, cx = TITLE_PX + 1 * 16 + 8, 2 * 16 + 8
+    assert tuple(drawn[cy, cx]) != (222, 222, 222)  # the landmark diamond covers its cell centre
+
+
+# -- grid rollouts ---------------------------------------------------------------------------------------------
+
+def test_render_grid_rollout_to_mp4(tmp_path):
+    path = tmp_path / "grid.mp4"
+    calls = []
+
+    def overlay(step):
+        calls.append(step.step)
+        return {"subgoal_cell": (2, 2 + step.step % 5), "landmarks": [(10, 10)]}
+
+    report = render_grid_rollout(make_reference_policy("greedy"), _core(), path, fps=8, cell_px=8,
+                                 overlay_fn=overlay)
+    steps = int(report.episodes[0]["steps"])
+    assert report.frames == steps + 1 == len(calls)
+    gmap = load_map("urban")
+    assert report.size == (gmap.shape[1] * 8, gmap.shape[0] * 8 + TITLE_PX)
+    meta, frames = read_video(path)
+    assert len(frames) == report.frames
+    assert (frames[0].shape[1], frames[0].shape[0]) == report.size
+    assert meta["fps"] == pytest.approx(8)
+    assert all(_not_blank(f) for f in frames)
+    assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 1.0  # the flight shows
+
+
+def test_render_grid_rollout_from_a_map_name(tmp_path):
+    report = render_grid_rollout(make_reference_policy("random", seed=1), "urban", tmp_path / "m.mp4",
+                                 cell_px=4, trail=5)
+    assert report.frames == int(report.episodes[0]["steps"]) + 1
+    assert len(read_video(tmp_path / "m.mp4")[1]) == report.frames
+
+
+# -- MuJoCo ----------------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def urban_scene():
+    scene = build_scene(load_map("urban"))
+    model = scene.compile()
+    data = mujoco.MjData(model)
+    joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, scene.free_joint_name)
+    adr = model.jnt_qposadr[joint]
+    data.qpos[adr: adr + 3] = scene.spawn_position(*scene.start_cell, altitude=10.0)
+    mujoco.mj_forward(model, data)
+    return scene, model, data
+
+
+def test_gl_renderer_string_is_reported():
+    name = gl_renderer_string()
+    assert isinstance(name, str) and name.strip()
+    info = gl_info()
+    assert info["renderer"] == name and info["backend"] == gl_backend()
+    if not os.environ.get("DISPLAY"):
+        assert gl_backend() in ("egl", "osmesa")
+
+
+def test_mujoco_views_side_by_side(urban_scene):
+    scene, model, data = urban_scene
+    ids = scene.target_geom_ids(model)
+    rgba_before = model.geom_rgba.copy()
+    uncovered = scene.gmap.target.copy()
+    with MujocoFrameRenderer(model, VIEW_W, VIEW_H, target_geom_ids=ids) as renderer:
+        assert renderer.size == (2 * VIEW_W, VIEW_H)
+        assert renderer.gl_renderer
+        x, y = scene.frame.cell_to_xy(4, 4)
+        trail = np.array([[x - 20.0, y, 10.0], [x, y, 10.0], [x, y + 20.0, 10.0]])
+        first = renderer.render(data, uncovered=uncovered, trail=trail, subgoal=(x, y, 10.0),
+                                landmarks=[(0.0, 0.0, 10.0)], caption="t 0.0 s")
+        uncovered[:] = False
+        covered = renderer.render(data, uncovered=uncovered)
+        plain = renderer.render(data)
+    assert first.shape == covered.shape == (VIEW_H, 2 * VIEW_W, 3)
+    top, chase = first[:, :VIEW_W], first[:, VIEW_W:]
+    assert _not_blank(top) and _not_blank(chase)
+    assert not np.array_equal(first[:, :VIEW_W], covered[:, :VIEW_W])  # coverage shows in the top view
+    assert not np.array_equal(covered[:, :VIEW_W], plain[:, :VIEW_W])
+    np.testing.assert_array_equal(model.geom_rgba, rgba_before)  # the model is left as it was
+
+
+def test_mujoco_frames_to_mp4(urban_scene, tmp_path):
+    _, model, data = urban_scene
+    path = tmp_path / "mj.mp4"
+    with MujocoFrameRenderer(model, VIEW_W, VIEW_H) as renderer, VideoWriter(path, 30, renderer.size) as writer:
+        for _ in range(4):
+            mujoco.mj_step(model, data)
+            writer.write(renderer.render(data))
+    _, frames = read_video(path)
+    assert len(frames) == 4 and frames[0].shape == (VIEW_H, 2 * VIEW_W, 3)
+    assert all(_not_blank(f) for f in frames)
+
+
+def test_renderer_is_lazy_and_refuses_pickling(urban_scene):
+    _, model, _ = urban_scene
+    renderer = MujocoFrameRenderer(model, VIEW_W, VIEW_H)
+    assert renderer._renderer is None  # no GL context until the first frame
+    with pytest.raises(TypeError, match="inside the worker"):
+        pickle.dumps(renderer)
+
+
+def test_renderer_checks_cameras_and_size(urban_scene):
+    _, model, _ = urban_scene
+    with pytest.raises(ValueError, match="not in the model"):
+        MujocoFrameRenderer(model, VIEW_W, VIEW_H, cameras=("top", "nope"))
+    with pytest.raises(ValueError, match="offscreen buffer"):
+        MujocoFrameRenderer(model, 10_000, VIEW_H)
+
+
+# -- benchmarks (smoke: the report's keys, not its speed) ------------------------------------------------------
+
+def test_benchmark_functions_report(urban_scene):
+    scene, model, _ = urban_scene
+    render = benchmark_render_fps(model, 64, 48, frames=2, target_geom_ids=scene.target_geom_ids(model))
+    assert render["gl_renderer"] and set(render["views"]) == {"top", "quadrotor/chase"}
+    assert render["pipeline_fps"] > 0 and render["seconds_per_minute_at_30fps"] > 0
+    mcap = benchmark_mcap_overhead(20)
+    assert mcap["us_per_step"] > 0 and mcap["bytes_per_step"] > 0
+
+
+def test_a_video_appears_under_its_name_only_when_complete(tmp_path):
+    from hrgl_bench.media.video import VideoWriter
+
+    frame = np.zeros((16, 16, 3), dtype=np.uint8)
+    target = tmp_path / "clip.mp4"
+    with pytest.raises(RuntimeError, match="render failed"), VideoWriter(target, 10, (16, 16)) as writer:
+        writer.write(frame)
+        raise RuntimeError("render failed")
+    assert list(tmp_path.iterdir()) == []  # neither a torn clip.mp4 nor the hidden partial file
+    with VideoWriter(target, 10, (16, 16)) as writer:
+        for _ in range(3):
+            writer.write(frame)
+    assert [p.name for p in tmp_path.iterdir()] == ["clip.mp4"] and target.stat().st_size > 0
