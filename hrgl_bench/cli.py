@@ -97,7 +97,7 @@ def _method_names(text: str) -> tuple[str, ...]:
 
 def _check_maps(names: tuple[str, ...]) -> None:
     """Load every map before a benchmark starts, so a bad name fails in a second, not after minutes."""
-    from hrgl_bench.maps.gridmap import load_map
+    from hrgl_bench.maps.loader import load_map
 
     for name in names:
         load_map(name)
@@ -200,7 +200,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _bench_soak(args: argparse.Namespace) -> int:
-    from hrgl_bench.maps.gridmap import SHIPPED_MAPS
+    from hrgl_bench.maps.loader import SHIPPED_MAPS
     from hrgl_bench.soak import format_soak, soak_grid, soak_mujoco
 
     results = []
@@ -217,7 +217,7 @@ def _bench_soak(args: argparse.Namespace) -> int:
 def _bench_quadrotor(args: argparse.Namespace) -> int:
     from hrgl_bench.envs.quadrotor.bench import format_quadrotor_rates, run_quadrotor_benchmark
     from hrgl_bench.envs.quadrotor.env import QuadrotorConfig
-    from hrgl_bench.maps.gridmap import SHIPPED_MAPS
+    from hrgl_bench.maps.loader import SHIPPED_MAPS
 
     maps = args.maps or SHIPPED_MAPS
     try:
@@ -232,7 +232,7 @@ def _bench_quadrotor(args: argparse.Namespace) -> int:
 
 def _export_scene(args: argparse.Namespace) -> int:
     from hrgl_bench.envs.quadrotor.scene import export_scene
-    from hrgl_bench.maps.gridmap import load_task_map
+    from hrgl_bench.envs.task_map import load_task_map
 
     target = Path(args.dir)
     if target.exists() and not target.is_dir():
@@ -254,8 +254,9 @@ def _add_export_scene(sub) -> None:
 def _map_info(args: argparse.Namespace) -> int:
     import warnings
 
-    from hrgl_bench.maps.gridmap import format_report, load_task_map
+    from hrgl_bench.envs.task_map import load_task_map
     from hrgl_bench.maps.uavsim_png import MapImportWarning
+    from hrgl_bench.maps.validation import format_report
     from hrgl_bench.storage import atomic_write_text
 
     config = _map_task(args, args.map)  # a bad map or option: one line and exit 2 (see main)
@@ -291,7 +292,7 @@ def _bench_train(args: argparse.Namespace) -> int:
 
 def _bench_render(args: argparse.Namespace) -> int:
     from hrgl_bench.envs.quadrotor.scene import build_scene
-    from hrgl_bench.maps.gridmap import load_map
+    from hrgl_bench.maps.loader import load_map
     from hrgl_bench.media.video import benchmark_render_fps
 
     print("| map | GL renderer | view | fps |")

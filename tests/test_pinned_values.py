@@ -16,7 +16,7 @@ from hrgl_bench.envs.config import Action, RewardConfig, TaskConfig
 from hrgl_bench.envs.grid.env import GridCoverageEnv
 from hrgl_bench.experiment.evaluate import EpisodeLog
 from hrgl_bench.experiment.train import summarise
-from hrgl_bench.maps.gridmap import parse_map_text
+from hrgl_bench.maps.loader import parse_map_text
 
 README = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
 

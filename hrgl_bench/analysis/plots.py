@@ -123,7 +123,8 @@ def plot_ablation(suite: res.SuiteResults, path: Path) -> Path:
 
 
 def _eval_map(job: res.JobRecord):
-    from hrgl_bench.maps.gridmap import MapChecks, load_map
+    from hrgl_bench.maps.loader import load_map
+    from hrgl_bench.maps.validation import MapChecks
 
     task = job.config["job"]["eval_task"] or job.config["job"]["task"]
     checks = MapChecks(task["sensor_half_size"], task.get("line_of_sight", "segment"),

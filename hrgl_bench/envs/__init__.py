@@ -2,7 +2,8 @@
 
 from hrgl_bench.envs.config import Action, RewardConfig, TaskConfig, task_config_for_map
 from hrgl_bench.envs.registration import grid_env_id, register_envs
-from hrgl_bench.maps.gridmap import GridMap, MapError, load_map, parse_map_text
+from hrgl_bench.maps.gridmap import GridMap, MapError
+from hrgl_bench.maps.loader import load_map, parse_map_text
 
 register_envs()
 

@@ -13,8 +13,7 @@ from typing import Any
 
 import numpy as np
 
-# The line-of-sight rules of hrgl_bench.maps.visibility (named here so this module imports nothing heavy).
-LINE_OF_SIGHT_RULES = ("segment", "uavsim")
+from hrgl_bench.maps.gridmap import LINE_OF_SIGHT_RULES
 
 
 class Action(IntEnum):

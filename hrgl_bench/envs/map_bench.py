@@ -39,7 +39,7 @@ def _measure(path: str, num_envs: int) -> dict:
     start = time.perf_counter()
     from hrgl_bench.envs.config import TaskConfig
     from hrgl_bench.envs.grid.core import GridCore
-    from hrgl_bench.maps.gridmap import load_task_map
+    from hrgl_bench.envs.task_map import load_task_map
 
     imported = time.perf_counter()
     config = TaskConfig(map=path)

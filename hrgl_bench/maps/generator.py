@@ -19,7 +19,8 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from hrgl_bench.maps.gridmap import DEFAULT_BUILDING_HEIGHT, DEFAULT_HEIGHT_STEP, GridMap, MapError, validate_map
+from hrgl_bench.maps.gridmap import DEFAULT_BUILDING_HEIGHT, DEFAULT_HEIGHT_STEP, GridMap, MapError
+from hrgl_bench.maps.validation import validate_map
 from hrgl_bench.maps.visibility import seeable_cells
 
 MIN_SIDE = 4

@@ -1,4 +1,4 @@
-"""The map model shared by the grid and MuJoCo variants, its text format, validation and loading.
+"""The map model shared by the grid and MuJoCo variants and its text format.
 
 Cell kinds
 ----------
@@ -33,22 +33,23 @@ Header keys: ``name``, ``cell_size`` (metres per cell, default 10), ``building_h
 (metres of ``b`` cells, default 2: below the quadrotor's 4 m flight altitude).
 
 Rows are indexed top to bottom and columns left to right; "north" is row - 1. A position is stored
-as the flat index ``row * width + col``.
+as the flat index ``row * width + col`` (:meth:`GridMap.index_of`, :meth:`GridMap.cell_of`).
 
-uavSim's PNG maps are imported by :mod:`hrgl_bench.maps.uavsim_png`. A map is named anywhere by a string
-(:func:`load_map`): a shipped name, a ``.txt`` or ``.png`` path, or a ``generated:HxW:seed=S`` spec.
+The layers above this module: :mod:`~hrgl_bench.maps.graph` (below it: BFS and components),
+:mod:`~hrgl_bench.maps.visibility`, :mod:`~hrgl_bench.maps.validation`, the PNG importer
+:mod:`~hrgl_bench.maps.uavsim_png`, the :mod:`~hrgl_bench.maps.generator` and, on top,
+:mod:`~hrgl_bench.maps.loader`, where a map is named by a string (:func:`~hrgl_bench.maps.loader.load_map`):
+a shipped name, a ``.txt`` or ``.png`` path, or a ``generated:HxW:seed=S`` spec.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
-SHIPPED_MAPS = ("urban", "industrial", "mahan", "metropolis")
+from hrgl_bench.maps.graph import GridGraph, connected_components
 
 DEFAULT_CELL_SIZE = 10.0
 DEFAULT_BUILDING_HEIGHT = 20.0
@@ -61,6 +62,9 @@ LOW_BUILDING_CHAR = "b"
 MAX_METRES = 10_000.0
 # How many offending cells an error or a report lists before it says "and N more".
 CELLS_LISTED = 5
+# The line-of-sight rules of hrgl_bench.maps.visibility, named in this numpy-only module so that a task config
+# can check a rule's name without loading numba.
+LINE_OF_SIGHT_RULES = ("segment", "uavsim")
 
 # char -> (obstacle, nfz, landing, target); digits and the low building are handled separately.
 LEGEND: dict[str, tuple[bool, bool, bool, bool]] = {
@@ -156,10 +160,24 @@ class GridMap:
             header.append(f"low_building_height: {low_height:g}")
         return "\n".join(header + ["---"] + rows) + "\n"
 
+    def index_of(self, row: np.ndarray | int, col: np.ndarray | int) -> np.ndarray | int:
+        """The flat cell index ``row * width + col`` of (arrays of) row and column."""
+        return row * self.shape[1] + col
+
+    def cell_of(self, index: np.ndarray | int) -> tuple[np.ndarray, np.ndarray] | tuple[int, int]:
+        """``(row, col)`` of (an array of) flat cell indices: the inverse of :meth:`index_of`."""
+        return divmod(index, self.shape[1])
+
+    def graph(self) -> GridGraph:
+        """The 4-neighbour moves between flyable (not blocked) cells (see :mod:`hrgl_bench.maps.graph`)."""
+        if "graph" not in self._cache:
+            self._cache["graph"] = GridGraph.over(~self.blocked)
+        return self._cache["graph"]
+
     def components(self) -> tuple[np.ndarray, int]:
         """4-connected components of the flyable (not blocked) cells: ``(labels, count)``, 0 = blocked."""
         if "components" not in self._cache:
-            self._cache["components"] = ndimage.label(~self.blocked)
+            self._cache["components"] = connected_components(~self.blocked)
         return self._cache["components"]
 
     def reachable(self) -> np.ndarray:
@@ -214,11 +232,11 @@ def _cell_char(m: GridMap, r: int, c: int, step: float, building: float = DEFAUL
                    row=r, col=c)
 
 
-def flood_fill(passable: np.ndarray, seeds: np.ndarray) -> np.ndarray:
-    """4-connected flood fill over ``passable`` from the passable ``seeds``."""
-    labels, _ = ndimage.label(passable)
-    parts = np.unique(labels[seeds & passable])
-    return np.isin(labels, parts[parts > 0])
+def format_cells(cells: np.ndarray | list | tuple, limit: int = CELLS_LISTED) -> str:
+    """``"(r, c), (r, c) and 3 more"`` for (row, col) pairs."""
+    cells = [tuple(int(v) for v in cell) for cell in cells]
+    text = ", ".join(f"({r}, {c})" for r, c in cells[:limit])
+    return text + (f" and {len(cells) - limit} more" if len(cells) > limit else "")
 
 
 # --------------------------------------------------------------------------- text format
@@ -279,9 +297,10 @@ def _grid_bytes(source: str, body: list[str], first_line: int) -> np.ndarray:
     return np.frombuffer("".join(body).encode("ascii"), dtype=np.uint8).reshape(len(body), width)
 
 
-def parse_map_text(text: str, source: str = "<string>", *, validate: bool = True,
-                   sensor_half_size: int = 2, checks: MapChecks | None = None) -> GridMap:
-    """Parse the text format. Raises :class:`MapError` naming the line and column of any fault."""
+def parse_grid_text(text: str, source: str = "<string>") -> tuple[GridMap, int]:
+    """Parse the text format, unvalidated, and give the file line of the first grid row (for the line numbers
+    of validation errors; :func:`hrgl_bench.maps.loader.parse_map_text` validates). Raises :class:`MapError`
+    naming the line and column of any fault of the format itself."""
     lines = text.splitlines()
     stripped = [ln.strip() for ln in lines]
     if "---" in stripped:
@@ -311,216 +330,5 @@ def parse_map_text(text: str, source: str = "<string>", *, validate: bool = True
         landing=flags[..., 2].copy(), target=flags[..., 3].copy(), heights=heights, low=flags[..., 4].copy(),
         cell_size=float(meta.get("cell_size", DEFAULT_CELL_SIZE)), source=source,
     )
-    if validate:
-        validate_map(gmap, sensor_half_size=sensor_half_size, line_offset=first_line, checks=checks)
-    return gmap
+    return gmap, first_line
 
-
-# --------------------------------------------------------------------------- validation
-
-
-@dataclass(frozen=True)
-class MapChecks:
-    """What a task needs of its map, beyond the map's own consistency."""
-
-    sensor_half_size: int = 2
-    line_of_sight: str = "segment"
-    require_targets: bool = True
-    """False when targets are regenerated every episode: the map's own may be absent."""
-    start_cell: tuple[int, int] | None = None
-    task: object | None = None
-    """The :class:`~hrgl_bench.envs.config.TaskConfig`, whose sizes and memory are checked against the map
-    (with ``num_envs`` envs) before anything the size of the map times the footprint is built."""
-    num_envs: int = 1
-
-    @classmethod
-    def for_task(cls, config, num_envs: int = 1) -> MapChecks:
-        """The checks a :class:`~hrgl_bench.envs.config.TaskConfig` implies, for a core of ``num_envs``."""
-        return cls(config.sensor_half_size, config.line_of_sight, not config.random_targets, config.start_cell,
-                   config, num_envs)
-
-
-def format_cells(cells: np.ndarray | list | tuple, limit: int = CELLS_LISTED) -> str:
-    """``"(r, c), (r, c) and 3 more"`` for (row, col) pairs."""
-    cells = [tuple(int(v) for v in cell) for cell in cells]
-    text = ", ".join(f"({r}, {c})" for r, c in cells[:limit])
-    return text + (f" and {len(cells) - limit} more" if len(cells) > limit else "")
-
-
-def _legend_hint(gmap: GridMap, kind: str) -> str:
-    """How a cell kind is written in the map's own format, for error messages."""
-    if gmap.origin == "uavsim":
-        return {"landing": "blue pixels", "target": "non-black pixels of the target PNG"}[kind]
-    if gmap.origin == "text":
-        return {"landing": "'L' or 'l'", "target": "'T', 'n' or 'l'"}[kind]
-    return {"landing": "landing cells", "target": "target cells"}[kind]
-
-
-def validate_map(gmap: GridMap, *, sensor_half_size: int = 2, line_offset: int | None = None,
-                 checks: MapChecks | None = None) -> None:
-    """Raise :class:`MapError` for a map the task cannot use. Nothing is silently fixed."""
-    checks = checks or MapChecks(sensor_half_size=sensor_half_size)
-    src = gmap.source
-
-    def where(r: int) -> int | None:
-        return None if line_offset is None else line_offset + r
-
-    def reject_cells(bad: np.ndarray, message: str) -> None:
-        """Raise for the first (row-major) cell of ``bad``, if any."""
-        if bad.any():
-            r, c = map(int, np.argwhere(bad)[0])
-            raise MapError(src, message, line=where(r), row=r, col=c)
-
-    if gmap.obstacle.ndim != 2 or min(gmap.shape) == 0:
-        raise MapError(src, f"the map must be a non-empty 2-D grid, got shape {gmap.obstacle.shape}")
-    if checks.task is not None:
-        from hrgl_bench.envs.sizing import check_core_fits
-
-        check_core_fits(gmap.shape, checks.task, checks.num_envs, src)
-    reject_cells(gmap.low & ~gmap.obstacle, "a low building must also be an obstacle")
-    reject_cells(gmap.low & gmap.nfz, "a low building cannot be a no-fly zone (a building in an NFZ is an "
-                 "ordinary obstacle)")
-    if not gmap.landing.any():
-        raise MapError(src, f"the map has no landing zone ({_legend_hint(gmap, 'landing')})")
-    reject_cells(gmap.landing & (gmap.obstacle | gmap.nfz), "a landing zone lies on an obstacle or no-fly zone")
-    if checks.require_targets and not gmap.target.any():
-        raise MapError(src, f"the map has no target cells ({_legend_hint(gmap, 'target')}); use random "
-                       "targets (random_targets=True) for a map without its own")
-    reject_cells(gmap.target & gmap.obstacle, "a target lies on an obstacle")
-    _check_reachability(gmap, checks, reject_cells)
-    if checks.require_targets and gmap.origin != "uavsim":
-        unseen = gmap.target & ~_seeable(gmap, checks)
-        reject_cells(unseen, f"{int(unseen.sum())} target cell(s) cannot be seen from any cell reachable from a "
-                     f"landing zone with sensor half-size {checks.sensor_half_size} (cells "
-                     f"{format_cells(np.argwhere(unseen))}); the first")
-
-
-def _seeable(gmap: GridMap, checks: MapChecks) -> np.ndarray:
-    from hrgl_bench.maps.visibility import seeable_cells
-
-    return seeable_cells(gmap, checks.sensor_half_size, checks.line_of_sight)
-
-
-def _check_reachability(gmap: GridMap, checks: MapChecks, reject_cells) -> None:
-    """Every landing cell (and the start) lies in one flyable part, and that part holds more than pads."""
-    labels, _ = gmap.components()
-    parts = np.unique(labels[gmap.landing])
-    if len(parts) > 1:
-        described = "; ".join(
-            f"part {i + 1}: {int((gmap.landing & (labels == p)).sum())} landing cell(s) from "
-            f"{format_cells(np.argwhere(gmap.landing & (labels == p))[:1])}" for i, p in enumerate(parts[:4]))
-        raise MapError(gmap.source, f"the landing zones lie in {len(parts)} parts that no flight connects "
-                       f"({described}); a UAV starting in one could never reach the others")
-    part = labels == parts[0]
-    if not (part & ~gmap.landing).any():
-        reject_cells(gmap.landing, "the landing zone is sealed in: no cell outside landing zones can be reached "
-                     "from it")
-    if checks.start_cell is not None:
-        r, c = checks.start_cell
-        h, w = gmap.shape
-        if not (0 <= r < h and 0 <= c < w):
-            raise MapError(gmap.source, f"start cell ({r}, {c}) lies outside the {h}x{w} map")
-        if gmap.blocked[r, c]:
-            raise MapError(gmap.source, "the start cell is an obstacle or no-fly zone", row=r, col=c)
-        if labels[r, c] != parts[0]:
-            raise MapError(gmap.source, "no landing zone can be reached from the start cell", row=r, col=c)
-
-
-def describe_map(gmap: GridMap, sensor_half_size: int = 2, line_of_sight: str = "segment") -> dict:
-    """Counts of every cell kind, the reachable area and what the importer dropped, for people."""
-    labels, count = gmap.components()
-    reachable = gmap.reachable()
-    landing_parts = set(np.unique(labels[gmap.landing]).tolist())
-    cut_off = [p for p in range(1, count + 1) if p not in landing_parts]
-    sizes = ndimage.sum_labels(np.ones(gmap.shape), labels, cut_off) if cut_off else []
-    seen = _seeable(gmap, MapChecks(sensor_half_size, line_of_sight))
-    return {
-        "name": gmap.name, "size": f"{gmap.shape[0]}x{gmap.shape[1]}",
-        "obstacle": int((gmap.obstacle & ~gmap.low).sum()), "low_building": int(gmap.low.sum()),
-        "nfz": int(gmap.nfz.sum()), "landing": int(gmap.landing.sum()), "targets": int(gmap.target.sum()),
-        "dropped_targets": len(gmap.report.dropped_targets), "reachable": int(reachable.sum()),
-        "cut_off_parts": len(cut_off), "cut_off_cells": int(np.sum(sizes)),
-        "unseeable_targets": int((gmap.target & ~seen).sum()),
-    }
-
-
-def format_report(gmap: GridMap, sensor_half_size: int = 2, line_of_sight: str = "segment") -> str:
-    """A few lines for the command line: counts, reachability and everything the importer dropped."""
-    d = describe_map(gmap, sensor_half_size, line_of_sight)
-    lines = [f"map {d['name']} {d['size']} ({gmap.source})",
-             f"  obstacles {d['obstacle']}  low buildings {d['low_building']}  no-fly {d['nfz']}  "
-             f"landing {d['landing']}  targets {d['targets']}",
-             f"  reachable cells {d['reachable']}; {d['cut_off_parts']} part(s) of {d['cut_off_cells']} flyable "
-             "cell(s) cannot be reached from a landing zone"]
-    if gmap.report.dropped_targets:
-        lines.append(f"  dropped {len(gmap.report.dropped_targets)} target pixel(s) on obstacles (uavSim's rule): "
-                     f"{format_cells(gmap.report.dropped_targets)}")
-    if d["unseeable_targets"]:
-        unseen = np.argwhere(gmap.target & ~_seeable(gmap, MapChecks(sensor_half_size, line_of_sight)))
-        lines.append(f"  {d['unseeable_targets']} target(s) no reachable cell sees (kept, as uavSim does): "
-                     f"{format_cells(unseen)}")
-    return "\n".join(lines)
-
-
-# --------------------------------------------------------------------------- loading
-
-
-def load_map_file(path: str | Path, *, sensor_half_size: int = 2, checks: MapChecks | None = None) -> GridMap:
-    """A ``.txt`` map file."""
-    path = Path(path)
-    if path.suffix.lower() == ".png":
-        from hrgl_bench.maps.uavsim_png import load_png_map
-
-        return load_png_map(path, sensor_half_size=sensor_half_size, checks=checks)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MapError(str(path), "file not found") from None
-    except IsADirectoryError:
-        raise MapError(str(path), "is a directory, not a map file") from None
-    except UnicodeDecodeError as exc:
-        raise MapError(str(path), f"not a UTF-8 text map ({exc.reason}); uavSim maps must end in .png") from None
-    return parse_map_text(text, str(path), sensor_half_size=sensor_half_size, checks=checks)
-
-
-def shipped_map_path(name: str) -> Path:
-    key = name.lower()
-    if key not in SHIPPED_MAPS:
-        raise MapError(name, f"unknown map name '{name}' (shipped maps: {', '.join(SHIPPED_MAPS)}; "
-                       "or pass a path to a .txt or .png map)")
-    return Path(str(resources.files("hrgl_bench.assets").joinpath(f"maps/{key}.txt")))
-
-
-def load_map(name_or_path: str | Path | GridMap, *, sensor_half_size: int = 2, target_map: str | Path | None = None,
-             checks: MapChecks | None = None) -> GridMap:
-    """A shipped map by name (``"urban"``), a ``.txt`` file, a uavSim ``.png`` (its targets from ``target_map``
-    or ``<stem>_target.png`` beside it), a ``generated:HxW:seed=S`` spec, or a ready :class:`GridMap`."""
-    checks = checks or MapChecks(sensor_half_size=sensor_half_size)
-    if isinstance(name_or_path, GridMap):
-        return name_or_path
-    text = str(name_or_path)
-    path = Path(text)
-    if target_map is not None and path.suffix.lower() != ".png":
-        raise MapError(str(target_map), f"a target PNG goes with a .png map, but the map is '{text}'")
-    if text.lower() in SHIPPED_MAPS:
-        return load_map_file(shipped_map_path(text), checks=checks)
-    if text.lower().startswith("generated:"):
-        from hrgl_bench.maps.generator import generate_map_from_spec
-
-        return generate_map_from_spec(text)
-    if path.suffix.lower() == ".png":
-        from hrgl_bench.maps.uavsim_png import load_png_map
-
-        return load_png_map(path, target_map, checks=checks)
-    if path.suffix == "" and not path.exists():
-        shipped_map_path(text)  # raises the "unknown map name" error listing shipped maps
-    return load_map_file(path, checks=checks)
-
-
-def load_task_map(config, num_envs: int = 1) -> GridMap:
-    """The map of a :class:`~hrgl_bench.envs.config.TaskConfig`, validated for that task with ``num_envs``."""
-    checks = MapChecks.for_task(config, num_envs)
-    gmap = load_map(config.map, target_map=config.target_map, checks=checks)
-    if str(config.map).lower().startswith("generated:"):
-        validate_map(gmap, checks=checks)
-    return gmap

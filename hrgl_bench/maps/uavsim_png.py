@@ -37,12 +37,12 @@ from hrgl_bench.maps.gridmap import (
     DEFAULT_CELL_SIZE,
     DEFAULT_LOW_BUILDING_HEIGHT,
     GridMap,
-    MapChecks,
     MapError,
     MapReport,
     format_cells,
-    validate_map,
 )
+from hrgl_bench.maps.validation import MapChecks, validate_map
+from hrgl_bench.maps.visibility import seeable_cells
 
 COLOUR_MODES = ("RGB", "RGBA", "P", "PA")
 TARGET_MODES = (*COLOUR_MODES, "L", "LA", "1", "I", "I;16", "F")
@@ -142,8 +142,6 @@ def load_png_map(path: str | Path, target_png: str | Path | None = None, *, name
         raise MapError(str(tpath), f"the target PNG marks no target pixel{why}; any non-black pixel is a target")
     unseen = np.zeros_like(target)
     if validate:
-        from hrgl_bench.maps.visibility import seeable_cells
-
         validate_map(gmap, checks=checks)
         unseen = target & ~seeable_cells(gmap, checks.sensor_half_size, checks.line_of_sight)
     report = MapReport(dropped_targets=tuple(map(tuple, np.argwhere(dropped).tolist())),

@@ -30,8 +30,7 @@ from functools import lru_cache
 import numba
 import numpy as np
 
-from hrgl_bench.envs.config import LINE_OF_SIGHT_RULES
-from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.maps.gridmap import LINE_OF_SIGHT_RULES, GridMap
 
 _EPS = 1e-9
 

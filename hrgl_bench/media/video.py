@@ -770,7 +770,7 @@ def benchmark_mcap_overhead(steps: int = 2000, map_name: str = "urban", *,
     each step), plus a subgoal change every 10 steps and, with ``image_size = (width, height)``, a JPEG frame.
     Only the logger's own calls are timed.
     """
-    from hrgl_bench.maps.gridmap import load_map
+    from hrgl_bench.maps.loader import load_map
     from hrgl_bench.media.mcap_log import RolloutLogger
 
     gmap = load_map(map_name)

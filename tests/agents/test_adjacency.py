@@ -21,7 +21,8 @@ from hrgl_bench.agents.hierarchy.adjacency import (
     contrastive_loss,
     normalised_coordinates,
 )
-from hrgl_bench.maps.gridmap import GridMap, parse_map_text
+from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.maps.loader import parse_map_text
 
 # 9 x 9: a wall down column 4 with its only gap (the door) at the bottom row, far from the top rows.
 WALL_MAP = "\n".join(["L...#...T"] + ["....#...."] * 7 + ["........."]) + "\n"

@@ -16,7 +16,7 @@ from hrgl_bench.envs.masks import distance_field
 from hrgl_bench.experiment.evaluate import run_episodes
 from hrgl_bench.experiment.job import CheckpointLayoutError, JobSpec, load_agent, save_agent
 from hrgl_bench.experiment.train import TrainConfig, train
-from hrgl_bench.maps.gridmap import parse_map_text
+from hrgl_bench.maps.loader import parse_map_text
 from hrgl_bench.methods import ConfigError, build_agent, method_config
 
 # Targets in four separate places around two buildings; a random walk from the pad sees few of them.

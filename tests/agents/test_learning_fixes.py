@@ -12,7 +12,7 @@ from hrgl_bench.agents.dqn.networks import KeySpec, ObsSpec
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.experiment.evaluate import run_episodes
-from hrgl_bench.maps.gridmap import parse_map_text
+from hrgl_bench.maps.loader import parse_map_text
 from hrgl_bench.methods import build_agent, method_config
 from hrgl_bench.runner.suites import load_suites
 from tests.agents.test_hierarchy import TINY, count_decisions, explore_steps, make_agent, tiny_core

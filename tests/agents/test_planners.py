@@ -20,7 +20,8 @@ from hrgl_bench.agents.planners import (
 from hrgl_bench.envs.config import TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.experiment.evaluate import EpisodeLog, run_episodes
-from hrgl_bench.maps.gridmap import SHIPPED_MAPS, MapError, parse_map_text, shipped_map_path
+from hrgl_bench.maps.gridmap import MapError
+from hrgl_bench.maps.loader import SHIPPED_MAPS, parse_map_text, shipped_map_path
 
 PLANNERS = (GreedyFrontierPlanner, BoustrophedonPlanner)
 

@@ -12,7 +12,8 @@ from hrgl_bench.envs.config import Action, RewardConfig, TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.grid.env import GridCoverageEnv, GridCoverageVectorEnv
 from hrgl_bench.envs.registration import grid_env_id
-from hrgl_bench.maps.gridmap import SHIPPED_MAPS, MapError, parse_map_text
+from hrgl_bench.maps.gridmap import MapError
+from hrgl_bench.maps.loader import SHIPPED_MAPS, parse_map_text
 from hrgl_bench.maps.visibility import visible_mask
 
 N, E, S, W, HOVER, LAND = (int(a) for a in Action)

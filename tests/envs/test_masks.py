@@ -11,7 +11,7 @@ import hrgl_bench  # noqa: F401  (registers the ids)
 from hrgl_bench.envs.config import Action, TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.masks import ActionMasker, distance_field, home_distances
-from hrgl_bench.maps.gridmap import parse_map_text
+from hrgl_bench.maps.loader import parse_map_text
 
 # One row: the pad at column 0, targets further east. home_dist(col) = col.
 CORRIDOR = "L...TT\n"

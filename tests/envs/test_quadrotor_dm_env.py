@@ -9,7 +9,7 @@ from dm_env import test_utils
 from hrgl_bench.envs.config import Action, TaskConfig, task_config_for_map
 from hrgl_bench.envs.quadrotor.dm_env_adapter import QuadrotorCoverageDmEnv
 from hrgl_bench.envs.quadrotor.env import QuadrotorCoverageEnv
-from hrgl_bench.maps.gridmap import parse_map_text
+from hrgl_bench.maps.loader import parse_map_text
 
 PAD_MAP = """\
 name: pad

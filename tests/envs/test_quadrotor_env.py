@@ -23,7 +23,8 @@ from hrgl_bench.envs.quadrotor.env import (
 from hrgl_bench.envs.quadrotor.registration import quadrotor_env_id
 from hrgl_bench.envs.quadrotor.sensing import CameraModel, CameraSensor
 from hrgl_bench.experiment.evaluate import run_episodes
-from hrgl_bench.maps.gridmap import SHIPPED_MAPS, GridMap, load_map, parse_map_text
+from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.maps.loader import SHIPPED_MAPS, load_map, parse_map_text
 from hrgl_bench.maps.visibility import visible_mask
 
 NOMINAL = QuadrotorConfig().altitude

@@ -17,7 +17,8 @@ from hrgl_bench.envs.quadrotor import (
     set_geom_rgba,
 )
 from hrgl_bench.envs.quadrotor.scene import GROUP_NFZ
-from hrgl_bench.maps.gridmap import GridMap, parse_map_text
+from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.maps.loader import parse_map_text
 
 SMALL_MAP = """\
 name: small

@@ -12,7 +12,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from hrgl_bench.maps.gridmap import VALID_CHARS, GridMap, MapError, parse_map_text
+from hrgl_bench.maps.gridmap import VALID_CHARS, GridMap, MapError
+from hrgl_bench.maps.loader import parse_map_text
 from hrgl_bench.maps.uavsim_png import MapImportWarning, load_png_map
 
 FUZZ = settings(max_examples=1500, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None)

@@ -25,15 +25,9 @@ from hrgl_bench.maps.generator import (
     sample_targets,
     target_eligible_cells,
 )
-from hrgl_bench.maps.gridmap import (
-    SHIPPED_MAPS,
-    GridMap,
-    MapError,
-    load_map,
-    load_map_file,
-    parse_map_text,
-    validate_map,
-)
+from hrgl_bench.maps.gridmap import GridMap, MapError
+from hrgl_bench.maps.loader import SHIPPED_MAPS, load_map, load_map_file, parse_map_text
+from hrgl_bench.maps.validation import validate_map
 from hrgl_bench.maps.visibility import cached_visibility, footprint_offsets, seeable_cells
 
 SHIPPED_SIZES = {"urban": (18, 18), "industrial": (24, 24), "mahan": (50, 50), "metropolis": (64, 64)}

@@ -19,8 +19,10 @@ from hrgl_bench.cli import main as cli_main
 from hrgl_bench.envs.config import Action, TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.experiment.evaluate import run_episodes
-from hrgl_bench.maps.gridmap import MapError, describe_map, load_map, parse_map_text
+from hrgl_bench.maps.gridmap import MapError
+from hrgl_bench.maps.loader import load_map, parse_map_text
 from hrgl_bench.maps.uavsim_png import MapImportWarning, load_png_map
+from hrgl_bench.maps.validation import describe_map
 from tests.maps.uavsim_fixtures import TEST_MAPS, save_png, write_test_map
 
 
@@ -51,7 +53,7 @@ def test_test_maps_load_as_uavsim_counts_them(tmp_path: Path, name: str, scale: 
 
 
 def _random_target_checks():
-    from hrgl_bench.maps.gridmap import MapChecks
+    from hrgl_bench.maps.validation import MapChecks
 
     return MapChecks(require_targets=False)
 

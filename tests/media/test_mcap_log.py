@@ -17,7 +17,7 @@ from hrgl_bench.cli import main as cli_main
 from hrgl_bench.envs.config import task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.quadrotor.scene import MapFrame
-from hrgl_bench.maps.gridmap import load_map
+from hrgl_bench.maps.loader import load_map
 from hrgl_bench.media import foxglove_schemas as fs
 from hrgl_bench.media.inspect import format_summary, summarise_mcap
 from hrgl_bench.media.mcap_log import (
@@ -262,7 +262,7 @@ def test_bad_input_is_refused(tmp_path):
 KILLED_WRITER = textwrap.dedent("""
     import os, sys
     import numpy as np
-    from hrgl_bench.maps.gridmap import load_map
+    from hrgl_bench.maps.loader import load_map
     from hrgl_bench.media.mcap_log import RolloutLogger
 
     gmap = load_map("urban")

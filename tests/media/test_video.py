@@ -16,7 +16,7 @@ from hrgl_bench.envs.config import task_config_for_map  # noqa: E402
 from hrgl_bench.envs.grid.core import GridCore  # noqa: E402
 from hrgl_bench.envs.grid.render import TITLE_PX  # noqa: E402
 from hrgl_bench.envs.quadrotor.scene import build_scene  # noqa: E402
-from hrgl_bench.maps.gridmap import load_map  # noqa: E402
+from hrgl_bench.maps.loader import load_map  # noqa: E402
 from hrgl_bench.media.video import (  # noqa: E402
     MujocoFrameRenderer,
     VideoWriter,

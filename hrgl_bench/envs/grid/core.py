@@ -26,7 +26,9 @@ from hrgl_bench.envs.coverage import CoverageTracker
 from hrgl_bench.envs.episodes import EpisodeStarts
 from hrgl_bench.envs.masks import ActionMasker, home_distances, move_tables
 from hrgl_bench.envs.observation import ObservationBuilder, layout_for
-from hrgl_bench.maps.gridmap import GridMap, MapChecks, load_task_map, validate_map
+from hrgl_bench.envs.task_map import load_task_map, task_map_checks
+from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.maps.validation import validate_map
 from hrgl_bench.maps.visibility import cached_visibility, footprint_offsets
 
 
@@ -62,7 +64,7 @@ def load_core_map(config: TaskConfig, num_envs: int, gmap: GridMap | None = None
     """The task's map (or ``gmap``), validated for the task and checked to fit in memory with ``num_envs``."""
     if gmap is None:
         return load_task_map(config, num_envs)
-    validate_map(gmap, checks=MapChecks.for_task(config, num_envs))
+    validate_map(gmap, checks=task_map_checks(config, num_envs))
     return gmap
 
 

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from hrgl_bench.maps.gridmap import SHIPPED_MAPS, GridMap, load_map
+from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.maps.loader import SHIPPED_MAPS, load_map
 
 FREE_RGB = np.array([222, 222, 222], dtype=np.float32)
 LANDING_RGB = np.array([70, 130, 225], dtype=np.float32)
