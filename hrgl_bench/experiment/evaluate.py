@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hrgl_bench.agents.base import Policy
-from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.rollout import Began, SteppedTask, rollout, split_episodes
 
 
 @dataclass
@@ -24,41 +24,25 @@ class EpisodeLog:
         return float(self.column(key).mean()) if self.records else float("nan")
 
 
-def run_episodes(policy: Policy, core: GridCore, episodes: int, *, explore: bool = False,
+def run_episodes(policy: Policy, core: SteppedTask, episodes: int, *, explore: bool = False,
                  record_trajectories: bool = False) -> EpisodeLog:
     """Play exactly ``episodes`` episodes over the core's N envs (each env plays its share)."""
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
     log = EpisodeLog()
     width = core.map.shape[1]
-    quota = np.full(core.num_envs, episodes // core.num_envs)
-    quota[: episodes % core.num_envs] += 1
-    running = quota > 0
-    obs = core.reset()
-    core.done[~running] = True
-    policy.begin_episodes(core, np.flatnonzero(running))
-    paths = [[divmod(int(p), width)] for p in core.pos] if record_trajectories else None
-    while running.any():
-        actions = policy.act(obs, core, explore=explore)
-        result = core.step(np.where(running, actions, 0), active=running)
-        if paths is not None:
-            for i in np.flatnonzero(running):
+    paths: list[list[tuple[int, int]]] = [[] for _ in range(core.num_envs)]
+    for event in rollout(policy, core, split_episodes(episodes, core.num_envs), explore=explore):
+        if isinstance(event, Began):
+            if record_trajectories:
+                for i in event.envs:
+                    paths[i] = [divmod(int(core.pos[i]), width)]
+            continue
+        if record_trajectories:
+            for i in np.flatnonzero(event.running):
                 paths[i].append(divmod(int(core.pos[i]), width))
-        finished = np.flatnonzero((result.terminated | result.truncated) & running)
-        if len(finished):
+        if len(event.finished):
             metrics = core.metrics()
-            for i in finished:
+            for i in event.finished:
                 log.records.append({"env": float(i), **{k: float(v[i]) for k, v in metrics.items()}})
-                if paths is not None:
+                if record_trajectories:
                     log.trajectories.append(paths[i])
-            quota[finished] -= 1
-            again = finished[quota[finished] > 0]
-            running[finished] = quota[finished] > 0
-            if len(again):
-                core.reset(again, observe=False)
-                policy.begin_episodes(core, again)
-                if paths is not None:
-                    for i in again:
-                        paths[i] = [divmod(int(core.pos[i]), width)]
-        obs = core.observe()
     return log

@@ -18,10 +18,11 @@ import numpy as np
 import torch
 
 from hrgl_bench.agents.dqn.learner import resolve_device
+from hrgl_bench.agents.hierarchy.pretrain import pretrained_low_level
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore, milestone_key
 from hrgl_bench.experiment.evaluate import run_episodes
-from hrgl_bench.experiment.train import CurvePoint, TrainConfig, summarise, train
+from hrgl_bench.experiment.train import CurvePoint, TrainConfig, pretrain_low_level, summarise, train
 from hrgl_bench.methods import HIERARCHICAL, LEARNED, build_agent, method_config
 from hrgl_bench.seeding import stream
 from hrgl_bench.storage import CheckpointError, read_checkpoint, write_checkpoint
@@ -120,11 +121,9 @@ def _start_from_pretrained(agent, spec: JobSpec, config, checkpoint_path: Path |
     """Load the suite run's shared pretrained low level into a hierarchical agent that asks for one."""
     if spec.base not in HIERARCHICAL or config.pretrain_low_steps == 0:
         return None
-    from hrgl_bench.agents.hierarchy.pretrain import pretrained_low_level
-
     # <out>/<suite>/<method>/seed<S>/checkpoint.pt -> <out>/<suite>/pretrained/
     cache = None if checkpoint_path is None else Path(checkpoint_path).parents[2] / "pretrained"
-    weights, key = pretrained_low_level(spec.task, config, cache)
+    weights, key = pretrained_low_level(spec.task, config, cache, pretrain_low_level)
     agent.low.load_weights(weights)
     return {"key": key, "env_steps": int(weights["env_steps"]), "updates": int(weights["updates"])}
 

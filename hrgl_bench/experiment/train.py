@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -10,10 +11,13 @@ from typing import Any, Protocol
 import numpy as np
 
 from hrgl_bench.agents.base import GridState
+from hrgl_bench.agents.hierarchy.pretrain import PRETRAIN_ENVS, PRETRAIN_SEED
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore, StepResult
 from hrgl_bench.experiment.evaluate import EpisodeLog, run_episodes
 from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.methods import build_agent
+from hrgl_bench.rollout import Began, rollout
 from hrgl_bench.seeding import stream
 
 
@@ -92,11 +96,8 @@ def train(agent: LearningAgent, config: TaskConfig, train_config: TrainConfig,
     seed. ``gmap`` overrides ``config.map`` with a ready map (tests and generated maps)."""
     core = GridCore(config, train_config.num_envs, seed=stream(train_config.seed, "train-envs"), gmap=gmap)
     eval_seed = stream(train_config.seed, "curve-eval")
-    obs = core.reset()
-    agent.begin_episodes(core, np.arange(core.num_envs))
     result = TrainResult()
     start = time.perf_counter()
-    next_eval = 0
     steps = 0
 
     def checkpoint_curve() -> None:
@@ -106,23 +107,21 @@ def train(agent: LearningAgent, config: TaskConfig, train_config: TrainConfig,
         if on_point is not None:
             on_point(point)
 
-    while steps < train_config.total_env_steps:
-        if steps >= next_eval:
-            checkpoint_curve()
-            next_eval += train_config.eval_every
-        actions = agent.act(obs, core, explore=True)
-        before = {k: v.copy() for k, v in obs.items()}
-        step = core.step(actions)
-        next_obs = core.observe()
-        agent.observe(before, actions, step, next_obs, core)
-        agent.update()
-        steps += core.num_envs
-        finished = np.flatnonzero(step.terminated | step.truncated)
-        if len(finished):
-            result.train_episodes += len(finished)
-            core.reset(finished, observe=False)
-            agent.begin_episodes(core, finished)
-        obs = core.observe()
+    if train_config.total_env_steps > 0:
+        checkpoint_curve()
+        next_eval = train_config.eval_every
+        for event in rollout(agent, core, explore=True, copy_obs=True):
+            if isinstance(event, Began):
+                continue
+            agent.observe(event.obs, event.actions, event.result, event.next_obs, core)
+            agent.update()
+            steps += core.num_envs
+            result.train_episodes += len(event.finished)
+            if steps >= train_config.total_env_steps:
+                break
+            if steps >= next_eval:
+                checkpoint_curve()
+                next_eval += train_config.eval_every
     checkpoint_curve()
     result.wall_time = time.perf_counter() - start
     result.env_steps = steps
@@ -133,3 +132,28 @@ def train(agent: LearningAgent, config: TaskConfig, train_config: TrainConfig,
 def describe_throughput(result: TrainResult) -> dict[str, Any]:
     return {"env_steps_per_s": result.env_steps / max(result.wall_time, 1e-9),
             "updates_per_s": result.gradient_updates / max(result.wall_time, 1e-9)}
+
+
+def pretrain_low_level(task: TaskConfig, config) -> dict[str, Any]:
+    """Train a hierarchy's low level for ``config.pretrain_low_steps`` env steps on random subgoals (see
+    :mod:`hrgl_bench.agents.hierarchy.pretrain`); returns its weights (online and target networks and the
+    optimiser state) and counters."""
+    steps = config.pretrain_low_steps
+    own = dataclasses.replace(config, method="hrl", seed=PRETRAIN_SEED, random_subgoal_steps=steps + 1,
+                              pretrain_low_steps=0)
+    core = GridCore(task, PRETRAIN_ENVS, seed=stream(PRETRAIN_SEED, "pretrain"))
+    agent = build_agent("hrl", own, task, PRETRAIN_SEED, core=core)
+    done_steps = 0
+    if steps > 0:
+        for event in rollout(agent, core, explore=True, copy_obs=True):
+            if isinstance(event, Began):
+                continue
+            agent.observe(event.obs, event.actions, event.result, event.next_obs, core)
+            agent.low.maybe_update()  # the low level only: the high level here just explores
+            done_steps += core.num_envs
+            if done_steps >= steps:
+                break
+    state = agent.low.state_dict()
+    return {"online": state["online"], "target": state["target"], "optimizer": state["optimizer"],
+            "env_steps": done_steps, "updates": agent.low.updates}
+

@@ -54,6 +54,7 @@ from hrgl_bench import __version__
 from hrgl_bench.envs.quadrotor.scene import MapFrame, SceneParams, merge_obstacle_rectangles
 from hrgl_bench.maps.gridmap import GridMap
 from hrgl_bench.media import foxglove_schemas as fs
+from hrgl_bench.rollout import Began, rollout
 
 TOPIC_TF = "/tf"
 TOPIC_POSE = "/uav/pose"
@@ -731,33 +732,27 @@ def iter_grid_steps(policy, core, episodes: int = 1, *, env: int = 0,
                     step_seconds: float = 1.0) -> Iterator[GridStep]:
     """Play ``episodes`` greedy episodes of ``policy`` in env ``env`` of ``core`` and yield every step.
 
-    Only that env is reset and stepped; any other env of the core stays idle (its episode is ended). Time runs at
-    ``step_seconds`` per step from 0 in each episode. The policy follows the :class:`~hrgl_bench.agents.base.Policy`
-    protocol, exactly as :func:`hrgl_bench.experiment.evaluate.run_episodes` drives it.
+    Only that env plays; any other env of the core stays idle (its episode is ended). Time runs at
+    ``step_seconds`` per step from 0 in each episode. The episodes are :func:`hrgl_bench.rollout.rollout`'s,
+    the loop every evaluation runs.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if not 0 <= env < core.num_envs:
         raise ValueError(f"env {env} is not one of the core's {core.num_envs} envs")
     step_ns = int(round(step_seconds * 1e9))
-    running = np.zeros(core.num_envs, dtype=bool)
-    running[env] = True
-    for episode in range(episodes):
-        obs = core.reset(np.array([env]))
-        core.done[~running] = True
-        policy.begin_episodes(core, np.array([env]))
-        trajectory = [core.cell_of(env)]
-        yield _grid_step(core, env, episode, 0, 0, None, 0.0, trajectory)
-        step = 0
-        while not core.done[env]:
-            actions = np.asarray(policy.act(obs, core, explore=False))
-            action = int(actions[env])
-            result = core.step(np.where(running, actions, 0), active=running)
-            step += 1
-            trajectory.append(core.cell_of(env))
-            yield _grid_step(core, env, episode, step, step * step_ns, action, float(result.reward[env]),
-                             trajectory)
-            obs = core.observe()
+    quota = np.zeros(core.num_envs, dtype=np.int64)
+    quota[env] = episodes
+    episode, step, trajectory = -1, 0, []
+    for event in rollout(policy, core, quota):
+        if isinstance(event, Began):
+            episode, step, trajectory = episode + 1, 0, [core.cell_of(env)]
+            yield _grid_step(core, env, episode, 0, 0, None, 0.0, trajectory)
+            continue
+        step += 1
+        trajectory.append(core.cell_of(env))
+        yield _grid_step(core, env, episode, step, step * step_ns, int(event.actions[env]),
+                         float(event.result.reward[env]), trajectory)
 
 
 def _grid_step(core, env: int, episode: int, step: int, t_ns: int, action: int | None, reward: float,

@@ -90,13 +90,13 @@ def test_subgoals_whose_round_trip_does_not_fit_the_battery_are_masked():
 
 
 def test_a_pretrained_low_level_is_made_once_and_shared(tmp_path, monkeypatch):
-    from hrgl_bench.agents.hierarchy import pretrain
+    from hrgl_bench.experiment import job
     from hrgl_bench.experiment.job import JobSpec, run_job
     from hrgl_bench.experiment.train import TrainConfig
 
     calls = []
-    original = pretrain.pretrain_low_level
-    monkeypatch.setattr(pretrain, "pretrain_low_level", lambda *a: calls.append(1) or original(*a))
+    original = job.pretrain_low_level
+    monkeypatch.setattr(job, "pretrain_low_level", lambda *a: calls.append(1) or original(*a))
     task = TaskConfig(map="urban", battery_range=(30, 40), global_pool=3, action_mask="return", max_steps=40)
     outcomes = {}
     for base in ("hrl", "hrgl"):

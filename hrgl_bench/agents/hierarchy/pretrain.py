@@ -16,17 +16,17 @@ import dataclasses
 import fcntl
 import hashlib
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from hrgl_bench.envs.config import TaskConfig
-from hrgl_bench.seeding import stream
 from hrgl_bench.storage import CheckpointError, read_checkpoint, write_checkpoint
 
 PRETRAIN_SEED = 0
 """The pretraining's own seed: one shared low level per suite run, whatever the jobs' seeds."""
+PRETRAIN_ENVS = 8
+"""Envs the pretraining steps in lockstep."""
 PRETRAINED_KIND = "pretrained_low_level"
 """The checkpoint kind of the cached weights (:mod:`hrgl_bench.storage`)."""
 
@@ -45,47 +45,19 @@ def pretrain_key(task: TaskConfig, config) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-PRETRAIN_ENVS = 8
+Pretrain = Callable[[TaskConfig, Any], dict[str, Any]]
+"""``pretrain(task, config) -> weights``: the training run itself, passed in because it drives the step loop
+(:func:`hrgl_bench.experiment.train.pretrain_low_level`), which sits above the agents."""
 
 
-def pretrain_low_level(task: TaskConfig, config) -> dict[str, Any]:
-    """Train a low level for ``config.pretrain_low_steps`` env steps on random subgoals; returns its weights
-    (online and target networks and the optimiser state)."""
-    from hrgl_bench.envs.grid.core import GridCore
-    from hrgl_bench.methods import build_agent
-
-    steps = config.pretrain_low_steps
-    own = dataclasses.replace(config, method="hrl", seed=PRETRAIN_SEED, random_subgoal_steps=steps + 1,
-                              pretrain_low_steps=0)
-    core = GridCore(task, PRETRAIN_ENVS, seed=stream(PRETRAIN_SEED, "pretrain"))
-    agent = build_agent("hrl", own, task, PRETRAIN_SEED, core=core)
-    obs = core.reset()
-    agent.begin_episodes(core, np.arange(core.num_envs))
-    done_steps = 0
-    while done_steps < steps:
-        actions = agent.act(obs, core, explore=True)
-        before = {k: v.copy() for k, v in obs.items()}
-        result = core.step(actions)
-        agent.observe(before, actions, result, core.observe(), core)
-        agent.low.maybe_update()  # the low level only: the high level here just explores
-        done_steps += core.num_envs
-        finished = np.flatnonzero(result.terminated | result.truncated)
-        if len(finished):
-            core.reset(finished, observe=False)
-            agent.begin_episodes(core, finished)
-        obs = core.observe()
-    state = agent.low.state_dict()
-    return {"online": state["online"], "target": state["target"], "optimizer": state["optimizer"],
-            "env_steps": done_steps, "updates": agent.low.updates}
-
-
-def pretrained_low_level(task: TaskConfig, config, cache_dir: Path | None) -> tuple[dict[str, Any], str]:
+def pretrained_low_level(task: TaskConfig, config, cache_dir: Path | None,
+                         pretrain: Pretrain) -> tuple[dict[str, Any], str]:
     """The shared pretrained weights for ``(task, config)``: loaded from ``cache_dir`` when another job made
-    them, else trained now (and saved there). Returns the weights and the cache key."""
+    them, else trained now by ``pretrain`` (and saved there). Returns the weights and the cache key."""
     key = pretrain_key(task, config)
     if cache_dir is None:
         if key not in _MEMORY:
-            _MEMORY[key] = pretrain_low_level(task, config)
+            _MEMORY[key] = pretrain(task, config)
         return _MEMORY[key], key
     cache_dir = Path(cache_dir)
     cache_dir.mkdir(parents=True, exist_ok=True)
@@ -98,7 +70,7 @@ def pretrained_low_level(task: TaskConfig, config, cache_dir: Path | None) -> tu
                     return read_checkpoint(path, PRETRAINED_KIND), key
                 except CheckpointError:  # a torn or foreign file is rebuilt, never trusted
                     path.unlink()
-            weights = pretrain_low_level(task, config)
+            weights = pretrain(task, config)
             write_checkpoint(path, PRETRAINED_KIND, weights)  # the project's checkpoint format and atomic writer
             return weights, key
         finally:
