@@ -432,7 +432,7 @@ def run_parallel(function: Callable, items: Sequence, workers: int,
 
 def job_metrics(records: Sequence[Mapping[str, Any]], milestone: float, max_steps: int) -> dict[str, float]:
     """Means over a job's episodes; milestone misses count as ``max_steps`` steps (as in the runner's tables)."""
-    from hrgl_bench.envs.grid.core import milestone_key
+    from hrgl_bench.envs.task import milestone_key
 
     key = milestone_key(milestone)
     if any(key not in r for r in records):

@@ -21,6 +21,9 @@ def _space(num_actions: int) -> str:
 
 def check_discrete_action(action, num_actions: int) -> int:
     """One env's action as a Python int in ``[0, num_actions)``; ``ValueError`` otherwise."""
+    if type(action) is int and 0 <= action < num_actions:
+        # The common case first (bools are not ``int`` by type): one test instead of the chain below.
+        return action
     if isinstance(action, np.ndarray):
         if action.shape not in ((), (1,)):
             raise ValueError(f"expected one action, got an array of shape {action.shape}")
@@ -69,3 +72,19 @@ def check_discrete_actions(actions, num_envs: int, num_actions: int) -> np.ndarr
         bad_value = batch[out_of_range][0]
         raise ValueError(f"action {bad_value.item()!r} is outside the action space {_space(num_actions)}")
     return batch.astype(np.int64, copy=False)
+
+
+def check_waypoint_action(action) -> np.ndarray:
+    """A quadrotor ``waypoint`` action as a float64 (3,) array in ``Box(-1, 1, (3,))`` (a hair of rounding
+    beyond 1 is clipped); ``ValueError`` otherwise."""
+    try:
+        values = np.asarray(action, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"waypoint action {action!r} is not an array of 3 numbers") from None
+    if values.shape != (3,):
+        raise ValueError(f"waypoint actions have shape (3,), got {np.shape(action)}")
+    if not np.isfinite(values).all():
+        raise ValueError(f"waypoint action {values.tolist()} contains NaN or inf")
+    if np.abs(values).max() > 1.0 + 1e-6:
+        raise ValueError(f"waypoint action {values.tolist()} is outside the action space Box(-1, 1, (3,))")
+    return np.clip(values, -1.0, 1.0)

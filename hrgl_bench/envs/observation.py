@@ -103,6 +103,9 @@ class ObservationBuilder:
         self._position = np.stack([rows / max(h - 1, 1), cols / max(w - 1, 1)], axis=1).astype(np.float32)
         self.shape = ObservationShape(local=(4, l, l), global_=(5, gh, gw))
         self._inv_block_area = np.float32(1.0 / (self.pool * self.pool))
+        # One env's global map with its static channels set: the template each build_one copies.
+        self._global_one = np.zeros(self.shape.global_, dtype=np.float32)
+        self._global_one[:3] = self._static_global
 
     def _env_index(self, n: int) -> np.ndarray:
         if len(self._env_indices) != n:
@@ -110,12 +113,12 @@ class ObservationBuilder:
         return self._env_indices
 
     def allocate(self, num_envs: int) -> dict[str, np.ndarray]:
-        gh, gw = self.shape.global_[1:]
+        """Buffers for :meth:`build`: only the static pooled channels are set, since build writes the rest."""
         buffers = {
-            "local": np.zeros((num_envs, *self.shape.local), dtype=np.uint8),
-            "global": np.zeros((num_envs, *self.shape.global_), dtype=np.float32),
-            "battery": np.zeros((num_envs, 1), dtype=np.float32),
-            "position": np.zeros((num_envs, 2), dtype=np.float32),
+            "local": np.empty((num_envs, *self.shape.local), dtype=np.uint8),
+            "global": np.empty((num_envs, *self.shape.global_), dtype=np.float32),
+            "battery": np.empty((num_envs, 1), dtype=np.float32),
+            "position": np.empty((num_envs, 2), dtype=np.float32),
         }
         buffers["global"][:, :3] = self._static_global
         return buffers
@@ -142,3 +145,20 @@ class ObservationBuilder:
         np.multiply(battery, self.battery_scale, out=out["battery"][:, 0], casting="unsafe")
         np.take(self._position, pos, axis=0, out=out["position"])
         return out
+
+    def build_one(self, pos: int, coverage: CoverageTracker, env: int, battery: float) -> dict[str, np.ndarray]:
+        """One env's observation as fresh arrays, with Python-scalar indexing: the values of :meth:`build`'s row
+        ``env`` (the same operations per element), without its per-call batch overhead (the single env's path).
+        ``pos`` is the flat map cell, ``battery`` the env's battery as a Python number."""
+        l, gh, gw = self.local_size, *self.shape.global_[1:]
+        local = np.empty(self.shape.local, dtype=np.uint8)
+        row, col = int(self._crop_row[pos]), int(self._crop_col[pos])
+        local[:3] = self._static_local[pos] if self._static_local is not None else self._static_windows[row, col]
+        local[3] = coverage.windows(l)[env, row, col]
+        glob = self._global_one.copy()
+        np.multiply(coverage.block_uncovered[env, :-1].reshape(gh, gw), self._inv_block_area, out=glob[3],
+                    casting="unsafe")
+        glob[4, self._uav_row[pos], self._uav_col[pos]] = 1.0
+        # float64 product rounded to float32, as build's unsafe-cast multiply does.
+        battery_obs = np.array([battery * float(self.battery_scale)], dtype=np.float32)
+        return {"local": local, "global": glob, "battery": battery_obs, "position": self._position[pos].copy()}

@@ -20,7 +20,8 @@ import torch
 from hrgl_bench.agents.dqn.learner import resolve_device
 from hrgl_bench.agents.hierarchy.pretrain import pretrained_low_level
 from hrgl_bench.envs.config import TaskConfig
-from hrgl_bench.envs.grid.core import GridCore, milestone_key
+from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.experiment.evaluate import run_episodes
 from hrgl_bench.experiment.train import CurvePoint, TrainConfig, pretrain_low_level, summarise, train
 from hrgl_bench.methods import HIERARCHICAL, LEARNED, build_agent, method_config

@@ -54,8 +54,12 @@ def test_observations_equal_the_reference(name: str, table: bool, monkeypatch) -
         if step % 13 == 0:
             for env in range(core.num_envs):
                 expected = reference_observation(core, env)
+                one = core.observe_one(env)
                 for key, value in expected.items():
                     np.testing.assert_allclose(obs[key][env], value, rtol=0, atol=1e-6, err_msg=f"{key} {step}")
+                    # The single env's path gives the batched row bit for bit, in arrays of its own.
+                    np.testing.assert_array_equal(one[key], obs[key][env], err_msg=f"one {key} {step}")
+                    assert one[key].dtype == obs[key].dtype and not np.shares_memory(one[key], obs[key])
         core.step(rng.integers(core.num_actions, size=core.num_envs), active=~core.done)
         done = np.flatnonzero(core.done)
         if len(done):

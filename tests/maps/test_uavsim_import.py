@@ -184,8 +184,9 @@ def test_low_building_text_header_height() -> None:
 
 
 def test_low_buildings_are_boxes_below_flight_altitude(tmp_path: Path) -> None:
-    from hrgl_bench.envs.quadrotor.env import QuadrotorConfig, QuadrotorCoverageTask
+    from hrgl_bench.envs.quadrotor.config import QuadrotorConfig
     from hrgl_bench.envs.quadrotor.scene import build_scene
+    from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask
 
     gmap = parse_map_text("L.bT\n....\n..#.\n", "low.txt")
     scene = build_scene(gmap)
@@ -195,7 +196,7 @@ def test_low_buildings_are_boxes_below_flight_altitude(tmp_path: Path) -> None:
 
 
 def test_the_quadrotor_flies_over_a_low_building() -> None:
-    from hrgl_bench.envs.quadrotor.env import QuadrotorCoverageTask
+    from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask
 
     gmap = parse_map_text("Lbb.T\n.....\n", "low.txt")
     task = QuadrotorCoverageTask(TaskConfig(map="x", battery_range=(20, 20), global_pool=2), seed=0, gmap=gmap)

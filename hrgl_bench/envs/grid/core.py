@@ -16,38 +16,14 @@ Step semantics (paper 2.2, uavSim where the paper is silent):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from hrgl_bench.envs.actions import check_discrete_actions
-from hrgl_bench.envs.config import Action, TaskConfig
+from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker
-from hrgl_bench.envs.episodes import EpisodeStarts
-from hrgl_bench.envs.masks import ActionMasker, home_distances, move_tables
-from hrgl_bench.envs.observation import ObservationBuilder, layout_for
-from hrgl_bench.envs.task_map import load_task_map, task_map_checks
+from hrgl_bench.envs.task import CoverageTask, StepResult
 from hrgl_bench.maps.gridmap import GridMap
-from hrgl_bench.maps.validation import validate_map
 from hrgl_bench.maps.visibility import cached_visibility, footprint_offsets
-
-
-@dataclass(frozen=True)
-class MoveTables:
-    """Per (cell, action): the next cell and whether the safety controller refuses the action."""
-
-    next_cell: np.ndarray
-    refused: np.ndarray
-    lands: np.ndarray
-
-
-def build_move_tables(gmap: GridMap, actions: tuple[Action, ...]) -> MoveTables:
-    return MoveTables(*move_tables(gmap, actions))
-
-
-def task_masker(config: TaskConfig, gmap: GridMap, moves: MoveTables) -> ActionMasker:
-    """The task's action-mask rule over its move tables (the grid core and the MuJoCo task both use it)."""
-    return ActionMasker(config.action_mask, moves.next_cell, moves.refused, moves.lands, home_distances(gmap))
 
 
 def sensor_cells(gmap: GridMap, config: TaskConfig, coverage: CoverageTracker) -> np.ndarray:
@@ -60,66 +36,18 @@ def sensor_cells(gmap: GridMap, config: TaskConfig, coverage: CoverageTracker) -
     return np.where(table, cells, coverage.layout.padding_cell)
 
 
-def load_core_map(config: TaskConfig, num_envs: int, gmap: GridMap | None = None) -> GridMap:
-    """The task's map (or ``gmap``), validated for the task and checked to fit in memory with ``num_envs``."""
-    if gmap is None:
-        return load_task_map(config, num_envs)
-    validate_map(gmap, checks=task_map_checks(config, num_envs))
-    return gmap
-
-
-@dataclass
-class StepResult:
-    reward: np.ndarray
-    terminated: np.ndarray
-    truncated: np.ndarray
-    newly_covered: np.ndarray
-    refused: np.ndarray
-
-
-class GridCore:
-    """N coverage environments on one map. Arrays are indexed by env; positions are flat cells."""
+class GridCore(CoverageTask):
+    """N coverage environments on one map, stepped in lockstep (the episode state is :class:`CoverageTask`'s)."""
 
     def __init__(self, config: TaskConfig, num_envs: int, seed: int | np.random.SeedSequence | None = None,
                  gmap: GridMap | None = None):
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        self.config = config
-        self.map = load_core_map(config, num_envs, gmap)
-        self.num_envs = num_envs
-        self.actions = config.actions
-        self.num_actions = len(self.actions)
-        self.moves = build_move_tables(self.map, self.actions)
-        self.masker = task_masker(config, self.map, self.moves)
-        self.coverage = CoverageTracker(layout_for(self.map, config), num_envs, config.global_pool,
-                                        config.milestones)
-        self.observer = ObservationBuilder(self.map, config, self.coverage.layout)
+        super().__init__(config, num_envs, gmap)
         self.sensor = sensor_cells(self.map, config, self.coverage)
-        self.landing_cells = np.flatnonzero(self.map.landing)
-        self.max_steps = config.max_steps if config.max_steps is not None else np.iinfo(np.int32).max
-        self._obs = self.observer.allocate(num_envs)
-        self.starts = EpisodeStarts(config, self.map, num_envs)
-        self.pos = np.zeros(num_envs, dtype=np.int64)
-        self.battery = np.zeros(num_envs, dtype=np.int32)
-        self.steps = np.zeros(num_envs, dtype=np.int32)
-        self.landed = np.zeros(num_envs, dtype=bool)
-        self.crashed = np.zeros(num_envs, dtype=bool)
-        self.done = np.ones(num_envs, dtype=bool)
-        self.safety_activations = np.zeros(num_envs, dtype=np.int32)
-        self.return_reward = np.zeros(num_envs, dtype=np.float64)
-        self.start_cell = np.zeros(num_envs, dtype=np.int64)
-        self.start_battery = np.zeros(num_envs, dtype=np.int32)
         self._reward = config.reward
         # Reward terms fixed by (cell, action): the step cost unless landing, and the safety penalty.
         self._action_reward = (config.reward.step * ~self.moves.lands
                                + config.reward.blocked * self.moves.refused).astype(np.float64)
-        self._milestone_keys = [milestone_key(m) for m in config.milestones]
         self.seed(seed)
-
-    def seed(self, seed: int | np.random.SeedSequence | None) -> None:
-        """Env i draws from its own generator: seeded ``seed + i`` for an int, as gymnasium vector envs do,
-        or the i-th child of a ``SeedSequence`` (see :meth:`EpisodeStarts.seed`)."""
-        self.starts.seed(seed)
 
     @property
     def observation_shape(self):
@@ -129,19 +57,14 @@ class GridCore:
         """Start new episodes in ``envs`` (all when None); returns the observation buffers if asked."""
         envs = np.arange(self.num_envs) if envs is None else np.asarray(envs, dtype=np.int64).reshape(-1)
         if len(envs):
-            self.battery[envs], self.pos[envs] = self.starts.draw(envs)
-            self.start_battery[envs], self.start_cell[envs] = self.battery[envs], self.pos[envs]
-            self.steps[envs] = 0
-            self.landed[envs] = False
-            self.crashed[envs] = False
-            self.done[envs] = False
-            self.safety_activations[envs] = 0
-            self.return_reward[envs] = 0.0
-            self.coverage.reset(envs, self.starts.targets(envs))
+            self._begin_episodes(envs)
         return self.observe() if observe else None
 
-    def observe(self) -> dict[str, np.ndarray]:
-        return self.observer.build(self._obs, self.pos, self.coverage, self.battery)
+    def observe(self, fresh: bool = False) -> dict[str, np.ndarray]:
+        """Every env's observation: in the core's buffers (overwritten by the next call), or with ``fresh`` in
+        new arrays, built in place of a copy (what a vector env with ``copy=True`` returns)."""
+        out = self.observer.allocate(self.num_envs) if fresh else self._obs
+        return self.observer.build(out, self.pos, self.coverage, self.battery)
 
     def budget(self) -> np.ndarray:
         """(N,) actions each env may still take: its battery, or the steps left before ``max_steps``."""
@@ -240,45 +163,3 @@ class GridCore:
         if terminated or truncated:
             self.done[env] = True
         return reward, terminated, truncated
-
-    def metrics(self) -> dict[str, np.ndarray]:
-        """Per-env episode metrics (uavSim's names where they exist)."""
-        cov = self.coverage.coverage_rate
-        out = {
-            "coverage": cov,
-            "landed": self.landed.copy(),
-            "crashed": self.crashed.copy(),
-            "cral": cov * self.landed,
-            "steps": self.steps.copy(),
-            "battery": self.battery.copy(),
-            "safety_activations": self.safety_activations.copy(),
-            "return": self.return_reward.copy(),
-            "start_cell": self.start_cell.copy(),
-            "start_battery": self.start_battery.copy(),
-        }
-        for k, key in enumerate(self._milestone_keys):
-            out[key] = self.coverage.milestone_step[:, k].copy()
-        return out
-
-    def metrics_of(self, env: int) -> dict[str, float | int | bool]:
-        """The :meth:`metrics` of one env as Python scalars, without building the batched arrays."""
-        cov = self.coverage
-        coverage = int(cov.covered[env]) / int(cov.total[env])
-        landed = bool(self.landed[env])
-        out = {
-            "coverage": coverage, "landed": landed, "crashed": bool(self.crashed[env]),
-            "cral": coverage * landed, "steps": int(self.steps[env]), "battery": int(self.battery[env]),
-            "safety_activations": int(self.safety_activations[env]), "return": float(self.return_reward[env]),
-            "start_cell": int(self.start_cell[env]), "start_battery": int(self.start_battery[env]),
-        }
-        for key, step in zip(self._milestone_keys, cov.milestone_step[env].tolist(), strict=True):
-            out[key] = step
-        return out
-
-    def cell_of(self, env: int) -> tuple[int, int]:
-        return tuple(int(v) for v in divmod(int(self.pos[env]), self.map.shape[1]))
-
-
-def milestone_key(milestone: float) -> str:
-    """Info key of the first step at which coverage reached ``milestone`` (-1 while not reached)."""
-    return f"steps_to_{milestone:.2f}"

@@ -17,14 +17,8 @@ from gymnasium.vector.utils import batch_space
 from hrgl_bench.envs.actions import check_discrete_action
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.envs.task import check_render_mode, make_task_config
 from hrgl_bench.maps.gridmap import GridMap
-
-
-def make_task_config(config: TaskConfig | None, overrides: dict[str, Any]) -> TaskConfig:
-    config = config or TaskConfig()
-    if isinstance(overrides.get("battery_range"), list):
-        overrides["battery_range"] = tuple(overrides["battery_range"])
-    return config.with_overrides(**overrides) if overrides else config
 
 
 class GridCoverageEnv(gym.Env):
@@ -37,10 +31,10 @@ class GridCoverageEnv(gym.Env):
     * Observation: ``Dict(local, global, battery, position)``; see :mod:`hrgl_bench.envs.observation`.
     * Reward: uavSim's constants (see :class:`~hrgl_bench.envs.config.RewardConfig`).
     * Termination: landing, or an empty battery (a crash unless landed). Truncation: ``max_steps``.
-    * ``info``: coverage, landed, crashed, cral, steps, battery, safety_activations, return,
-      ``steps_to_<milestone>`` (-1 until reached) and ``action_mask``, the (A,) bool actions allowed next
-      under ``TaskConfig.action_mask`` (also :meth:`action_masks`, the method sb3-contrib's MaskablePPO
-      reads).
+    * ``info``: the episode metrics of :meth:`~hrgl_bench.envs.task.CoverageTask.metric_columns` (coverage,
+      landed, crashed, cral, steps, battery, ..., ``steps_to_<milestone>``, -1 until reached) and
+      ``action_mask``, the (A,) bool actions allowed next under ``TaskConfig.action_mask`` (also
+      :meth:`action_masks`, the method sb3-contrib's MaskablePPO reads).
 
     Keyword arguments are :class:`~hrgl_bench.envs.config.TaskConfig` fields, e.g. ``map="mahan"``.
     """
@@ -50,9 +44,7 @@ class GridCoverageEnv(gym.Env):
     def __init__(self, config: TaskConfig | None = None, render_mode: str | None = None,
                  gmap: GridMap | None = None, **overrides: Any):
         self.config = make_task_config(config, overrides)
-        if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
-                             f"got {render_mode!r}")
+        check_render_mode(render_mode, self.metadata)
         self.render_mode = render_mode
         self.core = GridCore(self.config, 1, gmap=gmap)
         self.map = self.core.map
@@ -64,9 +56,9 @@ class GridCoverageEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             self.core.seed(seed)
-        obs = self.core.reset()
+        self.core.reset(observe=False)
         self._trajectory = [self.core.cell_of(0)]
-        return _first(obs), self._info()
+        return self.core.observe_one(0), self._info()
 
     def step(self, action):
         if self.core.done[0]:
@@ -74,8 +66,7 @@ class GridCoverageEnv(gym.Env):
         reward, terminated, truncated = self.core.step_one(self._checked_action(action))
         if self.render_mode is not None:
             self._trajectory.append(self.core.cell_of(0))
-        obs = _first(self.core.observe())
-        return obs, reward, terminated, truncated, self._info()
+        return self.core.observe_one(0), reward, terminated, truncated, self._info()
 
     def _checked_action(self, action) -> int:
         return check_discrete_action(action, self.core.num_actions)
@@ -99,10 +90,6 @@ class GridCoverageEnv(gym.Env):
                               targets=self.core.coverage.target_map(0),
                               position=self.core.cell_of(0), trajectory=self._trajectory,
                               footprint_half_size=self.config.sensor_half_size)
-
-
-def _first(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    return {key: value[0].copy() for key, value in obs.items()}
 
 
 class GridCoverageVectorEnv(VectorEnv):
@@ -142,9 +129,9 @@ class GridCoverageVectorEnv(VectorEnv):
         if seed is not None:
             self.core.seed(seed)
             self.action_space.seed(seed)
-        obs = self.core.reset()
+        self.core.reset(observe=False)
         self._needs_reset[:] = False
-        return self._out(obs), self._info()
+        return self.core.observe(fresh=self.copy), self._info()
 
     def step(self, actions):
         # Checked before the autoreset branch, so a bad batch is refused on every step alike.
@@ -157,11 +144,8 @@ class GridCoverageVectorEnv(VectorEnv):
         else:
             result = self.core.step(actions, checked=True)
         self._needs_reset = result.terminated | result.truncated
-        obs = self.core.observe()
-        return (self._out(obs), result.reward, result.terminated, result.truncated, self._info())
-
-    def _out(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        return {k: v.copy() for k, v in obs.items()} if self.copy else obs
+        obs = self.core.observe(fresh=self.copy)
+        return obs, result.reward, result.terminated, result.truncated, self._info()
 
     def _info(self) -> dict[str, Any]:
         info: dict[str, Any] = {}

@@ -1,4 +1,4 @@
-"""MuJoCo quadrotor variant of the coverage task: vehicle, flight controller, map scenes and the task env.
+"""MuJoCo quadrotor variant of the coverage task: config, energy, task, gym env, vehicle, controller and scenes.
 
 dm_control and MuJoCo's renderer pick their OpenGL backend when first imported, and on a headless machine
 an unset ``MUJOCO_GL`` makes them try GLFW, which warns that there is no display. So ``egl`` is chosen
@@ -15,8 +15,11 @@ if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
 _EXPORTS = {
+    "ActionMode": "config", "EnergyParams": "config", "Outcome": "config", "QuadrotorConfig": "config",
     "ControllerParams": "controller", "Mixer": "controller",
-    "VehicleBinding": "controller", "WaypointFollower": "controller",
+    "VehicleBinding": "controller", "WaypointFollower": "controller", "bind_follower": "controller",
+    "EnergyModel": "energy", "FlightCalibration": "energy", "calibrate_flight": "energy",
+    "QuadrotorCoverageEnv": "env", "QuadrotorCoverageTask": "task",
     "MapFrame": "scene", "Rect": "scene", "SceneModel": "scene", "SceneParams": "scene",
     "build_scene": "scene", "export_scene": "scene", "merge_obstacle_rectangles": "scene",
     "set_geom_rgba": "scene",

@@ -461,3 +461,18 @@ class WaypointFollower:
         if vx * vx + vy * vy + vz * vz > tol_vel * tol_vel:
             return False
         return tol_yaw is None or abs(wrap_angle(self.yaw - self.target_yaw)) <= tol_yaw
+
+
+def bind_follower(model: mujoco.MjModel, data: mujoco.MjData, params: ControllerParams, body: str,
+                  control_period: int) -> WaypointFollower:
+    """A :class:`WaypointFollower` to be stepped once every ``control_period`` physics steps.
+
+    The follower reads its sample period from the model's timestep when it binds (its velocity integrator and
+    heading ramp integrate over it), so the model shows the control period for that moment only.
+    """
+    physics_dt = float(model.opt.timestep)
+    model.opt.timestep = physics_dt * control_period
+    try:
+        return WaypointFollower(model, data, params, body)
+    finally:
+        model.opt.timestep = physics_dt

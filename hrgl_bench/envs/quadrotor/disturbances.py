@@ -1,7 +1,7 @@
 """Robustness variants of the quadrotor task: wind gusts, mass and thrust errors, and position noise.
 
 Each disturbance is a frozen dataclass (its parameters) whose :meth:`attach` changes one
-:class:`~hrgl_bench.envs.quadrotor.env.QuadrotorCoverageTask` through the task's documented hooks
+:class:`~hrgl_bench.envs.quadrotor.task.QuadrotorCoverageTask` through the task's documented hooks
 (``tick_hooks``, ``reset_hooks``, ``position_error``) or its compiled model. They compose: attach several to one
 task with :func:`apply_disturbances`, which gives each its own random stream spawned from one seed, so a seed fixes
 every gust and every noise sample of every episode, in order.
@@ -18,7 +18,7 @@ every gust and every noise sample of every episode, in order.
   with its yaw torque scaled alike. The energy model charges the commanded thrust, so the loss costs energy.
 * :class:`PositionNoise`: the navigation position estimate wanders around the truth (GNSS-like, time-correlated
   horizontal error of a given standard deviation). The controller, the arrival test and the cell the agent
-  observes see the estimate (see ``position_error`` in :mod:`hrgl_bench.envs.quadrotor.env`); the camera and
+  observes see the estimate (see ``position_error`` in :mod:`hrgl_bench.envs.quadrotor.task`); the camera and
   collisions see the truth.
 
 The battery units stay the nominal vehicle's (the calibration flies the undisturbed model), so a disturbance that
@@ -39,7 +39,7 @@ import numpy as np
 if TYPE_CHECKING:
     import mujoco
 
-    from hrgl_bench.envs.quadrotor.env import QuadrotorCoverageTask
+    from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask
 
 # Normal draws are taken in blocks: one generator call per tick would cost more than the tick's own arithmetic.
 NOISE_BLOCK = 4096

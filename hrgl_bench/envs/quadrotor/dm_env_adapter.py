@@ -19,8 +19,9 @@ import numpy as np
 from dm_env import specs
 
 from hrgl_bench.envs.config import TaskConfig
-from hrgl_bench.envs.grid.env import make_task_config
-from hrgl_bench.envs.quadrotor.env import ActionMode, QuadrotorConfig, QuadrotorCoverageTask, split_overrides
+from hrgl_bench.envs.quadrotor.config import ActionMode, QuadrotorConfig, split_overrides
+from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask
+from hrgl_bench.envs.task import make_task_config
 from hrgl_bench.maps.gridmap import GridMap
 
 
@@ -30,10 +31,10 @@ def box_spec(space: gym.spaces.Box, name: str) -> specs.BoundedArray:
 
 
 class QuadrotorCoverageDmEnv(dm_env.Environment):
-    """:class:`~hrgl_bench.envs.quadrotor.env.QuadrotorCoverageTask` behind the ``dm_env`` interface.
+    """:class:`~hrgl_bench.envs.quadrotor.task.QuadrotorCoverageTask` behind the ``dm_env`` interface.
 
     Keyword arguments are :class:`~hrgl_bench.envs.config.TaskConfig` or
-    :class:`~hrgl_bench.envs.quadrotor.env.QuadrotorConfig` fields; ``seed`` seeds the episode draws.
+    :class:`~hrgl_bench.envs.quadrotor.config.QuadrotorConfig` fields; ``seed`` seeds the episode draws.
     """
 
     def __init__(self, config: TaskConfig | None = None, quadrotor: QuadrotorConfig | None = None, *,

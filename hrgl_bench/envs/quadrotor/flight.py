@@ -1,5 +1,13 @@
 """The quadrotor env's flight loop, compiled: controller, physics and per-tick checks without Python between ticks.
 
+The flight controller runs once every ``control_period`` physics steps (a zero-order hold on the rotor thrusts
+between updates, with its integrator and heading ramp told the true period). Controller, physics and the
+per-tick checks (MuJoCo's bad-state warnings, the world box, energy, the airframe's contact sensor, the cell and
+footprint under the vehicle, battery, arrival) run here, calling MuJoCo's C ``mj_step`` directly; the task
+(:mod:`~hrgl_bench.envs.quadrotor.task`) sees only the ticks that raise an event (a new cell or footprint size,
+a contact, an empty battery, arrival, divergence), or every tick while tick hooks are installed. Rays are cast
+only when the view changes.
+
 One control tick is: the controller (:func:`~hrgl_bench.envs.quadrotor.controller.controller_thrusts`) writes
 the rotor thrusts, ``mj_step`` runs ``control_period`` times (a zero-order hold on the thrusts), then the tick is
 checked in this order:
@@ -40,6 +48,16 @@ LIMITS_SIZE = 15
 # Running state, read and written by the loop; the env seeds it before a flight and reads it after events.
 F_BATTERY, F_USED, F_APPROACH, F_CONTACT_APPROACH, F_ROW, F_COL, F_RINGS = range(7)
 STATE_SIZE = 7
+
+
+@dataclass(frozen=True)
+class WorldBox:
+    """The region the vehicle may be in before the simulation counts as diverged (the ground's extent)."""
+
+    x: float
+    y: float
+    z_low: float
+    z_high: float
 
 
 @njit(cache=True)

@@ -21,7 +21,8 @@ def quadrotor_env_id(map_name: str) -> str:
 def make_quadrotor_env(map_name: str, **kwargs):
     """The registered env: the map's preset task (:data:`~hrgl_bench.envs.config.MAP_PRESETS`) with any
     TaskConfig or QuadrotorConfig field overridden by keyword (or a whole ``quadrotor=QuadrotorConfig(...)``)."""
-    from hrgl_bench.envs.quadrotor.env import QuadrotorCoverageEnv, split_overrides
+    from hrgl_bench.envs.quadrotor.config import split_overrides
+    from hrgl_bench.envs.quadrotor.env import QuadrotorCoverageEnv
 
     render_mode = kwargs.pop("render_mode", None)
     quadrotor = kwargs.pop("quadrotor", None)

@@ -26,7 +26,7 @@ import os
 import re
 import shutil
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
@@ -34,6 +34,7 @@ import numpy as np
 from dm_control import mjcf
 
 from hrgl_bench.envs.quadrotor.vehicle import AIRFRAME_BODY, FREE_JOINT, VehicleParams, load_vehicle_mjcf
+from hrgl_bench.maps.generator import target_eligible_cells
 from hrgl_bench.maps.gridmap import GridMap
 
 GROUP_SOLID, GROUP_NFZ, GROUP_MARKINGS, GROUP_VEHICLE_COLLISION = 0, 1, 2, 3
@@ -261,6 +262,21 @@ def set_geom_rgba(model: mujoco.MjModel, geom_ids: np.ndarray, rgba: Rgba) -> No
     """Recolour geoms (e.g. ``target_geom_ids(model)[covered_mask]``); takes effect at the next render."""
     ids = np.asarray(geom_ids).ravel()
     model.geom_rgba[ids[ids >= 0]] = rgba
+
+
+def build_task_scene(gmap: GridMap, vehicle: VehicleParams, render_size: tuple[int, int], render: bool,
+                     random_targets_half_size: int | None) -> SceneModel:
+    """A task's scene: target geoms only when ``render`` (they cost kinematics time every physics step, so they
+    exist only when someone looks), and with random targets (``random_targets_half_size``, the sensor's half
+    size) one geom on every cell that can hold a target, the others hidden per episode."""
+    scene_map = gmap
+    if render and random_targets_half_size is not None:
+        eligible = target_eligible_cells(gmap, random_targets_half_size)
+        scene_map = replace(gmap, target=eligible.copy(), _cache={})
+    height, width = render_size
+    defaults = SceneParams()
+    offscreen = (max(defaults.offscreen_size[0], width), max(defaults.offscreen_size[1], height))
+    return build_scene(scene_map, SceneParams(vehicle=vehicle, draw_targets=render, offscreen_size=offscreen))
 
 
 def build_scene(gmap: GridMap, params: SceneParams | None = None) -> SceneModel:

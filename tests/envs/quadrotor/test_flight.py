@@ -10,9 +10,9 @@ from numba import njit
 
 from hrgl_bench.envs.config import task_config_for_map
 from hrgl_bench.envs.quadrotor import flight, load_vehicle_mjcf
-from hrgl_bench.envs.quadrotor.env import QuadrotorCoverageTask
 from hrgl_bench.envs.quadrotor.flight import airframe_contact_sensor
 from hrgl_bench.envs.quadrotor.native import call_mj_step, mj_step_address, simulation_handles
+from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask
 from hrgl_bench.envs.quadrotor.vehicle import AIRFRAME_BODY
 
 

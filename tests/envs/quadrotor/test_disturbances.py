@@ -19,7 +19,7 @@ from hrgl_bench.envs.quadrotor.disturbances import (  # noqa: E402
     apply_disturbances,
     variant,
 )
-from hrgl_bench.envs.quadrotor.env import QuadrotorCoverageTask  # noqa: E402
+from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask  # noqa: E402
 
 # Two moves and two hovers from the start pad: enough flight for every disturbance to show.
 ACTIONS = (Action.NORTH, Action.NORTH, Action.HOVER, Action.HOVER)

@@ -354,3 +354,34 @@ def test_bad_task_parameters_name_the_parameter():
         TaskConfig(local_size=4)
     with pytest.raises(TypeError, match=r"unknown task parameter\(s\) \['batery'\]"):
         TaskConfig().with_overrides(batery=3)
+
+
+def test_vector_copy_returns_arrays_of_its_own_and_no_copy_the_buffers():
+    config = TaskConfig(map="urban", battery_range=(20, 40))
+    fresh, shared = GridCoverageVectorEnv(3, config), GridCoverageVectorEnv(3, config, copy=False)
+    kept, _ = fresh.reset(seed=4)
+    before = {key: value.copy() for key, value in kept.items()}
+    buffers, _ = shared.reset(seed=4)
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        actions = rng.integers(0, 6, size=3)
+        new, *_ = fresh.step(actions)
+        same, *_ = shared.step(actions)
+        for key in new:
+            np.testing.assert_array_equal(new[key], same[key], err_msg=key)
+            assert not np.shares_memory(new[key], kept[key]) and same[key] is buffers[key]
+            np.testing.assert_array_equal(kept[key], before[key], err_msg=key)
+
+
+def test_metrics_of_one_env_equal_its_row_of_the_batched_metrics():
+    core = GridCore(TaskConfig(map="urban", battery_range=(20, 40)), 4, seed=2)
+    core.reset()
+    rng = np.random.default_rng(3)
+    for _ in range(25):
+        core.step(rng.integers(0, core.num_actions, size=4), active=~core.done)
+        batched = core.metrics()
+        for env in range(4):
+            one = core.metrics_of(env)
+            assert one.keys() == batched.keys() and "steps_to_0.55" in one
+            for key, value in one.items():
+                assert type(value) is type(batched[key][env].item()) and value == batched[key][env], key

@@ -13,15 +13,12 @@ from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.grid.env import GridCoverageEnv
 from hrgl_bench.envs.quadrotor import MapFrame, SceneParams, build_scene
 from hrgl_bench.envs.quadrotor.bench import format_quadrotor_rates, measure_map
-from hrgl_bench.envs.quadrotor.env import (
-    Outcome,
-    QuadrotorConfig,
-    QuadrotorCoverageEnv,
-    QuadrotorCoverageTask,
-    calibrate_flight,
-)
+from hrgl_bench.envs.quadrotor.config import Outcome, QuadrotorConfig
+from hrgl_bench.envs.quadrotor.energy import calibrate_flight
+from hrgl_bench.envs.quadrotor.env import QuadrotorCoverageEnv
 from hrgl_bench.envs.quadrotor.registration import quadrotor_env_id
 from hrgl_bench.envs.quadrotor.sensing import CameraModel, CameraSensor
+from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask
 from hrgl_bench.experiment.evaluate import run_episodes
 from hrgl_bench.maps.gridmap import GridMap
 from hrgl_bench.maps.loader import SHIPPED_MAPS, load_map, parse_map_text
@@ -349,7 +346,7 @@ def test_hover_holds_the_nominal_altitude(urban_task):
     task = urban_task
     task.reset()
     heights = []
-    # A tick hook sees every control tick (a hooked flight is the unhooked one: test_quadrotor_disturbances).
+    # A tick hook sees every control tick (a hooked flight is the unhooked one: tests/envs/quadrotor/test_disturbances.py).
     task.tick_hooks.append(lambda t: heights.append(float(t._xyz[2])))
     try:
         for _ in range(3):

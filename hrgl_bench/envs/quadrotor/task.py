@@ -1,0 +1,590 @@
+"""One quadrotor coverage environment: :class:`QuadrotorCoverageTask`, the grid's task in continuous flight.
+
+The map, the task parameters (:class:`~hrgl_bench.envs.config.TaskConfig`), the safety controller's move table,
+the coverage bookkeeping, the observation builder and the episode state are the shared task base's
+(:class:`~hrgl_bench.envs.task.CoverageTask`); only flight, sensing and the battery are new. The episode rules,
+actions and rewards are documented on the gymnasium env
+(:class:`~hrgl_bench.envs.quadrotor.env.QuadrotorCoverageEnv`), the battery units in
+:mod:`~hrgl_bench.envs.quadrotor.energy`.
+
+Sensing
+-------
+See :mod:`hrgl_bench.envs.quadrotor.sensing` for the footprint and line of sight. The camera covers what it sees
+whenever the vehicle enters a cell (or the footprint's ring count changes with height), and at the end of every
+action. As on the grid, nothing is seen before the first action: the camera switches on when the vehicle first
+leaves its start cell or its first action ends, whichever is first. It is off during a LAND descent (a landing
+step sees nothing on the grid).
+
+Where the variants can differ: views from the points where the vehicle enters a cell (see the sensing module);
+cells passed on a disturbed or timed-out flight; ``waypoint`` flights over any path, height and speed.
+
+Hooks
+-----
+Disturbances (wind, model errors, sensor noise; see :mod:`hrgl_bench.envs.quadrotor.disturbances`) plug in
+without touching the flight loop's code:
+
+* ``tick_hooks``: callables ``hook(task)`` run once per control tick, before the controller computes the rotor
+  thrusts (e.g. to write an external force into ``data.xfrc_applied``, or to move ``position_error``);
+* ``reset_hooks``: callables ``hook(task)`` run at every reset, after the vehicle is placed;
+* ``position_error`` (3,) m, zero by default: the error of the navigation position estimate (estimate = truth +
+  error; hooks write it in place). The waypoint follower, the arrival test, ``waypoint`` offsets and the cell
+  the agent observes (``pos``, and so the discrete move table) use the estimate; contacts, the camera, NFZ
+  entries, landing pads and the ``vehicle`` observation key use the truth. The follower gets the estimate by
+  being given the target shifted by ``-error`` (its position loop is then exactly that of a controller reading
+  the estimate; velocities stay true).
+
+With no hooks and a zero error the flight is exactly the unhooked one.
+
+Speed
+-----
+The flight loop (controller, physics and the per-tick checks) runs compiled in
+:mod:`~hrgl_bench.envs.quadrotor.flight`; Python sees only the ticks that raise an event.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from dm_control import mjcf
+
+from hrgl_bench.envs.actions import check_discrete_action, check_waypoint_action
+from hrgl_bench.envs.config import Action, TaskConfig
+from hrgl_bench.envs.quadrotor import flight
+from hrgl_bench.envs.quadrotor.config import (
+    CRASHES,
+    TERMINAL,
+    ActionMode,
+    Outcome,
+    QuadrotorConfig,
+    check_low_buildings,
+)
+from hrgl_bench.envs.quadrotor.controller import bind_follower
+from hrgl_bench.envs.quadrotor.energy import EnergyModel, calibrate_flight
+from hrgl_bench.envs.quadrotor.scene import build_task_scene, set_geom_rgba
+from hrgl_bench.envs.quadrotor.sensing import CameraModel, CameraSensor
+from hrgl_bench.envs.task import CoverageTask, StepResult
+from hrgl_bench.maps.gridmap import GridMap
+
+VEHICLE_STATE_SIZE = 13
+# MuJoCo's bad-value warnings, checked every control tick: on each it resets the data (or zeroes a bad ctrl),
+# so a diverged state would otherwise reappear as a vehicle standing on the start pad. All warnings are checked
+# at the start and end of every action.
+BAD_STATE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                      mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
+NEAR_GROUND = 1.0
+"""Height above the resting height (m) below which the flight loop tracks the touchdown speed."""
+ALL_WARNINGS = tuple(w for name, w in mujoco.mjtWarning.__members__.items() if name.startswith("mjWARN_"))
+
+TaskHook = Callable[["QuadrotorCoverageTask"], None]
+"""A tick or reset hook (see the module docstring): called with the task."""
+
+
+class QuadrotorCoverageTask(CoverageTask):
+    """One quadrotor coverage environment with the grid core's interface at ``num_envs = 1``.
+
+    It satisfies :class:`~hrgl_bench.agents.base.GridState` (``config, map, num_envs, num_actions, pos,
+    battery, coverage``) and mirrors :class:`~hrgl_bench.envs.grid.core.GridCore`'s ``reset / observe / step /
+    step_one / metrics / metrics_of / done``, so the grid's policies and episode runner drive it unchanged.
+    ``battery`` is a float number of grid action units (see :mod:`~hrgl_bench.envs.quadrotor.energy`).
+    """
+
+    battery_dtype = np.float64
+
+    def __init__(self, config: TaskConfig, quadrotor: QuadrotorConfig | None = None, *, seed: int | None = None,
+                 gmap: GridMap | None = None, render: bool = False):
+        # The base's mask rule is the grid's, over the grid's action set, on the cell the vehicle is in and its
+        # battery in grid action units: one implementation for both variants.
+        super().__init__(config, 1, gmap)
+        self.quad = quad = quadrotor or QuadrotorConfig()
+        check_low_buildings(self.map, quad.altitude)
+        self.mode = ActionMode(quad.action_mode)
+        self.render_enabled = render
+        self._build_flight(render)
+        self._obs["vehicle"] = np.zeros((1, VEHICLE_STATE_SIZE), dtype=np.float32)
+        self.nfz_entries = np.zeros(1, dtype=np.int32)
+        self.outcome = Outcome.RUNNING
+        self.divergence = ""
+        self.energy_used = 0.0
+        self.last_action_time = 0.0
+        self._renderer: mujoco.Renderer | None = None
+        self._target_ids: np.ndarray | None = None
+        self._vehicle_state = np.zeros(VEHICLE_STATE_SIZE, dtype=np.float32)
+        self.tick_hooks: list[TaskHook] = []
+        self.reset_hooks: list[TaskHook] = []
+        self.position_error = np.zeros(3)
+        self._nav_target = (0.0, 0.0, 0.0)
+        self.seed(seed)
+
+    # --- construction ---------------------------------------------------------------------------------
+
+    def _build_flight(self, render: bool) -> None:
+        """The scene, physics, follower, camera, energy model and the compiled flight loop's limits."""
+        config, quad = self.config, self.quad
+        self.scene = build_task_scene(self.map, quad.vehicle, quad.render_size, render,
+                                      config.sensor_half_size if config.random_targets else None)
+        self.frame = self.scene.frame
+        self.physics = mjcf.Physics.from_mjcf_model(self.scene.root)
+        self.model: mujoco.MjModel = self.physics.model.ptr
+        self.data: mujoco.MjData = self.physics.data.ptr
+        self.follower = bind_follower(self.model, self.data, quad.controller, self.scene.airframe_body,
+                                      quad.control_period)
+        self._bind_handles()
+        self.camera = (CameraModel.matching_grid(self.map.cell_size, config.sensor_half_size, quad.altitude)
+                       if quad.camera_fov is None else CameraModel.from_fov(self.map.cell_size, quad.camera_fov))
+        self.sensor = CameraSensor(self.model, self.data, self.map, self.frame, self.camera,
+                                   self.camera.rings(quad.ceiling), self._body,
+                                   quad.corner_tolerance * self.map.cell_size)
+        self.energy = EnergyModel.for_vehicle(quad.vehicle, quad.energy)
+        self.calibration = calibrate_flight(quad, float(self.map.cell_size))
+        self._timing()
+        self.world = self._world_box()
+        self._set_loop_limits()
+
+    def _bind_handles(self) -> None:
+        model, data, binding = self.model, self.data, self.follower.binding
+        self._body = binding.body_id
+        self._qpos = data.qpos[binding.qpos_adr:binding.qpos_adr + 7]
+        self._qvel = data.qvel[binding.qvel_adr:binding.qvel_adr + 6]
+        self._xyz = data.qpos[binding.qpos_adr:binding.qpos_adr + 3]
+        self._vehicle_geoms = frozenset(np.flatnonzero(model.geom_bodyid == self._body).tolist())
+        self._ground = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
+        self._loop = flight.FlightLoop.bind(model, data, self.follower, self.quad.control_period, BAD_STATE_WARNINGS)
+
+    def _timing(self) -> None:
+        quad, cal = self.quad, self.calibration
+        self.tick = quad.control_period * float(self.model.opt.timestep)
+        self.hold_ticks = max(1, int(round(cal.step_period / self.tick)))
+        self.timeout_ticks = max(1, int(math.ceil(quad.timeout_factor * cal.step_period / self.tick)))
+        self.waypoint_ticks = max(1, int(math.ceil(quad.timeout_factor * cal.step_period
+                                                   * max(1.0, quad.waypoint_reach) / self.tick)))
+        self.unit_energy = cal.unit_energy
+        self._rings_scale = self.camera.rings_scale()
+
+    def _set_loop_limits(self) -> None:
+        quad = self.quad
+        self._loop.set_limits(
+            self.world, self.frame, joules_per_tick=(self.energy.base_power * self.tick,
+                                                     self.energy.rotor_coef * self.tick),
+            unit_energy=self.unit_energy, rings_scale=self._rings_scale, max_rings=self.sensor.max_rings,
+            arrival=(quad.arrival_tolerance, quad.arrival_speed), near_ground=quad.vehicle.rest_height + NEAR_GROUND)
+
+    def _world_box(self) -> flight.WorldBox:
+        half_x, half_y = self.frame.half_extent
+        margin = self.scene.params.margin_cells * self.map.cell_size
+        tallest = float(self.map.heights.max()) if self.map.obstacle.any() else 0.0
+        return flight.WorldBox(half_x + margin, half_y + margin, -1.0, max(self.quad.ceiling, tallest) + 50.0)
+
+    # --- spaces ---------------------------------------------------------------------------------------
+
+    def vehicle_space(self) -> gym.spaces.Box:
+        """Bounds of the ``vehicle`` key: the world box, unit quaternions and the divergence limits, all of
+        which end the episode before they are crossed."""
+        box, speed, rate = self.world, self.quad.divergence_speed, self.quad.divergence_rate
+        low = [-box.x, -box.y, box.z_low, -1.0, -1.0, -1.0, -1.0] + [-speed] * 3 + [-rate] * 3
+        high = [box.x, box.y, box.z_high, 1.0, 1.0, 1.0, 1.0] + [speed] * 3 + [rate] * 3
+        return gym.spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
+
+    def observation_space(self) -> gym.spaces.Dict:
+        spaces = dict(self.observer.shape.space().spaces)
+        spaces["vehicle"] = self.vehicle_space()
+        return gym.spaces.Dict(spaces)
+
+    def action_space(self) -> gym.spaces.Space:
+        if self.mode is ActionMode.WAYPOINT:
+            return gym.spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+        return gym.spaces.Discrete(self.num_actions)
+
+    # --- episodes -------------------------------------------------------------------------------------
+
+    def reset(self, envs: np.ndarray | None = None, observe: bool = True) -> dict[str, np.ndarray] | None:
+        """Start a new episode (``envs`` may only name env 0); returns the observation buffers if asked."""
+        chosen = [0] if envs is None else np.asarray(envs).reshape(-1).tolist()
+        if any(env != 0 for env in chosen):
+            raise ValueError(f"a quadrotor task holds one env (0); cannot reset envs {chosen}")
+        if not chosen:
+            return self.observe() if observe else None
+        self._begin_episodes(np.zeros(1, dtype=np.int64))
+        self.nfz_entries[0] = 0
+        self.outcome, self.divergence = Outcome.RUNNING, ""
+        self.energy_used = self.last_action_time = 0.0
+        self._place_vehicle(*divmod(int(self.pos[0]), self.map.shape[1]))
+        for hook in self.reset_hooks:
+            hook(self)
+        self._sense_position()
+        return self.observe() if observe else None
+
+    def _place_vehicle(self, row: int, col: int) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+        x, y = self.frame.cell_to_xy(row, col)
+        self._qpos[:] = (x, y, self.quad.altitude, 1.0, 0.0, 0.0, 0.0)
+        self._qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        self.follower.reset()
+        self._nav_target = tuple(self._xyz.tolist())
+        self._start_cell = (row, col)
+        self._cell = (row, col)
+        self._rings = self._rings_at(self.quad.altitude)
+        self._armed = False
+        self._landing = False
+        self._in_nfz = False
+        self._step_reward = 0.0
+        self._vehicle_state = self._read_vehicle_state()
+
+    def observe(self) -> dict[str, np.ndarray]:
+        self.observer.build(self._obs, self.pos, self.coverage, self.battery)
+        self._obs["vehicle"][0] = self._vehicle_state
+        return self._obs
+
+    def observe_one(self, env: int = 0) -> dict[str, np.ndarray]:
+        obs = super().observe_one(env)
+        obs["vehicle"] = self._vehicle_state.copy()
+        return obs
+
+    # --- actions --------------------------------------------------------------------------------------
+
+    def budget(self) -> np.ndarray:
+        """(1,) whole grid actions the battery (or ``max_steps``) still allows."""
+        return np.minimum(np.floor(self.battery), self.max_steps - self.steps)
+
+    def action_masks(self) -> np.ndarray:
+        """(1, A) bool: the grid's allowed discrete actions now (:mod:`hrgl_bench.envs.masks`)."""
+        return self.masker(self.pos, self.budget())
+
+    def check_action(self, action) -> int | np.ndarray:
+        """The action as an int (discrete) or a float64 (3,) array (waypoint); ValueError if it is not one."""
+        if self.mode is ActionMode.WAYPOINT:
+            return check_waypoint_action(action)
+        return check_discrete_action(action, self.num_actions)
+
+    def step(self, actions, active: np.ndarray | None = None, *, checked: bool = False) -> StepResult:
+        """:meth:`GridCore.step` for the one env: ``actions`` is shape (1,) (discrete) or (1, 3) (waypoint).
+
+        ``checked`` is accepted for the grid core's signature; flight actions are always validated (it is
+        cheap next to the flight).
+        """
+        live = True if active is None else bool(np.asarray(active).reshape(-1)[0])
+        if not live:
+            zero = np.zeros(1, dtype=bool)
+            return StepResult(np.zeros(1), zero, zero.copy(), np.zeros(1, dtype=np.int32), zero.copy())
+        action = np.asarray(actions)
+        action = action.reshape(3) if self.mode is ActionMode.WAYPOINT else action.reshape(())
+        before = int(self.coverage.covered[0])
+        refused_before = int(self.safety_activations[0])
+        reward, terminated, truncated = self.step_one(action)
+        return StepResult(np.array([reward]), np.array([terminated]), np.array([truncated]),
+                          np.array([int(self.coverage.covered[0]) - before], dtype=np.int32),
+                          np.array([int(self.safety_activations[0]) > refused_before]))
+
+    def step_one(self, action) -> tuple[float, bool, bool]:
+        """Fly one action; returns (reward, terminated, truncated) like :meth:`GridCore.step_one`."""
+        if self.done[0]:
+            raise RuntimeError("the episode has ended; call reset first")
+        action = self.check_action(action)
+        self.steps[0] += 1
+        self._step_reward = 0.0
+        time_before = float(self.data.time)
+        refused = False
+        outcome = self._check_state()
+        if outcome is None:
+            if self.mode is ActionMode.WAYPOINT:
+                outcome = self._fly_waypoint(action)
+            else:
+                outcome, refused = self._fly_discrete(action)
+        if outcome is None:
+            outcome = self._finish_action()
+        if outcome is not Outcome.DIVERGED:
+            self._sense_position()
+        self.last_action_time = float(self.data.time) - time_before if outcome is not Outcome.DIVERGED else 0.0
+        return self._settle(outcome, refused)
+
+    def _fly_discrete(self, index: int) -> tuple[Outcome | None, bool]:
+        action = self.actions[index]
+        key = int(self.pos[0]) * self.num_actions + index
+        cell = int(self.moves.next_cell.flat[key])
+        refused = bool(self.moves.refused.flat[key])
+        row, col = divmod(cell, self.map.shape[1])
+        if bool(self.moves.lands.flat[key]):
+            return self._land(row, col), False
+        x, y = self.frame.cell_to_xy(row, col)
+        self._steer((x, y, self.quad.altitude))
+        if refused or action == Action.HOVER:
+            return self._fly(self.hold_ticks, arrive=False), refused
+        return self._fly(self.timeout_ticks, arrive=True), False
+
+    def _land(self, row: int, col: int) -> Outcome | None:
+        x, y = self.frame.cell_to_xy(row, col)
+        self._landing = True
+        self._steer((x, y, self.quad.vehicle.rest_height - self.quad.landing_depth))
+        outcome = self._fly(self.timeout_ticks, arrive=False)
+        # A descent that has not touched down by the timeout leaves the vehicle low; the next action climbs.
+        self._landing = False
+        return outcome
+
+    def _fly_waypoint(self, offset: np.ndarray) -> Outcome | None:
+        quad, cs = self.quad, self.map.cell_size
+        reach = quad.waypoint_reach * cs
+        target = self._xyz + self.position_error + offset * (reach, reach, quad.climb)
+        h, w = self.map.shape
+        (x_lo, y_hi), (x_hi, y_lo) = self.frame.cell_to_xy(0, 0), self.frame.cell_to_xy(h - 1, w - 1)
+        target[0] = min(max(target[0], x_lo), x_hi)
+        target[1] = min(max(target[1], y_lo), y_hi)
+        target[2] = min(max(target[2], 0.0), quad.ceiling)
+        self._steer(target)
+        return self._fly(self.waypoint_ticks, arrive=True)
+
+    def _steer(self, target) -> None:
+        """Fly to ``target``, given in the navigation frame (the follower gets it shifted by -position_error)."""
+        x, y, z = (float(v) for v in target)
+        self._nav_target = (x, y, z)
+        ex, ey, ez = self.position_error.tolist()
+        self.follower.set_target((x - ex, y - ey, z - ez))
+
+    def _sense_position(self) -> None:
+        """With a position error, the cell the agent observes (``pos``) is the navigation estimate's."""
+        if not self.position_error.any():
+            return
+        x, y, _ = (self._xyz + self.position_error).tolist()
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return
+        row, col = self.frame.xy_to_cell(x, y)
+        h, w = self.map.shape
+        self.pos[0] = min(max(row, 0), h - 1) * w + min(max(col, 0), w - 1)
+
+    # --- the flight loop (the hot path) ---------------------------------------------------------------
+
+    def _fly(self, max_ticks: int, arrive: bool) -> Outcome | None:
+        """Run the controller and physics for up to ``max_ticks`` control ticks; None when the flight ended
+        normally (arrival or the tick limit), else the outcome that ended the episode."""
+        battery, used = float(self.battery[0]), self.energy_used
+        try:
+            battery, used, outcome = self._ticks(max_ticks, arrive, battery, used)
+        finally:
+            self.battery[0], self.energy_used = max(battery, 0.0), used
+        return outcome
+
+    def _ticks(self, max_ticks: int, arrive: bool, battery: float,
+               used: float) -> tuple[float, float, Outcome | None]:
+        # The ticks run compiled (flight.fly_ticks); Python sees only the ticks that raise an event, and every
+        # tick when hooks must run between ticks.
+        loop, hooks = self._loop, self.tick_hooks
+        state = loop.state
+        (row, col), rings = self._cell, self._rings
+        state[flight.F_BATTERY], state[flight.F_USED] = battery, used
+        state[flight.F_ROW], state[flight.F_COL], state[flight.F_RINGS] = row, col, rings
+        state[flight.F_APPROACH] = math.hypot(*self._qvel[:3].tolist())
+        left = max_ticks
+        while left > 0:
+            if hooks:
+                for hook in hooks:
+                    hook(self)
+                ex, ey, ez = self.position_error.tolist()
+                nav_x, nav_y, nav_z = self._nav_target
+                self.follower.set_target((nav_x - ex, nav_y - ey, nav_z - ez))
+            ticks, events = loop.run(1 if hooks else left, arrive)
+            left -= ticks
+            if events:
+                outcome, stop = self._tick_events(events)
+                if stop:
+                    return float(state[flight.F_BATTERY]), float(state[flight.F_USED]), outcome
+        return float(state[flight.F_BATTERY]), float(state[flight.F_USED]), None
+
+    def _tick_events(self, events: int) -> tuple[Outcome | None, bool]:
+        """Handle the events of one tick, in :mod:`~hrgl_bench.envs.quadrotor.flight`'s order; returns the
+        outcome and whether the flight stops (an episode end, or arrival)."""
+        state = self._loop.state
+        if events & flight.EV_DIVERGED:
+            return self._diverged(self._divergence_reason()), True
+        if events & flight.EV_CONTACT:
+            outcome = self._contact_outcome(float(state[flight.F_CONTACT_APPROACH]))
+            if outcome is not None:
+                return outcome, True
+        if events & flight.EV_VIEW:
+            x, y, z = self._xyz.tolist()
+            cell = (int(state[flight.F_ROW]), int(state[flight.F_COL]))
+            outcome = self._enter(cell, int(state[flight.F_RINGS]), x, y, z)
+            if outcome is not None:
+                return outcome, True
+        if events & flight.EV_BATTERY:
+            return Outcome.BATTERY, True
+        return None, bool(events & flight.EV_ARRIVED)
+
+    def _enter(self, cell: tuple[int, int], rings: int, x: float, y: float, z: float) -> Outcome | None:
+        """The view changed: a new cell (NFZ bookkeeping, position) and/or a new footprint size."""
+        moved = cell != self._cell
+        self._cell, self._rings = cell, rings
+        if moved:
+            row, col = cell
+            h, w = self.map.shape
+            inside = 0 <= row < h and 0 <= col < w
+            self.pos[0] = min(max(row, 0), h - 1) * w + min(max(col, 0), w - 1)
+            if cell != self._start_cell:
+                self._armed = True
+            if inside and self.map.nfz[row, col] and not self._in_nfz:
+                self.nfz_entries[0] += 1
+                self._step_reward += self.config.reward.blocked
+                if self.quad.nfz_terminates:
+                    self._in_nfz = True
+                    return Outcome.NFZ
+            self._in_nfz = inside and bool(self.map.nfz[row, col])
+        self._sense(x, y, z)
+        return None
+
+    def _sense(self, x: float, y: float, z: float) -> None:
+        if not self._armed or self._landing:
+            return
+        row, col = self._cell
+        newly = self.sensor.cover(self.coverage, np.array((x, y, z)), row, col, self._rings, int(self.steps[0]))
+        self._step_reward += self.config.reward.coverage * newly
+
+    def _contact_outcome(self, approach: float) -> Outcome | None:
+        touchdown = False
+        for g1, g2 in self.data.contact.geom[:self.data.ncon].tolist():
+            if g1 in self._vehicle_geoms:
+                other = g2
+            elif g2 in self._vehicle_geoms:
+                other = g1
+            else:
+                continue
+            if other != self._ground:
+                return Outcome.COLLISION
+            touchdown = True
+        return self._touchdown(approach) if touchdown else None
+
+    def _touchdown(self, speed: float) -> Outcome:
+        row, col = self._cell
+        h, w = self.map.shape
+        on_pad = 0 <= row < h and 0 <= col < w and bool(self.map.landing[row, col])
+        if not on_pad:
+            return Outcome.GROUND
+        return Outcome.LANDED if speed <= self.quad.landing_speed else Outcome.HARD_LANDING
+
+    def _finish_action(self) -> Outcome | None:
+        """After a flight that did not end the episode: check the state, switch the camera on, take a view."""
+        outcome = self._check_state()
+        if outcome is not None:
+            return outcome
+        self._armed = True
+        x, y, z = self._xyz.tolist()
+        self._sense(x, y, z)
+        return None
+
+    # --- faults ---------------------------------------------------------------------------------------
+
+    def _check_state(self) -> Outcome | None:
+        reason = self._divergence_reason()
+        return None if not reason else self._diverged(reason)
+
+    def _divergence_reason(self) -> str:
+        """Empty if the state is sound, else why not (the checks every control tick cannot afford)."""
+        counts = self._loop.warning_counts
+        if counts.any():
+            raised = [warning.name for warning in ALL_WARNINGS if counts[int(warning)]]
+            return f"MuJoCo warning(s) {', '.join(raised)}"
+        if not (np.isfinite(self._qpos).all() and np.isfinite(self._qvel).all()):
+            return "non-finite position or velocity"
+        speed = float(np.linalg.norm(self._qvel[:3]))
+        if speed > self.quad.divergence_speed:
+            return f"speed {speed:.3g} m/s exceeds divergence_speed {self.quad.divergence_speed:g}"
+        rate = float(np.abs(self._qvel[3:]).max())
+        if rate > self.quad.divergence_rate:
+            return f"body rate {rate:.3g} rad/s exceeds divergence_rate {self.quad.divergence_rate:g}"
+        x, y, z = self._xyz.tolist()
+        box = self.world
+        if not (-box.x < x < box.x and -box.y < y < box.y and box.z_low < z < box.z_high):
+            return f"left the world box at ({x:.3g}, {y:.3g}, {z:.3g})"
+        return ""
+
+    def _diverged(self, reason: str) -> Outcome:
+        self.divergence = reason
+        return Outcome.DIVERGED
+
+    def _read_vehicle_state(self) -> np.ndarray:
+        return np.concatenate([self._qpos, self._qvel]).astype(np.float32)
+
+    # --- rewards and bookkeeping ----------------------------------------------------------------------
+
+    def _settle(self, outcome: Outcome | None, refused: bool) -> tuple[float, bool, bool]:
+        rewards = self.config.reward
+        reward = self._step_reward
+        outcome = outcome or Outcome.RUNNING
+        if outcome is Outcome.LANDED:
+            self.landed[0] = True
+        else:
+            reward += rewards.step
+        if refused:
+            reward += rewards.blocked
+            self.safety_activations[0] += 1
+        if outcome in CRASHES:
+            self.crashed[0] = True
+        if outcome in CRASHES or outcome is Outcome.NFZ:
+            reward += rewards.crash
+        terminated = outcome in TERMINAL
+        truncated = outcome is Outcome.DIVERGED
+        if not terminated and not truncated and int(self.steps[0]) >= self.max_steps:
+            truncated, outcome = True, Outcome.MAX_STEPS
+        # The vehicle key keeps the last sound state, so no observation ever holds NaN or leaves its space.
+        if outcome is not Outcome.DIVERGED and not self._divergence_reason():
+            self._vehicle_state = self._read_vehicle_state()
+        self.outcome = outcome
+        self.return_reward[0] += reward
+        self.done[0] = terminated or truncated
+        return reward, terminated, truncated
+
+    def metrics(self) -> dict[str, np.ndarray]:
+        """:meth:`CoverageTask.metrics` plus the flight's numeric ones (arrays of shape (1,))."""
+        out = super().metrics()
+        out.update({key: np.array([value]) for key, value in self._flight_metrics().items()
+                    if not isinstance(value, str)})
+        return out
+
+    def metrics_of(self, env: int = 0) -> dict[str, Any]:
+        """The task's per-episode metrics (:meth:`CoverageTask.metric_columns`) plus the flight's."""
+        out: dict[str, Any] = super().metrics_of(env)
+        out.update(self._flight_metrics())
+        return out
+
+    def _flight_metrics(self) -> dict[str, Any]:
+        """termination, divergence, nfz_entries, flight_time (s), energy (J), action_time (s of the last action)."""
+        return {"termination": self.outcome.value, "divergence": self.divergence,
+                "nfz_entries": int(self.nfz_entries[0]), "flight_time": float(self.data.time),
+                "energy": float(self.energy_used), "action_time": float(self.last_action_time)}
+
+    def estimated_position(self) -> np.ndarray:
+        """The navigation estimate of the vehicle's position (world m): the truth plus ``position_error``. What a
+        policy flying ``waypoint`` offsets should aim from (the offsets are taken from it)."""
+        return self._xyz + self.position_error
+
+    # --- rendering ------------------------------------------------------------------------------------
+
+    def render(self) -> np.ndarray:
+        """The top camera's view, ``render_size`` (height, width, 3) uint8, targets coloured by coverage."""
+        if not self.render_enabled:
+            raise RuntimeError("this task was built without render=True: its scene has no target geoms")
+        if self._renderer is None:
+            height, width = self.quad.render_size
+            self._renderer = mujoco.Renderer(self.model, height, width)
+            self._target_ids = self.scene.target_geom_ids(self.model)
+        self._recolour_targets()
+        self._renderer.update_scene(self.data, camera=self.scene.top_camera_name)
+        return self._renderer.render()
+
+    def _recolour_targets(self) -> None:
+        ids, params = self._target_ids, self.scene.params
+        targets, uncovered = self.coverage.target_map(0), self.coverage.uncovered_map(0)
+        hidden = params.target_rgba[:3] + (0.0,)
+        set_geom_rgba(self.model, ids[~targets], hidden)
+        set_geom_rgba(self.model, ids[targets & uncovered], params.target_rgba)
+        set_geom_rgba(self.model, ids[targets & ~uncovered], params.covered_rgba)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def _rings_at(self, height: float) -> int:
+        return min(max(self.camera.rings(height), 0), self.sensor.max_rings)
