@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.maps.generator import sample_targets
 from hrgl_bench.maps.gridmap import GridMap
 
 BANK = 64
@@ -65,8 +66,6 @@ class EpisodeStarts:
         """The map's targets, or with ``random_targets`` one freshly generated layer per env."""
         if not self.config.random_targets:
             return self.map.target
-        from hrgl_bench.maps.generator import sample_targets
-
         return np.stack([sample_targets(self.map, self.rngs[i], self.config.target_fraction,
                                         self.config.sensor_half_size, line_of_sight=self.config.line_of_sight)
                          for i in envs.tolist()])

@@ -17,6 +17,7 @@ from gymnasium.vector.utils import batch_space
 from hrgl_bench.envs.actions import check_discrete_action
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.envs.grid.render import render_map_rgb
 from hrgl_bench.envs.task import check_render_mode, make_task_config
 from hrgl_bench.maps.gridmap import GridMap
 
@@ -84,8 +85,6 @@ class GridCoverageEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from hrgl_bench.envs.grid.render import render_map_rgb
-
         return render_map_rgb(self.map, uncovered=self.core.coverage.uncovered_map(0),
                               targets=self.core.coverage.target_map(0),
                               position=self.core.cell_of(0), trajectory=self._trajectory,
@@ -165,8 +164,6 @@ class GridCoverageVectorEnv(VectorEnv):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from hrgl_bench.envs.grid.render import render_map_rgb
-
         return tuple(render_map_rgb(self.core.map, uncovered=self.core.coverage.uncovered_map(i),
                                     targets=self.core.coverage.target_map(i), position=self.core.cell_of(i),
                                     footprint_half_size=self.config.sensor_half_size)

@@ -206,6 +206,7 @@ def save_png(rgb: np.ndarray, path: str | Path) -> Path:
     arr = np.asarray(rgb)
     if arr.dtype != np.uint8 or arr.ndim != 3 or arr.shape[2] != 3:
         raise ValueError(f"expected an (H, W, 3) uint8 image, got {arr.dtype} {arr.shape}")
+    # Lazy: storage imports torch, too costly for every env import.
     from hrgl_bench.storage import atomic_write
 
     return atomic_write(path, lambda handle: Image.fromarray(arr).save(handle, format="PNG", optimize=True))
