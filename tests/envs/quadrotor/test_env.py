@@ -346,7 +346,7 @@ def test_hover_holds_the_nominal_altitude(urban_task):
     task = urban_task
     task.reset()
     heights = []
-    # A tick hook sees every control tick (a hooked flight is the unhooked one: tests/envs/quadrotor/test_disturbances.py).
+    # A tick hook sees every control tick (a hooked flight is the unhooked one: quadrotor/test_disturbances.py).
     task.tick_hooks.append(lambda t: heights.append(float(t._xyz[2])))
     try:
         for _ in range(3):
