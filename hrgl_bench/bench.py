@@ -192,8 +192,8 @@ def training_rates(methods: tuple[str, ...], map_name: str = "urban", env_steps:
     coverage of ``milestone``, or None when the budget ends first.
     """
     from hrgl_bench.agents.dqn.learner import configure_torch, resolve_device
+    from hrgl_bench.agents.factory import build_agent, method_config
     from hrgl_bench.experiment.train import TrainConfig, train
-    from hrgl_bench.methods import build_agent, method_config
 
     configure_torch(1)
     device = resolve_device(device)

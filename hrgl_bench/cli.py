@@ -10,6 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from hrgl_bench import __version__
+from hrgl_bench.agents.registry import LEARNED
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -86,8 +87,6 @@ def _map_names(text: str) -> tuple[str, ...]:
 
 
 def _method_names(text: str) -> tuple[str, ...]:
-    from hrgl_bench.methods import LEARNED
-
     names = tuple(n.strip() for n in text.split(","))
     unknown = [n for n in names if n not in LEARNED]
     if unknown:
@@ -145,7 +144,7 @@ def _map_task(args: argparse.Namespace, map_spec: str):
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from hrgl_bench.agents.registry import make_reference_policy
+    from hrgl_bench.agents.planners import make_reference_policy
     from hrgl_bench.envs.grid.core import GridCore
     from hrgl_bench.envs.grid.render import render_map_rgb, save_png
     from hrgl_bench.experiment.evaluate import run_episodes
@@ -356,8 +355,8 @@ def _add_bench(sub) -> None:
     bench.add_argument("--height", type=_positive_int, default=480, help="render: height of each view (default: 480)")
     bench.add_argument("--frames", type=_positive_int, default=60, help="render: frames per measurement (default: 60)")
     bench.add_argument("--steps", type=_positive_int, default=2000, help="mcap: steps to log (default: 2000)")
-    bench.add_argument("--methods", type=_method_names, default=("hrl", "achmp", "hrgl", "flat"),
-                       help="train: methods (default: hrl,achmp,hrgl,flat)")
+    bench.add_argument("--methods", type=_method_names, default=LEARNED,
+                       help=f"train: methods (default: {','.join(LEARNED)})")
     bench.add_argument("--env-steps", type=_positive_int, default=20_000,
                        help="train: env steps per method (default: 20000)")
     bench.add_argument("--grid-steps", type=_positive_int, default=10_000_000,

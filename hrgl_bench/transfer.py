@@ -55,8 +55,8 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from hrgl_bench.agents.registry import HIERARCHICAL, LEARNED
 from hrgl_bench.envs.config import TaskConfig
-from hrgl_bench.methods import HIERARCHICAL, LEARNED
 
 EVAL_SEED_BASE = 50_000
 """Episodes of job seed S are drawn with seed EVAL_SEED_BASE + S: the runner's final evaluation's seed."""
@@ -147,7 +147,7 @@ class SubgoalWaypointPolicy:
         _require_waypoint_task(state)
         # The agent's per-task option state: evaluation never calls its observe(), which is where it would ask for
         # a new decision, so this wrapper asks (the agent then decides in act(), exactly as on the grid).
-        context = self.agent._context(state)
+        context = self.agent.option_state(state)
         pos = int(state.pos[0])
         if not context.returning[0] and (pos == int(context.subgoal[0]) or self._since_decision >= self.horizon):
             context.needs_decision[0] = True
@@ -189,7 +189,7 @@ def quadrotor_config(mode: str, render_size: tuple[int, int] | None = None):
 def build_policy(base: str, seed: int, task: TaskConfig, checkpoint: Path | None, mode: str,
                  method: str | None = None):
     """The policy of a job for ``mode``: a learned agent from its checkpoint, or a classical reference."""
-    from hrgl_bench.agents.registry import make_reference_policy
+    from hrgl_bench.agents.planners import make_reference_policy
     from hrgl_bench.experiment.job import load_agent
 
     if mode == "subgoal" and base not in HIERARCHICAL:

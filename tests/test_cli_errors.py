@@ -233,7 +233,7 @@ def test_messages_name_what_is_wrong(files, tmp_path, monkeypatch):
 
 
 def test_a_bit_flipped_mcap_is_reported_as_damaged_not_as_a_dead_writer(tmp_path):
-    from hrgl_bench.agents.registry import make_reference_policy
+    from hrgl_bench.agents.planners import make_reference_policy
     from hrgl_bench.envs.config import task_config_for_map
     from hrgl_bench.envs.grid.core import GridCore
     from hrgl_bench.media.mcap_log import McapReadError, log_grid_rollout, read_mcap

@@ -168,7 +168,7 @@ def test_the_dqn_update_adds_the_extra_loss_to_l_td():
 
 
 def _hrgl_agent(**params):
-    from hrgl_bench.methods import build_agent, method_config
+    from hrgl_bench.agents.factory import build_agent, method_config
 
     task = TaskConfig(map="urban", battery_range=(50, 100), global_pool=3)
     return build_agent("hrgl", method_config("hrgl", params, 0), task, 0)

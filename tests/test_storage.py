@@ -14,9 +14,9 @@ import pytest
 import torch
 
 from hrgl_bench import storage
+from hrgl_bench.agents.factory import build_agent, method_config
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.experiment.job import JobSpec, load_agent, save_agent
-from hrgl_bench.methods import build_agent, method_config
 from hrgl_bench.storage import (
     CheckpointError,
     atomic_write,

@@ -13,10 +13,10 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+from hrgl_bench.agents.factory import build_agent, method_config  # noqa: E402
 from hrgl_bench.envs.config import task_config_for_map  # noqa: E402
 from hrgl_bench.experiment.job import JobSpec, save_agent  # noqa: E402
 from hrgl_bench.media.video import read_video  # noqa: E402
-from hrgl_bench.methods import build_agent, method_config  # noqa: E402
 from hrgl_bench.runner.run import RunOptions, run_benchmark  # noqa: E402
 from hrgl_bench.transfer import (  # noqa: E402
     TRANSFER_COLUMNS,

@@ -9,17 +9,11 @@ import numpy as np
 
 from hrgl_bench.agents.base import GridState
 from hrgl_bench.agents.dqn.learner import DoubleDQN, DQNConfig
-from hrgl_bench.agents.dqn.networks import ObsSpec
-from hrgl_bench.envs.grid.core import StepResult
+from hrgl_bench.agents.dqn.networks import ObsSpec, subset
+from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.envs.grid.core import GridCore, StepResult
 
 FLAT_KEYS = ("local", "global", "battery", "position")
-
-
-def subset(obs: dict[str, np.ndarray], keys: tuple[str, ...], rows: np.ndarray | None = None) -> dict:
-    """The named keys of a batched observation, optionally only some rows (views where possible)."""
-    if rows is None:
-        return {k: obs[k] for k in keys}
-    return {k: obs[k][rows] for k in keys}
 
 
 def task_mask(state: GridState) -> np.ndarray | None:
@@ -39,6 +33,15 @@ class FlatDQNAgent:
                  device: str = "cpu"):
         self.spec = ObsSpec(tuple(k for k in obs_spec.keys if k.name in FLAT_KEYS))
         self.dqn = DoubleDQN(self.spec, num_actions, config or DQNConfig(), device)
+
+    @classmethod
+    def for_task(cls, task: TaskConfig, config: DQNConfig, core: GridCore, device: str = "cpu") -> FlatDQNAgent:
+        """The agent for ``task``, its layout read off ``core``'s observation."""
+        return cls(ObsSpec.from_space(core.observation_shape.space()), core.num_actions, config, device)
+
+    def learners(self) -> dict[str, DoubleDQN]:
+        """Its learner by level name (one level)."""
+        return {"dqn": self.dqn}
 
     def begin_episodes(self, state: GridState, envs: np.ndarray) -> None:
         return None

@@ -45,7 +45,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import breadth_first_order
 
-from hrgl_bench.agents.base import GridState
+from hrgl_bench.agents.base import GridState, Policy, RandomPolicy
+from hrgl_bench.agents.registry import REFERENCE_POLICIES
 from hrgl_bench.envs.config import MOVES, Action
 from hrgl_bench.envs.grid.core import sensor_cells
 from hrgl_bench.envs.masks import UNREACHABLE, ActionMasker
@@ -519,3 +520,17 @@ class BoustrophedonPlanner(_ReferencePlanner):
             # Reachable only from another landing zone's component, not from here.
             self._index[env] += 1
         return None
+
+
+PLANNERS = {cls.name: cls for cls in (GreedyFrontierPlanner, BoustrophedonPlanner)}
+"""The classical planners by their registry name (:mod:`hrgl_bench.agents.registry`)."""
+
+
+def make_reference_policy(name: str, seed: int = 0) -> Policy:
+    """A policy that needs no training: a classical planner (deterministic) or the random floor."""
+    key = name.lower()
+    if key == RandomPolicy.name:
+        return RandomPolicy(seed)
+    if key not in PLANNERS or key not in REFERENCE_POLICIES:
+        raise ValueError(f"unknown reference policy '{name}' (valid: {', '.join(REFERENCE_POLICIES)})")
+    return PLANNERS[key]()

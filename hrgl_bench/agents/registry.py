@@ -1,23 +1,72 @@
-"""Names of the policies the runner and the command line can build."""
+"""The method registry: the one table that names every method with its facts.
+
+Everything that names a method reads it here: the suite loader (labels, which families exist), the
+catalogue (descriptions), the plots (colours), the command line (the learned methods), the job (which
+methods learn, which are hierarchical) and the hierarchy itself (what each of its variants adds).
+:mod:`hrgl_bench.agents.factory` turns an entry into a config and an agent: the config class and builder
+follow from the entry's ``kind``, and a reference is the policy of that name
+(:func:`hrgl_bench.agents.planners.make_reference_policy`).
+
+Adding a method: its module, and one entry below. This module is plain data and imports nothing from the
+package, so anything may read it cheaply (the command line builds its parser from it) and the hierarchy's
+config can read its own variants here (model: BenchMARL's algorithm registry, where one entry names the
+algorithm and its capabilities).
+"""
 
 from __future__ import annotations
 
-from hrgl_bench.agents.base import Policy, RandomPolicy
+from dataclasses import dataclass
+from typing import Literal
 
-REFERENCE_POLICIES = ("greedy", "boustrophedon", "random")
+Kind = Literal["hierarchical", "learned", "reference"]
+"""'hierarchical': a variant of :class:`~hrgl_bench.agents.hierarchy.agent.HierarchicalAgent` (HierarchyConfig);
+'learned': the flat Double DQN (DQNConfig); 'reference': a policy that needs no training (no config)."""
 
 
-def make_reference_policy(name: str, seed: int = 0) -> Policy:
-    """A policy that needs no training: a classical planner or the random floor."""
-    key = name.lower()
-    if key == "random":
-        return RandomPolicy(seed)
-    if key == "greedy":
-        from hrgl_bench.agents.planners import GreedyFrontierPlanner
+@dataclass(frozen=True)
+class MethodSpec:
+    """One method's facts."""
 
-        return GreedyFrontierPlanner()
-    if key == "boustrophedon":
-        from hrgl_bench.agents.planners import BoustrophedonPlanner
+    name: str
+    """The method family's name: a suite's ``base``, the job's and the checkpoint's ``base``."""
+    label: str
+    """Its row label in tables and legends (a suite may give its own)."""
+    description: str
+    """One line for ``hrgl-bench list``."""
+    colour: str
+    """Its matplotlib colour in every figure (the paper's Fig. 9, where HRGL is blue)."""
+    kind: Kind
+    adjacency: bool = False
+    """Hierarchical: trains the adjacency network psi and adds its loss (ACHMP's addition)."""
+    landmarks: bool = False
+    """Hierarchical: coverage and target landmarks and the landmark loss (HRGL's addition)."""
 
-        return BoustrophedonPlanner()
-    raise ValueError(f"unknown reference policy '{name}' (valid: {', '.join(REFERENCE_POLICIES)})")
+    @property
+    def learns(self) -> bool:
+        return self.kind != "reference"
+
+
+METHODS: dict[str, MethodSpec] = {m.name: m for m in (
+    MethodSpec("hrl", "HRL", "hierarchical DDQN baseline: a high level picks subgoals every k steps, a low level "
+               "reaches them", "tab:green", "hierarchical"),
+    MethodSpec("achmp", "ACHMP", "HRL plus the adjacency network and its loss, keeping subgoals k-step reachable "
+               "(paper stage one)", "tab:orange", "hierarchical", adjacency=True),
+    MethodSpec("hrgl", "HRGL", "ACHMP plus coverage and target landmarks that guide the high level globally "
+               "(paper stage two)", "tab:blue", "hierarchical", adjacency=True, landmarks=True),
+    MethodSpec("flat", "Flat DDQN", "a single Double DQN over primitive actions (reference)", "tab:purple",
+               "learned"),
+    MethodSpec("greedy", "Greedy frontier", "classical planner: fly to the nearest cell that sees uncovered targets, "
+               "land before the battery runs out (reference)", "tab:brown", "reference"),
+    MethodSpec("boustrophedon", "Boustrophedon", "classical lawnmower sweep with a return to land (reference)",
+               "tab:gray", "reference"),
+    MethodSpec("random", "Random", "uniformly random actions (floor reference)", "tab:olive", "reference"),
+)}
+
+METHOD_BASES: tuple[str, ...] = tuple(METHODS)
+HIERARCHICAL: tuple[str, ...] = tuple(n for n, m in METHODS.items() if m.kind == "hierarchical")
+LEARNED: tuple[str, ...] = tuple(n for n, m in METHODS.items() if m.learns)
+REFERENCE_POLICIES: tuple[str, ...] = tuple(n for n, m in METHODS.items() if m.kind == "reference")
+LABELS: dict[str, str] = {n: m.label for n, m in METHODS.items()}
+COLOURS: dict[str, str] = {n: m.colour for n, m in METHODS.items()}
+DESCRIPTIONS: dict[str, str] = {n: m.description for n, m in METHODS.items()}
+

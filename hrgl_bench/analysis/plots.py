@@ -18,14 +18,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from hrgl_bench.agents.registry import COLOURS as METHOD_COLOURS  # noqa: E402
 from hrgl_bench.analysis.report import build_table, suite_metrics  # noqa: E402
 from hrgl_bench.analysis.stats import curve_band, iqm  # noqa: E402
 from hrgl_bench.runner import results as res  # noqa: E402
 from hrgl_bench.storage import atomic_write  # noqa: E402
 
-# Colours follow the paper's Fig. 9, where HRGL is blue.
-COLOURS = {"hrgl": "tab:blue", "achmp": "tab:orange", "hrl": "tab:green", "flat": "tab:purple",
-           "greedy": "tab:brown", "boustrophedon": "tab:gray", "random": "tab:olive"}
+COLOURS = METHOD_COLOURS  # the registry's (the paper's Fig. 9, where HRGL is blue)
 FIG_SIZE = (7.0, 4.2)
 DPI = 110
 

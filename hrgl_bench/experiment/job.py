@@ -18,13 +18,14 @@ import numpy as np
 import torch
 
 from hrgl_bench.agents.dqn.learner import resolve_device
+from hrgl_bench.agents.factory import build_agent, method_config
 from hrgl_bench.agents.hierarchy.pretrain import pretrained_low_level
+from hrgl_bench.agents.registry import HIERARCHICAL, LEARNED, METHOD_BASES
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.experiment.evaluate import run_episodes
 from hrgl_bench.experiment.train import CurvePoint, TrainConfig, pretrain_low_level, summarise, train
-from hrgl_bench.methods import HIERARCHICAL, LEARNED, build_agent, method_config
 from hrgl_bench.seeding import stream
 from hrgl_bench.storage import CheckpointError, read_checkpoint, write_checkpoint
 
@@ -149,8 +150,6 @@ class CheckpointLayoutError(CheckpointError):
 
 def _checked_payload(path: Path, payload: dict[str, Any]) -> dict[str, Any]:
     """The payload's header fields, type-checked, so a damaged file fails here with its name, not deep inside."""
-    from hrgl_bench.methods import METHOD_BASES
-
     expected = {"base": str, "method": str, "params": dict, "seed": int, "layout": dict, "state": dict}
     for key, kind in expected.items():
         if not isinstance(payload.get(key), kind) or isinstance(payload.get(key), bool):

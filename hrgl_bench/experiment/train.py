@@ -11,12 +11,12 @@ from typing import Any, Protocol
 import numpy as np
 
 from hrgl_bench.agents.base import GridState
+from hrgl_bench.agents.factory import build_agent
 from hrgl_bench.agents.hierarchy.pretrain import PRETRAIN_ENVS, PRETRAIN_SEED
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore, StepResult
 from hrgl_bench.experiment.evaluate import EpisodeLog, run_episodes
 from hrgl_bench.maps.gridmap import GridMap
-from hrgl_bench.methods import build_agent
 from hrgl_bench.rollout import Began, rollout
 from hrgl_bench.seeding import stream
 

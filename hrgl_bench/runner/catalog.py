@@ -5,20 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TextIO
 
-from hrgl_bench.methods import METHOD_BASES
+from hrgl_bench.agents.registry import DESCRIPTIONS, METHOD_BASES
 from hrgl_bench.runner.profiles import PROFILES
 from hrgl_bench.runner.suites import Suite, SuiteError, available_suites, load_suite
 
-METHOD_DESCRIPTIONS = {
-    "hrl": "hierarchical DDQN baseline: a high level picks subgoals every k steps, a low level reaches them",
-    "achmp": "HRL plus the adjacency network and its loss, keeping subgoals k-step reachable (paper stage one)",
-    "hrgl": "ACHMP plus coverage and target landmarks that guide the high level globally (paper stage two)",
-    "flat": "a single Double DQN over primitive actions (reference)",
-    "greedy": "classical planner: fly to the nearest cell that sees uncovered targets, land before the battery "
-              "runs out (reference)",
-    "boustrophedon": "classical lawnmower sweep with a return to land (reference)",
-    "random": "uniformly random actions (floor reference)",
-}
+METHOD_DESCRIPTIONS = DESCRIPTIONS  # the registry's
 
 
 def _suite_lines(name: str, path: Path) -> list[str]:

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import TextIO
 
 from hrgl_bench.agents.dqn.learner import resolve_device
-from hrgl_bench.methods import LEARNED
+from hrgl_bench.agents.registry import LEARNED
 from hrgl_bench.runner import results as res
 from hrgl_bench.runner.executor import DEFAULT_JOB_FUNCTION, Executor, JobFinished, JobTask, make_executor
 from hrgl_bench.runner.profiles import DEFAULT_PROFILE, check_profile

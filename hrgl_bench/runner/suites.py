@@ -26,11 +26,13 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from hrgl_bench.agents.factory import method_config
+from hrgl_bench.agents.registry import HIERARCHICAL, LABELS, LEARNED, METHOD_BASES
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.experiment.job import JobSpec
-from hrgl_bench.methods import HIERARCHICAL, LEARNED, METHOD_BASES, ConfigError, dataclass_from_dict, method_config
 from hrgl_bench.runner.profiles import PROFILES, ProfileBudget
 from hrgl_bench.runner.tomlkeys import KeyLines
+from hrgl_bench.typed import ConfigError, dataclass_from_dict
 
 SUITES_ENV = "HRGL_BENCH_SUITES"
 METHOD_NAME = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -38,8 +40,7 @@ TOP_LEVEL = ("suite", "env", "learner", "hierarchy", "methods", "profiles", "gen
 METHOD_KEYS = ("base", "label", "params")
 # The runner owns these: every job gets its own seed, and a method's family is its base.
 RUNNER_OWNED = ("seed", "method")
-METHOD_LABELS = {"hrl": "HRL", "achmp": "ACHMP", "hrgl": "HRGL", "flat": "Flat DDQN",
-                 "greedy": "Greedy frontier", "boustrophedon": "Boustrophedon", "random": "Random"}
+METHOD_LABELS = LABELS  # the registry's
 PAPER_METRICS = ("coverage", "arrival", "steps")
 
 
@@ -236,7 +237,7 @@ def resolved_params(base: str, learner: dict[str, Any], hierarchy: dict[str, Any
     """Layering: shared learner, each level's own defaults (:data:`LEVEL_DEFAULTS`), shared hierarchy (with k),
     profile overrides, then the method's own. A level's own default (the low level's learning rate) sits
     above the shared ``[learner]`` table; a suite changes it in ``[hierarchy.high]`` / ``[hierarchy.low]``."""
-    from hrgl_bench.agents.hierarchy.agent import LEVEL_DEFAULTS
+    from hrgl_bench.agents.hierarchy.config import LEVEL_DEFAULTS
 
     if base not in LEARNED:
         return copy.deepcopy(own)

@@ -7,8 +7,8 @@ import pytest
 
 from hrgl_bench.agents.dqn.learner import DQNConfig
 from hrgl_bench.agents.hierarchy.adjacency import AdjacencyConfig
-from hrgl_bench.agents.hierarchy.agent import HierarchyConfig, LandmarkConfig
-from hrgl_bench.methods import ConfigError
+from hrgl_bench.agents.hierarchy.config import HierarchyConfig, LandmarkConfig
+from hrgl_bench.typed import ConfigError
 
 
 @pytest.mark.parametrize("cls,field,value", [

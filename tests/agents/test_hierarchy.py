@@ -8,7 +8,11 @@ import torch
 
 from hrgl_bench.agents.base import RandomPolicy
 from hrgl_bench.agents.dqn.networks import ObsSpec
-from hrgl_bench.agents.hierarchy.agent import HierarchicalAgent, HierarchyConfig
+
+# Targets in four separate places around two buildings; a random walk from the pad sees few of them.
+from hrgl_bench.agents.factory import build_agent, method_config
+from hrgl_bench.agents.hierarchy.agent import HierarchicalAgent
+from hrgl_bench.agents.hierarchy.config import HierarchyConfig
 from hrgl_bench.agents.hierarchy.subgoals import build_subgoal_space
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
@@ -17,7 +21,7 @@ from hrgl_bench.experiment.evaluate import run_episodes
 from hrgl_bench.experiment.job import CheckpointLayoutError, JobSpec, load_agent, save_agent
 from hrgl_bench.experiment.train import TrainConfig, train
 from hrgl_bench.maps.loader import parse_map_text
-from hrgl_bench.methods import ConfigError, build_agent, method_config
+from hrgl_bench.typed import ConfigError
 
 # Targets in four separate places around two buildings; a random walk from the pad sees few of them.
 TINY = """\
@@ -102,7 +106,7 @@ def test_options_end_after_k_steps_or_on_arrival_with_smdp_discounting():
     core = tiny_core()
     obs = core.reset()
     agent.begin_episodes(core, np.arange(1))
-    ctx = agent._context(core)
+    ctx = agent.option_state(core)
     agent.act(obs, core, explore=True)
     ctx.subgoal[0] = core.map.shape[1] * 7 + 9  # far away: the option must time out at k = 3
     ctx.returning[0] = False
@@ -131,7 +135,7 @@ def test_return_and_land_flies_home_and_lands():
     core = tiny_core()
     obs = core.reset()
     agent.begin_episodes(core, np.arange(1))
-    ctx = agent._context(core)
+    ctx = agent.option_state(core)
     ctx.needs_decision[0] = False
     ctx.returning[0] = True
     ctx.subgoal[0] = core.pos[0]  # already on its landing subgoal

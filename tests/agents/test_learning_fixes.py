@@ -9,11 +9,11 @@ from scipy.sparse.csgraph import dijkstra
 
 from hrgl_bench.agents.dqn.learner import DoubleDQN, DQNConfig
 from hrgl_bench.agents.dqn.networks import KeySpec, ObsSpec
+from hrgl_bench.agents.factory import build_agent, method_config
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.experiment.evaluate import run_episodes
 from hrgl_bench.maps.loader import parse_map_text
-from hrgl_bench.methods import build_agent, method_config
 from hrgl_bench.runner.suites import load_suites
 from tests.agents.test_hierarchy import TINY, count_decisions, explore_steps, make_agent, tiny_core
 
@@ -153,7 +153,7 @@ def test_the_target_landmark_switch_adds_or_removes_the_queue_from_planning(use_
     core = tiny_core()
     obs = core.reset()
     agent.begin_episodes(core, np.arange(1))
-    ctx = agent._context(core)
+    ctx = agent.option_state(core)
     target_cells = np.flatnonzero(core.map.target.reshape(-1))[:3]
     ctx.queues[0].offer(target_cells, np.array([3.0, 2.0, 1.0]))
     shown = agent.current_landmarks(core)

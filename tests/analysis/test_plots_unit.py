@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hrgl_bench.agents.registry import make_reference_policy
+from hrgl_bench.agents.planners import make_reference_policy
 from hrgl_bench.analysis.plots import uncovered_after
 from hrgl_bench.envs.config import task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore

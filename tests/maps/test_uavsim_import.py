@@ -14,7 +14,7 @@ import pytest
 from PIL import Image
 
 import hrgl_bench  # noqa: F401  (registers the env ids)
-from hrgl_bench.agents.registry import make_reference_policy
+from hrgl_bench.agents.planners import make_reference_policy
 from hrgl_bench.cli import main as cli_main
 from hrgl_bench.envs.config import Action, TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore

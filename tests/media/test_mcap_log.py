@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hrgl_bench.agents.registry import make_reference_policy
+from hrgl_bench.agents.planners import make_reference_policy
 from hrgl_bench.cli import main as cli_main
 from hrgl_bench.envs.config import task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore

@@ -11,7 +11,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from hrgl_bench.agents.registry import make_reference_policy  # noqa: E402
+from hrgl_bench.agents.planners import make_reference_policy  # noqa: E402
 from hrgl_bench.envs.config import task_config_for_map  # noqa: E402
 from hrgl_bench.envs.grid.core import GridCore  # noqa: E402
 from hrgl_bench.envs.grid.render import TITLE_PX  # noqa: E402

@@ -10,9 +10,9 @@ import shutil
 import pytest
 
 from hrgl_bench import __version__
+from hrgl_bench.agents.registry import LEARNED
 from hrgl_bench.cli import build_parser
 from hrgl_bench.experiment.job import CheckpointLayoutError
-from hrgl_bench.methods import LEARNED
 from hrgl_bench.runner.catalog import evaluate_checkpoint
 from hrgl_bench.runner.suites import load_suite
 from tests.runner.helpers import ROOT, cli

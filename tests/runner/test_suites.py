@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from hrgl_bench.methods import HIERARCHICAL, METHOD_BASES
+from hrgl_bench.agents.registry import HIERARCHICAL, METHOD_BASES
 from hrgl_bench.runner.profiles import PROFILES
 from hrgl_bench.runner.suites import (
     SuiteError,

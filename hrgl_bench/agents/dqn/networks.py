@@ -145,6 +145,14 @@ class ObsSpec:
 ObsLike = Mapping[str, "np.ndarray | torch.Tensor"]
 
 
+def subset(obs: dict[str, np.ndarray], keys: tuple[str, ...], rows: np.ndarray | None = None) -> dict:
+    """The named keys of a batched observation, optionally only some rows (views where possible): what each
+    learner of an agent sees of the shared observation."""
+    if rows is None:
+        return {k: obs[k] for k in keys}
+    return {k: obs[k][rows] for k in keys}
+
+
 def _as_tensor(value: np.ndarray | torch.Tensor) -> torch.Tensor:
     if isinstance(value, torch.Tensor):
         return value

@@ -23,237 +23,29 @@
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import torch
 
 from hrgl_bench.agents.base import GridState
-from hrgl_bench.agents.dqn.learner import DoubleDQN, DQNConfig
-from hrgl_bench.agents.dqn.networks import ObsSpec
-from hrgl_bench.agents.flat import subset
+from hrgl_bench.agents.dqn.learner import DoubleDQN
+from hrgl_bench.agents.dqn.networks import ObsSpec, subset
 from hrgl_bench.agents.hierarchy import adjacency as adj
 from hrgl_bench.agents.hierarchy import landmarks as lm
+from hrgl_bench.agents.hierarchy.config import HierarchyConfig
+from hrgl_bench.agents.hierarchy.options import OptionHistory, OptionState, OptionStore, live_envs, remaining_budget
 from hrgl_bench.agents.hierarchy.subgoals import SubgoalSpace, build_subgoal_space
-from hrgl_bench.envs.config import Action
-from hrgl_bench.envs.grid.core import StepResult, sensor_cells
+from hrgl_bench.envs.config import Action, TaskConfig
+from hrgl_bench.envs.grid.core import GridCore, StepResult, sensor_cells
 from hrgl_bench.envs.masks import ActionMasker, distance_field
 from hrgl_bench.maps.gridmap import GridMap
 from hrgl_bench.seeding import derived_seed, stream
-from hrgl_bench.typed import check_fields
 
-Method = Literal["hrl", "achmp", "hrgl"]
-METHODS: tuple[str, ...] = ("hrl", "achmp", "hrgl")
 HIGH_KEYS = ("global", "battery", "position")
 LOW_KEYS = ("local", "battery", "goal")
 GOAL_FEATURES = 7
 
-LEVEL_DEFAULTS: dict[str, dict[str, Any]] = {
-    "high": {"hidden_sizes": (256, 256), "learning_starts": 200, "train_every": 2},
-    "low": {"hidden_sizes": (256, 256), "lr": 3e-4},
-}
-"""Each level's own DQN settings. They sit above a suite's shared ``[learner]`` table (the suite changes a
-level's own setting in ``[hierarchy.high]`` / ``[hierarchy.low]``), so the shared table cannot silently
-replace them."""
-
-
-@dataclass(frozen=True)
-class LandmarkConfig:
-    """HRGL's landmark guidance (paper section 4)."""
-
-    coverage_landmarks: int = 20
-    """Landmarks drawn by farthest point sampling over visited cells (HIGL: 20)."""
-    target_landmarks: int = 10
-    """Landmarks taken from the top of the RND novelty queue."""
-    queue_size: int = 50
-    """Capacity of each env's target-landmark priority queue."""
-    use_coverage: bool = True
-    """Ablation switch (paper Fig. 11): without coverage landmarks."""
-    use_target: bool = True
-    """Ablation switch (paper Fig. 11): without target landmarks."""
-    space: Literal["psi", "xy"] = "psi"
-    """Space in which coverage landmarks are spread out."""
-    goal_strategy: Literal["largest", "nearest"] = "largest"
-    """Which uncovered component's centroid is the dynamic goal."""
-    pseudo_step: float = 2.0
-    """Pseudo-landmark step delta from the UAV toward the first landmark, in global blocks (x g cells)."""
-    cut_threshold: float = 3.0
-    """Planning-graph edges longer than this psi-distance are cut (each node keeps its best edge)."""
-    refresh_every: int = 2_000
-    """Env steps between recomputing the coverage landmarks."""
-    loss_space: Literal["psi", "cell"] = "psi"
-    """The landmark loss's distance: psi-space hinge, or squared distance in cell space."""
-    rnd_lr: float = 1e-3
-    """Learning rate of the RND predictor."""
-    rnd_update_every: int = 8
-    """Env steps whose visited cells are pooled into one RND predictor update (one Adam step per env step
-    cost about as much as the rest of HRGL's bookkeeping together)."""
-
-    def __post_init__(self) -> None:
-        check_fields(self)
-        counts = {"coverage_landmarks": self.coverage_landmarks, "target_landmarks": self.target_landmarks,
-                  "queue_size": self.queue_size, "refresh_every": self.refresh_every,
-                  "rnd_update_every": self.rnd_update_every}
-        bad = [f"{k} must be >= {0 if 'landmarks' in k else 1}, got {v}" for k, v in counts.items()
-               if v < (0 if "landmarks" in k else 1)]
-        if self.pseudo_step <= 0 or self.cut_threshold <= 0 or self.rnd_lr <= 0:
-            bad.append("pseudo_step, cut_threshold and rnd_lr must be > 0")
-        if bad:
-            raise ValueError("invalid LandmarkConfig: " + "; ".join(bad))
-
-
-@dataclass(frozen=True)
-class HierarchyConfig:
-    """One hierarchical method's hyper-parameters; the suite sets the shared ones once for all methods."""
-
-    method: Method = "hrl"
-    """'hrl' (baseline), 'achmp' (adds the adjacency loss) or 'hrgl' (adds landmarks and the landmark loss)."""
-    subgoal_horizon: int = 10
-    """k: low-level steps per high-level decision at most."""
-    arrival_bonus: float = 1.0
-    """Intrinsic reward for reaching the subgoal."""
-    hindsight: bool = True
-    """Also store each option's low-level transitions relabelled with the cell it actually ended in. On urban
-    this lifted the low level's arrival rate at 12.8k env steps from 49% to 84% (random subgoals, k = 25)."""
-    high: DQNConfig = field(default_factory=lambda: DQNConfig(**LEVEL_DEFAULTS["high"]))
-    low: DQNConfig = field(default_factory=lambda: DQNConfig(**LEVEL_DEFAULTS["low"]))
-    random_subgoal_steps: int = 0
-    """Prefill: for this many env steps of training the high level picks uniformly among the subgoals it may
-    pick (its transitions still train it), so its replay starts with options spread over the map."""
-    voluntary_return: bool = True
-    """Whether the high level may choose return-and-land while a subgoal still fits the battery. Under the
-    task's ``return`` mask rule an option ends with the flight home whenever the budget demands it, so
-    choosing to land early can only lose coverage; False removes that choice (it stays the only action
-    when no subgoal fits)."""
-    pretrain_low_steps: int = 0
-    """Start the low level from a goal-reaching low level pretrained for this many env steps on random
-    subgoals, shared by every hierarchical method and seed of a suite run (:mod:`hrgl_bench.agents.hierarchy.pretrain`);
-    0 trains it from scratch in every job."""
-    scripted_return: bool = True
-    """Fly return-and-land down the map's home-distance field (the shortest path, as the planners do)
-    instead of by the learned low level."""
-    adjacency: adj.AdjacencyConfig = field(default_factory=adj.AdjacencyConfig)
-    lambda_adj: float = 1.0
-    """Weight of the adjacency loss (ACHMP, HRGL); 0 turns it off (the paper's Fig. 10 sweep)."""
-    adjacency_mode: Literal["soft", "hard"] = "soft"
-    """'soft' adds L_adj to the TD loss; 'hard' masks non-adjacent subgoals when acting (ablation)."""
-    lambda_lm: float = 1.0
-    """Weight of the landmark loss (HRGL)."""
-    landmarks: LandmarkConfig = field(default_factory=LandmarkConfig)
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ValueError(f"unknown hierarchical method '{self.method}' (valid: {', '.join(METHODS)})")
-        check_fields(self)
-        if self.subgoal_horizon < 1:
-            raise ValueError(f"subgoal_horizon must be >= 1, got {self.subgoal_horizon}")
-        if self.lambda_adj < 0 or self.lambda_lm < 0:
-            raise ValueError("lambda_adj and lambda_lm must be >= 0")
-        if self.pretrain_low_steps < 0:
-            raise ValueError(f"pretrain_low_steps must be >= 0, got {self.pretrain_low_steps}")
-        if self.random_subgoal_steps < 0:
-            raise ValueError(f"random_subgoal_steps must be >= 0, got {self.random_subgoal_steps}")
-
-    @property
-    def uses_adjacency(self) -> bool:
-        return self.method in ("achmp", "hrgl")
-
-    @property
-    def uses_landmarks(self) -> bool:
-        return self.method == "hrgl"
-
-
-@dataclass
-class _Episodes:
-    """Per-env option bookkeeping for one batched core (training and evaluation cores each get one)."""
-
-    n: int
-    hl_spec: ObsSpec
-    max_len: int
-    subgoal: np.ndarray = field(init=False)
-    hl_action: np.ndarray = field(init=False)
-    returning: np.ndarray = field(init=False)
-    option_steps: np.ndarray = field(init=False)
-    option_return: np.ndarray = field(init=False)
-    needs_decision: np.ndarray = field(init=False)
-    pseudo: np.ndarray = field(init=False)
-    hl_obs: dict[str, np.ndarray] = field(init=False)
-    trajectory: np.ndarray = field(init=False)
-    length: np.ndarray = field(init=False)
-    queues: list = field(init=False)
-
-    def __post_init__(self) -> None:
-        n = self.n
-        self.subgoal = np.zeros(n, dtype=np.int64)
-        self.hl_action = np.zeros(n, dtype=np.int64)
-        self.returning = np.zeros(n, dtype=bool)
-        self.option_steps = np.zeros(n, dtype=np.int32)
-        self.acted = np.zeros(n, dtype=np.int32)  # actions since the option began, counted by act()
-        self.option_return = np.zeros(n, dtype=np.float64)
-        self.needs_decision = np.ones(n, dtype=bool)
-        self.decided = np.zeros(n, dtype=bool)  # the episode's current option came from a high-level decision
-        self.pseudo = np.full((n, 2), np.nan, dtype=np.float32)
-        self.hl_obs = {k.name: np.zeros((n, *k.shape), dtype=k.dtype) for k in self.hl_spec.keys}
-        self.trajectory = np.zeros((n, self.max_len), dtype=np.int64)
-        self.length = np.zeros(n, dtype=np.int64)
-        self.queues = []
-        self.last_low_obs: dict[str, np.ndarray] | None = None
-        self.last_low_action = np.zeros(n, dtype=np.int64)
-        self.scripted = np.zeros(n, dtype=bool)
-        self.last_low_mask: np.ndarray | None = None
-        self.sensor: np.ndarray | None = None  # (H*W, F) camera cells per cell, for the flight home
-        self.hindsight: _OptionHistory | None = None
-
-
-@dataclass
-class _OptionHistory:
-    """The current option's low-level steps per env, kept for hindsight relabelling at its end."""
-
-    local: np.ndarray
-    next_local: np.ndarray
-    battery: np.ndarray
-    next_battery: np.ndarray
-    pos: np.ndarray
-    next_pos: np.ndarray
-    action: np.ndarray
-    next_mask: np.ndarray
-    count: np.ndarray
-
-    @classmethod
-    def allocate(cls, n: int, horizon: int, local_shape: tuple[int, ...], num_actions: int) -> _OptionHistory:
-        local = np.zeros((n, horizon, *local_shape), dtype=np.uint8)
-        battery = np.zeros((n, horizon, 1), dtype=np.float32)
-        cells = np.zeros((n, horizon), dtype=np.int64)
-        return cls(local, local.copy(), battery, battery.copy(), cells, cells.copy(), cells.copy(),
-                   np.ones((n, horizon, num_actions), dtype=bool), np.zeros(n, dtype=np.int64))
-
-    def record(self, rows: np.ndarray, obs: dict, next_obs: dict, pos: np.ndarray, next_pos: np.ndarray,
-               action: np.ndarray, next_mask: np.ndarray) -> None:
-        keep = self.count[rows] < self.local.shape[1]
-        rows, slot = rows[keep], self.count[rows[keep]]
-        self.local[rows, slot] = obs["local"][keep]
-        self.next_local[rows, slot] = next_obs["local"][keep]
-        self.battery[rows, slot] = obs["battery"][keep]
-        self.next_battery[rows, slot] = next_obs["battery"][keep]
-        self.pos[rows, slot] = pos[keep]
-        self.next_pos[rows, slot] = next_pos[keep]
-        self.action[rows, slot] = action[keep]
-        self.next_mask[rows, slot] = next_mask[keep]
-        self.count[rows] += 1
-
-
-def _live_envs(state: GridState) -> np.ndarray:
-    """(N,) bool: envs whose episode is running (states without a ``done`` flag: all)."""
-    done = getattr(state, "done", None)
-    return np.ones(state.num_envs, dtype=bool) if done is None else ~np.asarray(done, dtype=bool)
-
-
-def _budget(state: GridState) -> np.ndarray:
-    """(N,) actions each env may still take (the battery, or fewer before ``max_steps``)."""
-    budget = getattr(state, "budget", None)
-    return np.asarray(budget() if budget is not None else state.battery)
 
 
 class HierarchicalAgent:
@@ -285,7 +77,7 @@ class HierarchicalAgent:
         self._scale = np.float32(1.0 / max(h, w))
         self._norm = np.array([max(h - 1, 1), max(w - 1, 1)], dtype=np.float32)
         self._subgoal_rc = np.stack(np.divmod(self.subgoals.cells, w), axis=1).astype(np.float32)
-        self._contexts: dict[int, _Episodes] = {}
+        self._options = OptionStore(self._new_option_state)
         # The return rule's tables: the home-distance field and, per subgoal, its distance field, so a
         # decision can check that a subgoal's round trip fits the battery.
         self.masker = ActionMasker.for_map(gmap, actions, "return")
@@ -306,23 +98,36 @@ class HierarchicalAgent:
         self._landmarks_at = -1
         self.last_metrics: dict[str, float] = {}
 
+    @classmethod
+    def for_task(cls, task: TaskConfig, config: HierarchyConfig, core: GridCore,
+                 device: torch.device | str = "cpu") -> HierarchicalAgent:
+        """The agent for ``task``, its layout read off ``core``'s observation."""
+        spec = ObsSpec.from_space(core.observation_shape.space())
+        return cls(core.map, spec, core.actions, task.global_pool, config, device)
+
+    def learners(self) -> dict[str, DoubleDQN]:
+        """Its learners by level name, the low level (which updates most) first."""
+        return {"low": self.low, "high": self.high}
+
     # ------------------------------------------------------------------ episode bookkeeping
 
-    def _context(self, state: GridState) -> _Episodes:
-        key = id(state)
-        ctx = self._contexts.get(key)
-        if ctx is None or ctx.n != state.num_envs:
-            ctx = _Episodes(state.num_envs, self.high_spec, state.config.battery_range[1] + 2)
-            if self.config.uses_landmarks:
-                ctx.queues = [lm.TargetLandmarkQueue(self.config.landmarks.queue_size)
-                              for _ in range(state.num_envs)]
-            self._contexts[key] = ctx
-            if self._return_rule(state):
-                self._loss_battery_scale = float(state.config.battery_range[1])
+    def option_state(self, state: GridState) -> OptionState:
+        """The per-env option bookkeeping of ``state`` (each env's subgoal, whether it is returning, whether
+        it needs a decision). A wrapper that flies the subgoals itself reads it and sets ``needs_decision``
+        (see ``act(expire_options=False)``)."""
+        ctx, new = self._options.of(state)
+        if new and self._return_rule(state):
+            self._loss_battery_scale = float(state.config.battery_range[1])
+        return ctx
+
+    def _new_option_state(self, state: GridState) -> OptionState:
+        ctx = OptionState(state.num_envs, self.high_spec, state.config.battery_range[1] + 2)
+        if self.config.uses_landmarks:
+            ctx.queues = [lm.TargetLandmarkQueue(self.config.landmarks.queue_size) for _ in range(state.num_envs)]
         return ctx
 
     def begin_episodes(self, state: GridState, envs: np.ndarray) -> None:
-        ctx = self._context(state)
+        ctx = self.option_state(state)
         ctx.needs_decision[envs] = True
         ctx.decided[envs] = False
         ctx.returning[envs] = False
@@ -342,9 +147,9 @@ class HierarchicalAgent:
             expire_options: bool = True) -> np.ndarray:
         """One action per env. ``expire_options=False`` leaves the re-decision rule to the caller (a
         wrapper that flies subgoals itself sets ``needs_decision`` on its own schedule)."""
-        ctx = self._context(state)
-        live = _live_envs(state)
-        budget = _budget(state)
+        ctx = self.option_state(state)
+        live = live_envs(state)
+        budget = remaining_budget(state)
         returns = self._return_rule(state)
         # Options also expire here, not only in observe(): evaluation never calls observe(), and without
         # this a greedy high level would pick one subgoal per episode.
@@ -385,7 +190,7 @@ class HierarchicalAgent:
         ctx.acted += 1
         return actions
 
-    def _view_gains(self, ctx: _Episodes, state: GridState, rows: np.ndarray) -> np.ndarray:
+    def _view_gains(self, ctx: OptionState, state: GridState, rows: np.ndarray) -> np.ndarray:
         """(len(rows), A) uncovered targets the camera would see after each action: the flight home takes the
         shortest path that sees the most on the way, as the planners' does."""
         if ctx.sensor is None:
@@ -398,13 +203,13 @@ class HierarchicalAgent:
         scores = self._prefill_rng.random(mask.shape) * mask
         return np.argmax(scores, axis=1).astype(np.int64)
 
-    def _begin_return(self, ctx: _Episodes, rows: np.ndarray, pos: np.ndarray) -> None:
+    def _begin_return(self, ctx: OptionState, rows: np.ndarray, pos: np.ndarray) -> None:
         """Switch ``rows`` to the flight home inside their current option (no new high-level decision)."""
         ctx.returning[rows] = True
         ctx.subgoal[rows] = self.subgoals.nearest_landing[pos[rows]]
         ctx.needs_decision[rows] = False
 
-    def _start_options(self, ctx: _Episodes, rows: np.ndarray, choice: np.ndarray,
+    def _start_options(self, ctx: OptionState, rows: np.ndarray, choice: np.ndarray,
                        high_obs: dict[str, np.ndarray], state: GridState) -> None:
         land = choice == self.subgoals.land_action
         pos = state.pos[rows]
@@ -455,7 +260,7 @@ class HierarchicalAgent:
         mask[~mask.any(axis=1)] = True  # only LAND allowed: the hierarchy lands or flies home itself
         return mask
 
-    def _low_obs(self, obs: dict[str, np.ndarray], pos: np.ndarray, ctx: _Episodes) -> dict[str, np.ndarray]:
+    def _low_obs(self, obs: dict[str, np.ndarray], pos: np.ndarray, ctx: OptionState) -> dict[str, np.ndarray]:
         return {"local": obs["local"], "battery": obs["battery"],
                 "goal": self.goal_features(pos, ctx.subgoal, ctx.returning)}
 
@@ -481,7 +286,7 @@ class HierarchicalAgent:
     def observe(self, obs: dict[str, np.ndarray], actions: np.ndarray, result: StepResult,
                 next_obs: dict[str, np.ndarray], state: GridState) -> None:
         """Store the low level's transitions and the high level's finished options."""
-        ctx = self._context(state)
+        ctx = self.option_state(state)
         pos = state.pos
         arrived = pos == ctx.subgoal
         intrinsic = self._intrinsic(pos, ctx.subgoal, arrived)
@@ -513,14 +318,14 @@ class HierarchicalAgent:
                 self._relabel(ctx, finished, pos, result)
             self._finish_options(ctx, finished, next_obs, result, state)
 
-    def _history(self, ctx: _Episodes) -> _OptionHistory:
+    def _history(self, ctx: OptionState) -> OptionHistory:
         if ctx.hindsight is None:
             local_shape = self.low_spec["local"].shape
-            ctx.hindsight = _OptionHistory.allocate(ctx.n, self.config.subgoal_horizon, local_shape,
+            ctx.hindsight = OptionHistory.allocate(ctx.n, self.config.subgoal_horizon, local_shape,
                                                     len(self.low_actions))
         return ctx.hindsight
 
-    def _relabel(self, ctx: _Episodes, rows: np.ndarray, pos: np.ndarray, result: StepResult) -> None:
+    def _relabel(self, ctx: OptionState, rows: np.ndarray, pos: np.ndarray, result: StepResult) -> None:
         """Store the finished options' steps again with the cell each option actually ended in as its goal
         (hindsight relabelling, HER's "final" strategy), so failed options still teach goal reaching."""
         history = self._history(ctx)
@@ -551,7 +356,7 @@ class HierarchicalAgent:
         distance = np.sqrt((pr - gr) ** 2 + (pc - gc) ** 2) * self._scale
         return (-distance + self.config.arrival_bonus * arrived).astype(np.float32)
 
-    def _finish_options(self, ctx: _Episodes, rows: np.ndarray, next_obs: dict[str, np.ndarray],
+    def _finish_options(self, ctx: OptionState, rows: np.ndarray, next_obs: dict[str, np.ndarray],
                         result: StepResult, state: GridState) -> None:
         ctx.needs_decision[rows] = True
         rows = rows[ctx.decided[rows]]  # a flight home begun before any decision is no high-level option
@@ -560,13 +365,13 @@ class HierarchicalAgent:
         gamma = self.high.config.gamma
         write = (self.high.replay.pos + np.arange(len(rows))) % self.high.replay.capacity
         self._pseudo_side[write] = ctx.pseudo[rows]
-        next_mask = self.decision_mask(state.pos[rows], _budget(state)[rows], self._return_rule(state))
+        next_mask = self.decision_mask(state.pos[rows], remaining_budget(state)[rows], self._return_rule(state))
         self.high.observe(subset(ctx.hl_obs, self.high_spec.names, rows), ctx.hl_action[rows],
                           ctx.option_return[rows], subset(next_obs, self.high_spec.names, rows),
                           result.terminated[rows], discount=gamma ** ctx.option_steps[rows].astype(np.float64),
                           next_mask=next_mask)
 
-    def _record_trajectories(self, ctx: _Episodes, pos: np.ndarray, result: StepResult) -> None:
+    def _record_trajectories(self, ctx: OptionState, pos: np.ndarray, result: StepResult) -> None:
         if self.adjacency is None:
             return
         room = ctx.length < ctx.max_len
@@ -684,7 +489,7 @@ class HierarchicalAgent:
 
     # ------------------------------------------------------------------ HRGL
 
-    def _offer_target_states(self, ctx: _Episodes, pos: np.ndarray, state: GridState) -> None:
+    def _offer_target_states(self, ctx: OptionState, pos: np.ndarray, state: GridState) -> None:
         """Offer each UAV's cell to its env's queue when its block still holds uncovered targets."""
         coverage = state.coverage
         blocks = coverage.block_ids[coverage.layout.flat_to_padded(pos)]
@@ -716,7 +521,7 @@ class HierarchicalAgent:
         self._landmarks_at = steps
 
     def _pseudo_landmarks(self, rows: np.ndarray, pos: np.ndarray, high_obs: dict[str, np.ndarray],
-                          state: GridState, ctx: _Episodes) -> np.ndarray:
+                          state: GridState, ctx: OptionState) -> np.ndarray:
         """Per deciding env, the pseudo-landmark in normalised (row, col), or NaN without guidance."""
         out = np.full((len(rows), 2), np.nan, dtype=np.float32)
         if not self._psi_ready():
@@ -758,11 +563,11 @@ class HierarchicalAgent:
 
     def current_subgoals(self, state: GridState) -> np.ndarray:
         """Each env's current subgoal as a flat cell index, shape (N,); the landing cell while returning."""
-        return self._context(state).subgoal.copy()
+        return self.option_state(state).subgoal.copy()
 
     def returning(self, state: GridState) -> np.ndarray:
         """Whether each env's current option is return-and-land, shape (N,)."""
-        return self._context(state).returning.copy()
+        return self.option_state(state).returning.copy()
 
     def current_landmarks(self, state: GridState, env: int = 0) -> np.ndarray:
         """HRGL's landmarks for ``env`` as flat cells: the coverage landmarks, then that env's target landmarks
@@ -771,7 +576,7 @@ class HierarchicalAgent:
             return np.empty(0, dtype=np.int64)
         cfg = self.config.landmarks
         cells = [self._coverage_landmarks] if cfg.use_coverage else []
-        ctx = self._context(state)
+        ctx = self.option_state(state)
         if cfg.use_target and ctx.queues:
             cells.append(ctx.queues[env].top(cfg.target_landmarks))
         return np.concatenate(cells).astype(np.int64) if cells else np.empty(0, dtype=np.int64)

@@ -7,7 +7,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from hrgl_bench.agents.base import GridState
-from hrgl_bench.agents.registry import make_reference_policy
+from hrgl_bench.agents.planners import make_reference_policy
 from hrgl_bench.envs.config import Action, TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.grid.env import GridCoverageEnv

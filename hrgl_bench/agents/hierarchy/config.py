@@ -1,0 +1,131 @@
+"""The hierarchical methods' hyper-parameters: :class:`HierarchyConfig` and HRGL's :class:`LandmarkConfig`.
+
+Which variant a config builds (HRL, ACHMP or HRGL) and what each adds is the method registry's
+(:mod:`hrgl_bench.agents.registry`); this module only reads it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from hrgl_bench.agents.dqn.learner import DQNConfig
+from hrgl_bench.agents.hierarchy.adjacency import AdjacencyConfig
+from hrgl_bench.agents.registry import HIERARCHICAL, METHODS
+from hrgl_bench.typed import check_fields
+
+LEVEL_DEFAULTS: dict[str, dict[str, Any]] = {
+    "high": {"hidden_sizes": (256, 256), "learning_starts": 200, "train_every": 2},
+    "low": {"hidden_sizes": (256, 256), "lr": 3e-4},
+}
+"""Each level's own DQN settings. They sit above a suite's shared ``[learner]`` table (the suite changes a
+level's own setting in ``[hierarchy.high]`` / ``[hierarchy.low]``), so the shared table cannot silently
+replace them."""
+
+
+@dataclass(frozen=True)
+class LandmarkConfig:
+    """HRGL's landmark guidance (paper section 4)."""
+
+    coverage_landmarks: int = 20
+    """Landmarks drawn by farthest point sampling over visited cells (HIGL: 20)."""
+    target_landmarks: int = 10
+    """Landmarks taken from the top of the RND novelty queue."""
+    queue_size: int = 50
+    """Capacity of each env's target-landmark priority queue."""
+    use_coverage: bool = True
+    """Ablation switch (paper Fig. 11): without coverage landmarks."""
+    use_target: bool = True
+    """Ablation switch (paper Fig. 11): without target landmarks."""
+    space: Literal["psi", "xy"] = "psi"
+    """Space in which coverage landmarks are spread out."""
+    goal_strategy: Literal["largest", "nearest"] = "largest"
+    """Which uncovered component's centroid is the dynamic goal."""
+    pseudo_step: float = 2.0
+    """Pseudo-landmark step delta from the UAV toward the first landmark, in global blocks (x g cells)."""
+    cut_threshold: float = 3.0
+    """Planning-graph edges longer than this psi-distance are cut (each node keeps its best edge)."""
+    refresh_every: int = 2_000
+    """Env steps between recomputing the coverage landmarks."""
+    loss_space: Literal["psi", "cell"] = "psi"
+    """The landmark loss's distance: psi-space hinge, or squared distance in cell space."""
+    rnd_lr: float = 1e-3
+    """Learning rate of the RND predictor."""
+    rnd_update_every: int = 8
+    """Env steps whose visited cells are pooled into one RND predictor update (one Adam step per env step
+    cost about as much as the rest of HRGL's bookkeeping together)."""
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+        counts = {"coverage_landmarks": self.coverage_landmarks, "target_landmarks": self.target_landmarks,
+                  "queue_size": self.queue_size, "refresh_every": self.refresh_every,
+                  "rnd_update_every": self.rnd_update_every}
+        bad = [f"{k} must be >= {0 if 'landmarks' in k else 1}, got {v}" for k, v in counts.items()
+               if v < (0 if "landmarks" in k else 1)]
+        if self.pseudo_step <= 0 or self.cut_threshold <= 0 or self.rnd_lr <= 0:
+            bad.append("pseudo_step, cut_threshold and rnd_lr must be > 0")
+        if bad:
+            raise ValueError("invalid LandmarkConfig: " + "; ".join(bad))
+
+
+@dataclass(frozen=True)
+class HierarchyConfig:
+    """One hierarchical method's hyper-parameters; the suite sets the shared ones once for all methods."""
+
+    method: str = "hrl"
+    """A hierarchical method of the registry: 'hrl' (baseline), 'achmp' (adds the adjacency loss) or 'hrgl' (adds
+    landmarks and the landmark loss)."""
+    subgoal_horizon: int = 10
+    """k: low-level steps per high-level decision at most."""
+    arrival_bonus: float = 1.0
+    """Intrinsic reward for reaching the subgoal."""
+    hindsight: bool = True
+    """Also store each option's low-level transitions relabelled with the cell it actually ended in. On urban
+    this lifted the low level's arrival rate at 12.8k env steps from 49% to 84% (random subgoals, k = 25)."""
+    high: DQNConfig = field(default_factory=lambda: DQNConfig(**LEVEL_DEFAULTS["high"]))
+    low: DQNConfig = field(default_factory=lambda: DQNConfig(**LEVEL_DEFAULTS["low"]))
+    random_subgoal_steps: int = 0
+    """Prefill: for this many env steps of training the high level picks uniformly among the subgoals it may
+    pick (its transitions still train it), so its replay starts with options spread over the map."""
+    voluntary_return: bool = True
+    """Whether the high level may choose return-and-land while a subgoal still fits the battery. Under the
+    task's ``return`` mask rule an option ends with the flight home whenever the budget demands it, so
+    choosing to land early can only lose coverage; False removes that choice (it stays the only action
+    when no subgoal fits)."""
+    pretrain_low_steps: int = 0
+    """Start the low level from a goal-reaching low level pretrained for this many env steps on random
+    subgoals, shared by every hierarchical method and seed of a suite run (:mod:`hrgl_bench.agents.hierarchy.pretrain`);
+    0 trains it from scratch in every job."""
+    scripted_return: bool = True
+    """Fly return-and-land down the map's home-distance field (the shortest path, as the planners do)
+    instead of by the learned low level."""
+    adjacency: AdjacencyConfig = field(default_factory=AdjacencyConfig)
+    lambda_adj: float = 1.0
+    """Weight of the adjacency loss (ACHMP, HRGL); 0 turns it off (the paper's Fig. 10 sweep)."""
+    adjacency_mode: Literal["soft", "hard"] = "soft"
+    """'soft' adds L_adj to the TD loss; 'hard' masks non-adjacent subgoals when acting (ablation)."""
+    lambda_lm: float = 1.0
+    """Weight of the landmark loss (HRGL)."""
+    landmarks: LandmarkConfig = field(default_factory=LandmarkConfig)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.method not in HIERARCHICAL:
+            raise ValueError(f"unknown hierarchical method '{self.method}' (valid: {', '.join(HIERARCHICAL)})")
+        check_fields(self)
+        if self.subgoal_horizon < 1:
+            raise ValueError(f"subgoal_horizon must be >= 1, got {self.subgoal_horizon}")
+        if self.lambda_adj < 0 or self.lambda_lm < 0:
+            raise ValueError("lambda_adj and lambda_lm must be >= 0")
+        if self.pretrain_low_steps < 0:
+            raise ValueError(f"pretrain_low_steps must be >= 0, got {self.pretrain_low_steps}")
+        if self.random_subgoal_steps < 0:
+            raise ValueError(f"random_subgoal_steps must be >= 0, got {self.random_subgoal_steps}")
+
+    @property
+    def uses_adjacency(self) -> bool:
+        return METHODS[self.method].adjacency
+
+    @property
+    def uses_landmarks(self) -> bool:
+        return METHODS[self.method].landmarks
