@@ -176,6 +176,7 @@ def test_fuzz_task_parameters(name, value):
 # --- suite files ------------------------------------------------------------------------------------------------
 
 SUITE_TEXT = (ROOT / "suites" / "urban.toml").read_text()
+SHARED_TEXT = (ROOT / "suites" / "_shared.toml").read_text()
 SUITE_LINES = SUITE_TEXT.splitlines()
 tokens = st.sampled_from(["", "-1", "0", "1e9", "true", "\"x\"", "[1, 2]", "{a = 1}", "nan", "[[", "\"", "=",
                           "[env]", "[methods.x]", "base = \"nosuch\"", "seeds = []", "map = \"nosuch\"",
@@ -208,10 +209,13 @@ def malformed_suites(draw) -> str:
 def test_fuzz_malformed_suite_files(tmp_path_factory, text):
     path = tmp_path_factory.mktemp("suite") / "fuzz.toml"
     path.write_text(text, encoding="utf-8", errors="surrogateescape")
+    # The shipped suite file states only its own settings; the rest comes from the _shared.toml beside it.
+    shared = path.parent / "_shared.toml"
+    shared.write_text(SHARED_TEXT, encoding="utf-8")
     try:
         suite = load_suite(path)
     except SuiteError as exc:
-        assert str(exc).startswith(str(path)) and "\n" not in str(exc)
+        assert str(exc).startswith((str(path), str(shared))) and "\n" not in str(exc)
         REFUSED["suite files"] = REFUSED.get("suite files", 0) + 1
         return
     # Accepted: then it must really be a suite file TOML can read, with the jobs it declares.

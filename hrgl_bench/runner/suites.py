@@ -26,12 +26,15 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from hrgl_bench.agents.dqn.learner import DQNConfig
 from hrgl_bench.agents.factory import method_config
+from hrgl_bench.agents.hierarchy.config import LEVEL_DEFAULTS, HierarchyConfig
 from hrgl_bench.agents.registry import HIERARCHICAL, LABELS, LEARNED, METHOD_BASES
-from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.envs.config import TaskConfig, task_config_for_map
+from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.experiment.job import JobSpec
 from hrgl_bench.runner.profiles import PROFILES, ProfileBudget
-from hrgl_bench.runner.tomlkeys import KeyLines
+from hrgl_bench.runner.tomlkeys import KeyLines, key_parts
 from hrgl_bench.typed import ConfigError, dataclass_from_dict
 
 SUITES_ENV = "HRGL_BENCH_SUITES"
@@ -42,6 +45,9 @@ METHOD_KEYS = ("base", "label", "params")
 RUNNER_OWNED = ("seed", "method")
 METHOD_LABELS = LABELS  # the registry's
 PAPER_METRICS = ("coverage", "arrival", "steps")
+SHARED_FILE = "_shared.toml"
+# The tables that _shared.toml (and each of its [scale.<name>] tables) may set for every suite beside it.
+SHARED_TABLES = ("env", "learner", "hierarchy", "profiles")
 
 
 class SuiteError(ValueError):
@@ -69,6 +75,9 @@ class SuiteHeader:
     seeds: tuple[int, ...] = (0, 1, 2)
     figures: str = ""
     """Which of the paper's tables and figures this suite reproduces."""
+    scale: str | None = None
+    """A ``[scale.<name>]`` of ``_shared.toml`` whose settings lie over the shared ones (``"large"``: the
+    budgets of the 50x50 and larger maps); None: the shared settings alone."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.milestone <= 1.0:
@@ -237,8 +246,6 @@ def resolved_params(base: str, learner: dict[str, Any], hierarchy: dict[str, Any
     """Layering: shared learner, each level's own defaults (:data:`LEVEL_DEFAULTS`), shared hierarchy (with k),
     profile overrides, then the method's own. A level's own default (the low level's learning rate) sits
     above the shared ``[learner]`` table; a suite changes it in ``[hierarchy.high]`` / ``[hierarchy.low]``."""
-    from hrgl_bench.agents.hierarchy.config import LEVEL_DEFAULTS
-
     if base not in LEARNED:
         return copy.deepcopy(own)
     shared_learner = deep_merge(learner, budget.learner)
@@ -273,11 +280,13 @@ def suite_dirs() -> list[Path]:
 
 
 def available_suites(dirs: list[Path] | None = None) -> dict[str, Path]:
-    """Suite name -> file; an earlier directory wins."""
+    """Suite name -> file; an earlier directory wins. Files whose name starts with ``_`` (``_shared.toml``)
+    are not suites."""
     found: dict[str, Path] = {}
     for d in dirs if dirs is not None else suite_dirs():
         for path in sorted(d.glob("*.toml")):
-            found.setdefault(path.stem, path)
+            if not path.name.startswith("_"):
+                found.setdefault(path.stem, path)
     return found
 
 
@@ -309,16 +318,51 @@ def load_suites(names: list[str], dirs: list[Path] | None = None) -> list[Suite]
 # --- loading and validating one file ------------------------------------------------------------------------
 
 
-class _Checker:
-    """Turns ConfigError and ValueError into SuiteError with the file and the key's line."""
+@dataclass(frozen=True)
+class _Layer:
+    """One file's tables in the merge; ``data`` sits at ``prefix`` in its file (``scale.large`` for a scale)."""
 
-    def __init__(self, path: Path, text: str):
-        self.path = path
-        self.keys = KeyLines(text)
+    path: Path
+    data: dict[str, Any]
+    keys: KeyLines
+    prefix: str = ""
+
+    def depth(self, parts: list[str]) -> int:
+        """How many leading parts of a dotted key this layer's tables hold."""
+        node: Any = self.data
+        for depth, part in enumerate(parts):
+            if not isinstance(node, dict) or part not in node:
+                return depth
+            node = node[part]
+        return len(parts)
 
     def error(self, key: str | None, message: str) -> SuiteError:
-        line = self.keys.line_of(key) if key else None
-        return SuiteError(self.path, line, key, message)
+        """A SuiteError at ``key`` as this file writes it (with the layer's prefix) and its line."""
+        if key is None:
+            return SuiteError(self.path, None, None, message)
+        written = f"{self.prefix}.{key}" if self.prefix else key
+        return SuiteError(self.path, self.keys.line_of(written), written, message)
+
+
+class _Checker:
+    """Turns ConfigError and ValueError into SuiteError naming the file, line and key that set the value.
+
+    ``layers`` are the merged files, lowest first (the suite's own file last)."""
+
+    def __init__(self, layers: list[_Layer]):
+        self.layers = layers
+        self.path = layers[-1].path
+
+    def layer_of(self, key: str) -> _Layer:
+        """The file that wrote ``key``: the one holding most of its dotted path; the suite's own file wins a
+        tie, as it wins the merge."""
+        parts = key_parts(key)
+        return max(reversed(self.layers), key=lambda layer: layer.depth(parts))
+
+    def error(self, key: str | None, message: str) -> SuiteError:
+        if key is None:
+            return SuiteError(self.path, None, None, message)
+        return self.layer_of(key).error(key, message)
 
     def table(self, data: dict[str, Any], key: str) -> dict[str, Any]:
         value = data.get(key, {})
@@ -345,8 +389,23 @@ class _Checker:
 
 
 def load_suite(path: Path | str) -> Suite:
-    """Read and validate one suite file; raises :class:`SuiteError` naming file, line and key."""
+    """Read and validate one suite file over the ``_shared.toml`` beside it (if any); raises
+    :class:`SuiteError` naming the file, line and key that set a bad value."""
     path = Path(path)
+    if path.name == SHARED_FILE:
+        raise SuiteError(path, None, None, "holds the settings the suites beside it share; it is not a suite")
+    own = _read_layer(path)
+    shared_path = path.parent / SHARED_FILE
+    layers = [*_shared_layers(_read_layer(shared_path), own), own] if shared_path.is_file() else [own]
+    if len(layers) == 1 and isinstance(own.data.get("suite"), dict) and "scale" in own.data["suite"]:
+        raise own.error("suite.scale", f"names a scale of {SHARED_FILE}, but there is none beside this suite")
+    data: dict[str, Any] = {}
+    for layer in layers:
+        data = deep_merge(data, layer.data)
+    return _parse(_Checker(layers), data)
+
+
+def _read_layer(path: Path) -> _Layer:
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
@@ -356,11 +415,38 @@ def load_suite(path: Path | str) -> Suite:
     except tomllib.TOMLDecodeError as exc:
         match = re.search(r"\(at line (\d+)", str(exc))
         raise SuiteError(path, int(match.group(1)) if match else None, None, f"invalid TOML: {exc}") from None
-    return _parse(path, text, data)
+    return _Layer(path, data, KeyLines(text))
 
 
-def _parse(path: Path, text: str, data: dict[str, Any]) -> Suite:
-    check = _Checker(path, text)
+def _shared_layers(shared: _Layer, own: _Layer) -> list[_Layer]:
+    """The layers under a suite's own file: ``_shared.toml``'s top-level tables, then the
+    ``[scale.<name>]`` that the suite's ``[suite].scale`` names."""
+    valid = ", ".join((*SHARED_TABLES, "scale"))
+    for key in shared.data:
+        if key not in (*SHARED_TABLES, "scale"):
+            raise shared.error(key, f"unknown key: not shared by the suites (valid keys: {valid}); set it in "
+                                    "each suite's own file")
+    scales = shared.data.get("scale", {})
+    if not isinstance(scales, dict):
+        raise shared.error("scale", f"expected a table of named scales, got {scales!r}")
+    for name, table in scales.items():
+        if not isinstance(table, dict):
+            raise shared.error(f"scale.{name}", f"expected a table, got {table!r}")
+        for key in table:
+            if key not in SHARED_TABLES:
+                raise shared.error(f"scale.{name}.{key}", f"unknown key (valid keys: {', '.join(SHARED_TABLES)})")
+    layers = [_Layer(shared.path, {k: v for k, v in shared.data.items() if k != "scale"}, shared.keys)]
+    header = own.data.get("suite")
+    name = header.get("scale") if isinstance(header, dict) else None
+    if name is None:
+        return layers
+    if not isinstance(name, str) or name not in scales:
+        raise own.error("suite.scale", f"not a scale of {shared.path} (scales: {', '.join(scales) or 'none'})")
+    return [*layers, _Layer(shared.path, scales[name], shared.keys, prefix=f"scale.{name}")]
+
+
+def _parse(check: _Checker, data: dict[str, Any]) -> Suite:
+    path = check.path
     check.only_keys(data, TOP_LEVEL, "")
     header = check.build(SuiteHeader, check.table(data, "suite"), "suite")
     generalisation = _generalisation(check, data, path)
@@ -408,12 +494,13 @@ def _task(check: _Checker, data: dict[str, Any], header: SuiteHeader,
     for owned, where in (("map", "[suite].map or [generalisation]"), ("milestones", "[suite].milestone")):
         if owned in env:
             raise check.error(f"env.{owned}", f"set this in {where}")
-    k = env.pop("subgoal_horizon", 10)
+    k = env.pop("subgoal_horizon", HierarchyConfig.subgoal_horizon)  # the dataclass field's default
     if isinstance(k, bool) or not isinstance(k, int) or k < 1:
         raise check.error("env.subgoal_horizon", f"expected an integer >= 1 (k), got {k!r}")
     if "target_map" in env:
-        env["target_map"] = _resolve_map(env["target_map"], check.path)
-    base = TaskConfig(map=maps[0][1], milestones=(header.milestone,))
+        env["target_map"] = _resolve_map(env["target_map"], check.layer_of("env.target_map").path)
+    # The map's preset (pooling and battery of a shipped map) under the suite's [env].
+    base = task_config_for_map(maps[0][1], milestones=(header.milestone,))
     task = check.build(TaskConfig, env, "env", base=base)
     _check_maps(check, task, maps)
     return task, k
@@ -421,8 +508,6 @@ def _task(check: _Checker, data: dict[str, Any], header: SuiteHeader,
 
 def _check_maps(check: _Checker, task: TaskConfig, maps: list[tuple[str, str]]) -> None:
     """Every map loads and passes validation with this task's sensor; all have one size."""
-    from hrgl_bench.envs.grid.core import GridCore
-
     shapes: dict[tuple[int, int], str] = {}
     for key, spec in maps:
         try:
@@ -443,8 +528,6 @@ def _no_runner_keys(check: _Checker, table: dict[str, Any], prefix: str) -> None
 
 
 def _learner(check: _Checker, data: dict[str, Any]) -> dict[str, Any]:
-    from hrgl_bench.agents.dqn.learner import DQNConfig
-
     learner = check.table(data, "learner")
     _no_runner_keys(check, learner, "learner")
     check.build(DQNConfig, learner, "learner", base=DQNConfig())
@@ -488,8 +571,6 @@ def refine_key(key: str, message: str, prefix: str, data: dict[str, Any]) -> str
 
 
 def _profiles(check: _Checker, data: dict[str, Any]) -> dict[str, ProfileBudget]:
-    from hrgl_bench.agents.dqn.learner import DQNConfig
-
     table = check.table(data, "profiles")
     check.only_keys(table, tuple(PROFILES), "profiles")
     missing = [p for p in PROFILES if p not in table]

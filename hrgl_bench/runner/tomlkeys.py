@@ -39,6 +39,12 @@ def split_dotted(text: str) -> list[str]:
     return parts
 
 
+def key_parts(dotted: str) -> list[str]:
+    """The parts of a dotted key as an error names it, list indices dropped: ``env.battery_range[1]`` ->
+    ``["env", "battery_range"]``."""
+    return split_dotted(_INDEX.sub("", dotted))
+
+
 def _key_part(line: str) -> str | None:
     """The key of a ``key = value`` line (before the first ``=`` outside quotes), if it is one."""
     quote: str | None = None
@@ -120,7 +126,7 @@ class KeyLines:
 
     def line_of(self, dotted: str) -> int | None:
         """The line of ``dotted``, or of its longest recorded prefix; None when nothing matches."""
-        parts = split_dotted(_INDEX.sub("", dotted))
+        parts = key_parts(dotted)
         while parts:
             found = self.lines.get(".".join(parts))
             if found is not None:

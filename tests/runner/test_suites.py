@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from hrgl_bench.agents.registry import HIERARCHICAL, METHOD_BASES
+from hrgl_bench.envs.config import TaskConfig, task_config_for_map
 from hrgl_bench.runner.profiles import PROFILES
 from hrgl_bench.runner.suites import (
     SuiteError,
@@ -329,6 +330,147 @@ def test_cli_unknown_suite_and_method(tmp_path):
                            "--profile", "smoke", "--out", str(tmp_path / "o")], capture_output=True, text=True,
                           timeout=120, cwd=ROOT)
     assert proc.returncode == 2 and "unknown method 'hrgl9'" in proc.stderr and "boustrophedon" in proc.stderr
+
+
+# --- the shared layer: _shared.toml under every suite beside it ----------------------------------------------
+
+
+SHARED = """\
+[env]
+action_mask = "return"
+
+[learner]
+lr = 1e-4
+gamma = 0.95
+
+[hierarchy]
+lambda_adj = 0.5
+
+[profiles.smoke]
+total_env_steps = 400
+eval_every = 200
+
+[profiles.quick]
+total_env_steps = 4000
+eval_every = 2000
+hierarchy = { adjacency = { pretrain_after_steps = 1000, retrain_epochs = 3 } }
+
+[profiles.standard]
+total_env_steps = 8000
+eval_every = 4000
+
+[profiles.paper]
+total_env_steps = 40000
+eval_every = 20000
+
+[scale.large.profiles.standard]
+total_env_steps = 16000
+final_episodes = 7
+"""
+
+OWN = """\
+[suite]
+map = "urban"
+seeds = [0, 1]
+
+[learner]
+gamma = 0.9
+
+[methods.hrl]
+[methods.flat]
+"""
+
+
+def write_pair(tmp_path: Path, shared: str = SHARED, own: str = OWN) -> tuple[Path, Path]:
+    return write_suite(tmp_path, shared, name="_shared"), write_suite(tmp_path, own)
+
+
+def test_a_suite_key_overrides_the_shared_one_and_the_rest_is_shared(tmp_path):
+    _, path = write_pair(tmp_path, own=OWN + '\n[profiles.quick]\nhierarchy = { adjacency = { retrain_epochs = 5 } }\n')
+    suite = load_suite(path)
+    assert suite.learner == {"lr": 1e-4, "gamma": 0.9}  # gamma is the suite's, lr the shared one
+    assert suite.task.action_mask == "return" and suite.hierarchy == {"lambda_adj": 0.5}
+    # Inline tables merge key by key: the suite changes one adjacency key, the shared other one stays.
+    assert suite.profiles["quick"].hierarchy == {"adjacency": {"pretrain_after_steps": 1000, "retrain_epochs": 5}}
+    assert suite.profiles["quick"].total_env_steps == 4000
+
+
+def test_the_task_starts_from_the_maps_preset(tmp_path):
+    _, path = write_pair(tmp_path, own=OWN.replace('"urban"', '"industrial"'))
+    task = load_suite(path).task
+    assert (task.battery_range, task.global_pool) == (task_config_for_map("industrial").battery_range,
+                                                       task_config_for_map("industrial").global_pool)
+    assert (task.battery_range, task.global_pool) != (TaskConfig().battery_range, TaskConfig().global_pool)
+    _, path = write_pair(tmp_path, own=OWN + "\n[env]\nglobal_pool = 2\n")
+    assert load_suite(path).task.global_pool == 2  # a suite's [env] departs from the preset
+
+
+def test_a_scale_lies_between_the_shared_tables_and_the_suite(tmp_path):
+    _, path = write_pair(tmp_path, own=OWN.replace("seeds = [0, 1]", 'seeds = [0, 1]\nscale = "large"'))
+    suite = load_suite(path)
+    assert suite.profiles["standard"].total_env_steps == 16000
+    assert suite.profiles["standard"].final_episodes == 7
+    assert suite.profiles["quick"].total_env_steps == 4000  # what the scale leaves is shared
+    _, plain = write_pair(tmp_path)
+    assert load_suite(plain).profiles["standard"].total_env_steps == 8000
+
+
+def test_an_unknown_scale_lists_the_scales(tmp_path):
+    own = OWN.replace("seeds = [0, 1]", 'seeds = [0, 1]\nscale = "huge"')
+    _, path = write_pair(tmp_path, own=own)
+    with pytest.raises(SuiteError) as info:
+        load_suite(path)
+    assert (info.value.path, info.value.key, info.value.line) == (str(path), "suite.scale", line_of(own, "huge"))
+    assert "large" in info.value.message
+
+
+def expect_shared_error(tmp_path: Path, shared: str, key: str, fragment: str, message: str) -> None:
+    shared_path, path = write_pair(tmp_path, shared=shared)
+    with pytest.raises(SuiteError) as info:
+        load_suite(path)
+    err = info.value
+    assert (err.path, err.key, err.line) == (str(shared_path), key, line_of(shared, fragment)), str(err)
+    assert message in err.message and str(err).startswith(f"{shared_path}:{err.line}: {key}: ")
+
+
+def test_an_unknown_key_in_the_shared_file_names_that_file_and_line(tmp_path):
+    shared = SHARED.replace("gamma = 0.95", "gamma = 0.95\ngammma = 0.9")
+    expect_shared_error(tmp_path, shared, "learner.gammma", "gammma", "unknown key")
+
+
+def test_a_bad_value_in_the_shared_file_names_that_file_and_line(tmp_path):
+    shared = SHARED.replace("total_env_steps = 4000\n", "total_env_steps = 0\n")
+    expect_shared_error(tmp_path, shared, "profiles.quick.total_env_steps", "total_env_steps = 0", "must be >= 1")
+    shared = SHARED + "\n[scale.large.learner]\nlr = -1.0\n"
+    shared_path, path = write_pair(tmp_path, shared=shared,
+                                   own=OWN.replace("seeds = [0, 1]", 'seeds = [0, 1]\nscale = "large"'))
+    with pytest.raises(SuiteError) as info:
+        load_suite(path)
+    assert (info.value.path, info.value.key, info.value.line) == (str(shared_path), "scale.large.learner.lr",
+                                                                  line_of(shared, "lr = -1.0"))
+
+
+def test_the_shared_file_holds_shared_tables_only(tmp_path):
+    expect_shared_error(tmp_path, SHARED + "\n[methods.greedy]\n", "methods", "[methods.greedy]", "not shared")
+    expect_shared_error(tmp_path, SHARED + "\n[scale.large.suite]\nseeds = [1]\n", "scale.large.suite",
+                        "[scale.large.suite]", "unknown key")
+
+
+def test_the_shared_file_is_neither_listed_nor_loaded_as_a_suite(tmp_path):
+    shared_path, path = write_pair(tmp_path)
+    assert available_suites([tmp_path]) == {"mine": path}
+    assert "_shared" not in available_suites([SUITES])
+    with pytest.raises(SuiteError, match="not a suite"):
+        load_suite(shared_path)
+    with pytest.raises(UnknownNameError):
+        find_suite("_shared", [tmp_path])
+
+
+def test_cli_list_shows_no_shared_suite():
+    proc = subprocess.run([sys.executable, "-m", "hrgl_bench.cli", "list"], capture_output=True, text=True,
+                          timeout=120, cwd=ROOT)
+    assert proc.returncode == 0 and "urban-lambda" in proc.stdout and "_shared" not in proc.stdout
+    assert "INVALID" not in proc.stdout
 
 
 # --- the key-line scanner -------------------------------------------------------------------------------------
