@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Protocol
 
 import numpy as np
@@ -51,6 +51,12 @@ class TrainConfig:
     eval_envs: int = 10
     """Envs of the evaluation core."""
     seed: int = 0
+    """The job's seed: its training envs and learning-curve episodes draw from this seed's streams."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            if f.name != "seed" and getattr(self, f.name) < 1:
+                raise ValueError(f"{f.name} must be >= 1, got {getattr(self, f.name)}")
 
 
 @dataclass

@@ -20,7 +20,7 @@ def _suite_lines(name: str, path: Path) -> list[str]:
     gen = suite.generalisation
     where = suite.header.map if gen is None else (f"train {len(gen.train_maps)} / eval {len(gen.eval_maps)} "
                                                   "generated maps")
-    budgets = ", ".join(f"{p} {b.total_env_steps}" for p, b in suite.profiles.items())
+    budgets = ", ".join(f"{p} {b.train.total_env_steps}" for p, b in suite.profiles.items())
     return [f"  {name:<18} {suite.header.description}",
             f"  {'':<18} map {Path(where).name if where.endswith('.txt') else where}; milestone "
             f"{suite.milestone:.0%}; seeds {list(suite.header.seeds)}; {suite.header.figures}",

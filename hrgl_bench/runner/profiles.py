@@ -1,18 +1,25 @@
-"""Run profiles: how much training a suite gets. Each suite file sets its own budget for every profile."""
+"""Run profiles: how much training a suite gets. ``suites/_shared.toml`` sets every profile's budget for the
+suites beside it; a suite file overrides what it must (see the shared file's header)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
+from hrgl_bench.experiment.job import JobSpec
 from hrgl_bench.experiment.train import TrainConfig
 
 
 @dataclass(frozen=True)
 class ProfileInfo:
+    """What ``hrgl-bench list`` says about a profile."""
+
     name: str
+    """The ``--profile`` value and the ``[profiles.<name>]`` table of the suite files."""
     length: str
+    """How long a suite runs at this budget."""
     purpose: str
+    """What the profile is for."""
 
 
 PROFILES: dict[str, ProfileInfo] = {
@@ -25,23 +32,28 @@ PROFILES: dict[str, ProfileInfo] = {
 }
 DEFAULT_PROFILE = "quick"
 
+# A profile's table sets these TrainConfig fields directly; the runner sets each job's seed.
+TRAIN_FIELDS = tuple(f.name for f in fields(TrainConfig) if f.name != "seed")
+
+
+def _job_default(name: str) -> Any:
+    """The default of a :class:`JobSpec` field: what a job does where no profile says otherwise."""
+    return next(f.default for f in fields(JobSpec) if f.name == name)
+
 
 @dataclass(frozen=True)
 class ProfileBudget:
-    """One profile's budget in a suite file (``[profiles.<name>]``), applied identically to every method."""
+    """One profile's budget in the suite files (``[profiles.<name>]``), applied identically to every method.
 
-    total_env_steps: int
-    """Environment transitions of each learned job (all of its lockstep envs together)."""
-    eval_every: int
-    """Env steps between learning-curve points."""
-    num_envs: int = 8
-    """Training envs stepped in lockstep."""
-    eval_episodes: int = 10
-    """Greedy episodes per learning-curve point."""
-    eval_envs: int = 10
-    """Envs of the learning-curve evaluation core."""
-    final_episodes: int = 50
-    """Episodes of the final evaluation of each job."""
+    The table's training keys (``total_env_steps``, ``num_envs``, ``eval_every``, ``eval_episodes``,
+    ``eval_envs``) are :class:`~hrgl_bench.experiment.train.TrainConfig`'s fields, with its defaults and
+    checks; the other keys are these fields."""
+
+    train: TrainConfig = field(default_factory=TrainConfig)
+    """The training budget of each learned job, written as TrainConfig's fields in the profile's table (its
+    ``seed`` is the job's, set by the runner)."""
+    final_episodes: int = _job_default("final_episodes")
+    """Episodes of the final evaluation of each job (default: :class:`~hrgl_bench.experiment.job.JobSpec`'s)."""
     learner: dict[str, Any] = field(default_factory=dict)
     """Budget-dependent DDQN settings for every learner (e.g. ``learning_starts``), on top of ``[learner]``."""
     hierarchy: dict[str, Any] = field(default_factory=dict)
@@ -50,16 +62,10 @@ class ProfileBudget:
     """How many seeds this profile runs: the suite's list, continued with the next integers (None: the list)."""
 
     def __post_init__(self) -> None:
-        positive = {"total_env_steps": self.total_env_steps, "eval_every": self.eval_every,
-                    "num_envs": self.num_envs, "eval_episodes": self.eval_episodes, "eval_envs": self.eval_envs,
-                    "final_episodes": self.final_episodes, "seeds": 1 if self.seeds is None else self.seeds}
-        for name, value in positive.items():
+        for name, value in {"final_episodes": self.final_episodes,
+                            "seeds": 1 if self.seeds is None else self.seeds}.items():
             if value < 1:
                 raise ValueError(f"{name} must be >= 1, got {value}")
-
-    def train_config(self) -> TrainConfig:
-        return TrainConfig(total_env_steps=self.total_env_steps, num_envs=self.num_envs,
-                           eval_every=self.eval_every, eval_episodes=self.eval_episodes, eval_envs=self.eval_envs)
 
 
 def check_profile(name: str) -> str:

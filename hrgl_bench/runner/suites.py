@@ -33,7 +33,8 @@ from hrgl_bench.agents.registry import HIERARCHICAL, LABELS, LEARNED, METHOD_BAS
 from hrgl_bench.envs.config import TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.experiment.job import JobSpec
-from hrgl_bench.runner.profiles import PROFILES, ProfileBudget
+from hrgl_bench.experiment.train import TrainConfig
+from hrgl_bench.runner.profiles import PROFILES, TRAIN_FIELDS, ProfileBudget
 from hrgl_bench.runner.tomlkeys import KeyLines, key_parts
 from hrgl_bench.typed import ConfigError, dataclass_from_dict
 
@@ -43,6 +44,8 @@ TOP_LEVEL = ("suite", "env", "learner", "hierarchy", "methods", "profiles", "gen
 METHOD_KEYS = ("base", "label", "params")
 # The runner owns these: every job gets its own seed, and a method's family is its base.
 RUNNER_OWNED = ("seed", "method")
+# A [profiles.<name>] table: TrainConfig's fields (but the job's seed) beside ProfileBudget's own.
+PROFILE_KEYS = (*TRAIN_FIELDS, *(f.name for f in fields(ProfileBudget) if f.name != "train"))
 METHOD_LABELS = LABELS  # the registry's
 PAPER_METRICS = ("coverage", "arrival", "steps")
 SHARED_FILE = "_shared.toml"
@@ -206,7 +209,7 @@ class Suite:
             for name in chosen:
                 entry = self.methods[name]
                 specs.append(JobSpec(suite=self.name, method=name, base=entry.base, seed=seed, task=train_task,
-                                     params=self.method_params(name, profile), train=budget.train_config(),
+                                     params=self.method_params(name, profile), train=budget.train,
                                      final_episodes=budget.final_episodes, eval_task=eval_task))
         return specs
 
@@ -585,7 +588,11 @@ def _profiles(check: _Checker, data: dict[str, Any]) -> dict[str, ProfileBudget]
         for sub in ("learner", "hierarchy"):
             if sub in raw and not isinstance(raw[sub], dict):
                 raise check.error(f"{prefix}.{sub}", f"expected a table, got {raw[sub]!r}")
-        budget = check.build(ProfileBudget, raw, prefix)
+        check.only_keys(raw, PROFILE_KEYS, prefix)
+        train = check.build(TrainConfig, {k: v for k, v in raw.items() if k in TRAIN_FIELDS}, prefix,
+                            base=TrainConfig())
+        budget = check.build(ProfileBudget, {k: v for k, v in raw.items() if k not in TRAIN_FIELDS}, prefix,
+                             base=ProfileBudget(train=train))
         _no_runner_keys(check, budget.learner, f"{prefix}.learner")
         check.build(DQNConfig, budget.learner, f"{prefix}.learner", base=DQNConfig())
         _hierarchy(check, data, f"{prefix}.hierarchy", budget.hierarchy)

@@ -392,7 +392,7 @@ def test_a_suite_key_overrides_the_shared_one_and_the_rest_is_shared(tmp_path):
     assert suite.task.action_mask == "return" and suite.hierarchy == {"lambda_adj": 0.5}
     # Inline tables merge key by key: the suite changes one adjacency key, the shared other one stays.
     assert suite.profiles["quick"].hierarchy == {"adjacency": {"pretrain_after_steps": 1000, "retrain_epochs": 5}}
-    assert suite.profiles["quick"].total_env_steps == 4000
+    assert suite.profiles["quick"].train.total_env_steps == 4000
 
 
 def test_the_task_starts_from_the_maps_preset(tmp_path):
@@ -408,11 +408,11 @@ def test_the_task_starts_from_the_maps_preset(tmp_path):
 def test_a_scale_lies_between_the_shared_tables_and_the_suite(tmp_path):
     _, path = write_pair(tmp_path, own=OWN.replace("seeds = [0, 1]", 'seeds = [0, 1]\nscale = "large"'))
     suite = load_suite(path)
-    assert suite.profiles["standard"].total_env_steps == 16000
+    assert suite.profiles["standard"].train.total_env_steps == 16000
     assert suite.profiles["standard"].final_episodes == 7
-    assert suite.profiles["quick"].total_env_steps == 4000  # what the scale leaves is shared
+    assert suite.profiles["quick"].train.total_env_steps == 4000  # what the scale leaves is shared
     _, plain = write_pair(tmp_path)
-    assert load_suite(plain).profiles["standard"].total_env_steps == 8000
+    assert load_suite(plain).profiles["standard"].train.total_env_steps == 8000
 
 
 def test_an_unknown_scale_lists_the_scales(tmp_path):
