@@ -153,6 +153,8 @@ class TaskConfig:
     every action after which no landing cell stays reachable on the budget left). Masks advise; they never
     change the dynamics. Agents and planners act within them."""
     reward: RewardConfig = field(default_factory=RewardConfig)
+    """The reward constants; a dict of :class:`RewardConfig` fields (a suite's ``reward = { crash = -100 }``)
+    overrides them one by one."""
 
     def __post_init__(self) -> None:
         self._check_types()

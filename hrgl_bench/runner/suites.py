@@ -1,16 +1,19 @@
 """Benchmark suites: one TOML file each in ``suites/``, loaded, validated and expanded into jobs.
 
-A suite file has these tables (see ``suites/urban.toml`` for a commented example):
+A suite file states only what is its own; the settings the suites share live in ``suites/_shared.toml``,
+merged under every suite beside it (its header gives the precedence). The tables and where each documents
+its keys (one convention: an attribute docstring under each dataclass field):
 
-* ``[suite]``: ``description``, ``map`` (or a ``[generalisation]`` table), ``milestone``, ``seeds``,
-  ``figures`` (which of the paper's tables and figures it reproduces);
-* ``[env]``: the task (:class:`~hrgl_bench.envs.config.TaskConfig` fields) plus ``subgoal_horizon`` (k);
-* ``[learner]``: DDQN settings shared by every learner (the flat agent and both hierarchy levels);
-* ``[hierarchy]``: settings shared by the hierarchical methods (hrl, achmp, hrgl);
-* ``[methods.<name>]``: ``base`` (the method family, default the name), ``label``, ``params`` (what
-  makes this method or ablation variant what it is, nothing else);
-* ``[profiles.smoke|quick|paper]``: the training budget of each profile;
-* ``[generalisation]``, ``[ablation]``, ``[paper]``: optional, see their dataclasses.
+* ``[suite]``: :class:`SuiteHeader`; ``[generalisation]``: :class:`GeneralisationSpec` (instead of a map);
+* ``[env]``: the task, :class:`~hrgl_bench.envs.config.TaskConfig`'s fields over the map's preset, plus
+  ``subgoal_horizon`` (k, :class:`~hrgl_bench.agents.hierarchy.agent.HierarchyConfig`'s);
+* ``[learner]``: :class:`~hrgl_bench.agents.dqn.learner.DQNConfig` settings shared by every learner (the flat
+  agent and both hierarchy levels);
+* ``[hierarchy]``: :class:`~hrgl_bench.agents.hierarchy.agent.HierarchyConfig` settings shared by the
+  hierarchical methods (hrl, achmp, hrgl);
+* ``[methods.<name>]``: :class:`MethodEntry`;
+* ``[profiles.<name>]``: :class:`~hrgl_bench.runner.profiles.ProfileBudget`, one per profile;
+* ``[ablation]``, ``[paper]``: :class:`AblationSpec`, :class:`PaperReference`.
 
 Every error names the file, the line and the dotted key (:class:`SuiteError`).
 """
@@ -71,11 +74,13 @@ class SuiteHeader:
     """The ``[suite]`` table."""
 
     description: str = ""
+    """One line for ``hrgl-bench list`` and the report."""
     map: str | None = None
     """A shipped map name, a ``.txt`` map (relative to the suite file) or a ``generated:HxW:seed=S`` spec."""
     milestone: float = 0.65
     """Coverage rate whose arrival rate and steps-to-arrive the tables report."""
     seeds: tuple[int, ...] = (0, 1, 2)
+    """The seeds every method runs (distinct, >= 0); a profile's or ``--seeds``' count continues the list."""
     figures: str = ""
     """Which of the paper's tables and figures this suite reproduces."""
     scale: str | None = None
@@ -95,12 +100,13 @@ class SuiteHeader:
 
 @dataclass(frozen=True)
 class GeneralisationSpec:
-    """Train on some maps, evaluate on unseen ones: job ``i`` (the i-th seed) trains on
-    ``train_maps[i % len]`` and its final evaluation runs on ``eval_maps[i % len]``. All maps have
-    one size, because a learned agent's input layout depends on the map size."""
+    """The ``[generalisation]`` table: train on some maps, evaluate on unseen ones. All maps have one size,
+    because a learned agent's input layout depends on the map size."""
 
     train_maps: tuple[str, ...]
+    """Job ``i`` (the i-th seed) trains on ``train_maps[i % len]`` (its learning curve too)."""
     eval_maps: tuple[str, ...]
+    """Job ``i``'s final evaluation runs on ``eval_maps[i % len]``; none of them is a training map."""
 
     def __post_init__(self) -> None:
         if not self.train_maps or not self.eval_maps:
@@ -112,18 +118,19 @@ class GeneralisationSpec:
 
 @dataclass(frozen=True)
 class AblationSpec:
-    """An ablation suite: its plot compares the methods' final coverage (paper Figs 10, 11)."""
+    """The ``[ablation]`` table: its plot compares the methods' final coverage (paper Figs 10, 11)."""
 
     figure: str
     """The paper figure it reproduces, e.g. 'Fig. 10'."""
     title: str = ""
+    """The plot's title."""
     parameter: str | None = None
     """Dotted method parameter swept (e.g. 'lambda_adj'); the plot puts its value on the x axis."""
 
 
 @dataclass(frozen=True)
 class PaperFigure:
-    """One method's numbers as the paper reports them; absent ones are None."""
+    """A ``[paper].<method>`` table: one method's numbers as the paper reports them; absent ones are None."""
 
     coverage: float | None = None
     """Final coverage rate."""
@@ -135,16 +142,26 @@ class PaperFigure:
 
 @dataclass(frozen=True)
 class PaperReference:
+    """The ``[paper]`` table: the published numbers the report sets beside the suite's."""
+
     source: str
+    """The paper's table or figure they come from, e.g. 'Table 1'."""
     figures: dict[str, PaperFigure]
+    """Method name -> its numbers (every other key of the table)."""
 
 
 @dataclass(frozen=True)
 class MethodEntry:
+    """A ``[methods.<name>]`` table: one method (or ablation variant) of the suite."""
+
     name: str
+    """The table's ``<name>``: letters, digits, '-' and '_'."""
     base: str
+    """The method family it instantiates (default: the name)."""
     label: str
+    """Its name in tables and plots (default: the family's label, or the name of a variant)."""
     params: dict[str, Any] = field(default_factory=dict)
+    """What makes this method or variant what it is, over the shared settings (nothing else)."""
 
     @property
     def role(self) -> str:
@@ -154,11 +171,16 @@ class MethodEntry:
 
 @dataclass(frozen=True)
 class Suite:
+    """A loaded suite: its file's tables over the shared ones, validated."""
+
     name: str
+    """The file's stem."""
     path: Path
     header: SuiteHeader
     task: TaskConfig
+    """The training task: the map's preset under ``[env]``, with the suite's milestone."""
     subgoal_horizon: int
+    """k: the hierarchy's subgoal horizon and its adjacency horizon."""
     learner: dict[str, Any]
     hierarchy: dict[str, Any]
     methods: dict[str, MethodEntry]
@@ -674,13 +696,6 @@ def _paper(check: _Checker, data: dict[str, Any], methods: dict[str, MethodEntry
             raise check.error(f"paper.{name}", f"expected a table of {', '.join(PAPER_METRICS)}, got {raw!r}")
         figures[name] = check.build(PaperFigure, raw, f"paper.{name}")
     return PaperReference(source, figures)
-
-
-def suite_fields_doc() -> dict[str, list[str]]:
-    """Valid keys of each table, for ``hrgl-bench list`` and error messages."""
-    env = [f.name for f in fields(TaskConfig) if f.name not in ("map", "milestones")] + ["subgoal_horizon"]
-    return {"suite": [f.name for f in fields(SuiteHeader)], "env": env,
-            "methods.<name>": list(METHOD_KEYS), "profiles.<name>": [f.name for f in fields(ProfileBudget)]}
 
 
 def select_methods(suites: list[Suite], names: list[str] | None) -> dict[str, list[str]]:
