@@ -18,17 +18,12 @@ from typing import TextIO
 
 from hrgl_bench.agents.dqn.learner import resolve_device
 from hrgl_bench.agents.registry import LEARNED
+from hrgl_bench.exit_codes import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_OUTPUT, EXIT_USAGE
 from hrgl_bench.runner import results as res
 from hrgl_bench.runner.executor import DEFAULT_JOB_FUNCTION, Executor, JobFinished, JobTask, make_executor
 from hrgl_bench.runner.profiles import DEFAULT_PROFILE, check_profile
 from hrgl_bench.runner.progress import RunTracker, make_display
 from hrgl_bench.runner.suites import Suite, SuiteError, UnknownNameError, load_suites, select_methods
-
-EXIT_OK = 0
-EXIT_FAILED = 1
-EXIT_USAGE = 2
-EXIT_OUTPUT = 3
-EXIT_INTERRUPTED = 130
 
 
 @dataclass(frozen=True)

@@ -1,18 +1,19 @@
 """MuJoCo quadrotor variant of the coverage task: config, energy, task, gym env, vehicle, controller and scenes.
 
 dm_control and MuJoCo's renderer pick their OpenGL backend when first imported, and on a headless machine
-an unset ``MUJOCO_GL`` makes them try GLFW, which warns that there is no display. So ``egl`` is chosen
-here, before any submodule imports them, unless the user set a backend or a display exists.
+an unset ``MUJOCO_GL`` makes them try GLFW, which warns that there is no display. So the package's one
+default (:func:`hrgl_bench.gl.default_headless_gl`: ``egl`` unless the user set a backend or a display exists)
+is applied here, before any submodule imports them.
 
 The public names are loaded on first use, so that ``import hrgl_bench`` (which registers the gymnasium
 ids of this variant) does not import MuJoCo or dm_control.
 """
 
 import importlib
-import os
 
-if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-    os.environ["MUJOCO_GL"] = "egl"
+from hrgl_bench.gl import default_headless_gl
+
+default_headless_gl()
 
 _EXPORTS = {
     "ActionMode": "config", "EnergyParams": "config", "Outcome": "config", "QuadrotorConfig": "config",
