@@ -38,14 +38,12 @@ import base64
 import io
 import json
 import math
-import struct
 from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
-from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
 from mcap.writer import CompressionType, Writer
 from PIL import Image
@@ -544,8 +542,9 @@ def _checked_layer(layer: np.ndarray, shape: tuple[int, int], what: str) -> np.n
 # Reading back
 # ---------------------------------------------------------------------------------------------------------------
 
-class McapReadError(RuntimeError):
-    """A file that cannot be read as MCAP at all (not MCAP, or cut inside its header)."""
+class McapReadError(ValueError):
+    """A file that cannot be read as MCAP at all (not MCAP, or cut inside its header): bad input, so a ValueError
+    like a bad map or suite (the command line's exit status 2)."""
 
 
 @dataclass(frozen=True)
@@ -583,11 +582,6 @@ class McapContents:
 
     def on(self, topic: str) -> list[LoggedMessage]:
         return [m for m in self.messages if m.topic == topic]
-
-
-# What a cut-off stream raises inside the mcap package's readers: its own errors, or struct/zstd/UTF-8 errors
-# when a cut lands inside a record's fields.
-_TRUNCATION_ERRORS: tuple[type[BaseException], ...] = (McapError, EOFError, struct.error, ValueError)
 
 
 Decode = bool | frozenset[str]

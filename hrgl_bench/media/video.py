@@ -13,8 +13,8 @@
 * :func:`gl_renderer_string` / :func:`gl_info` report which GL implementation renders, so a software fallback
   is visible; the renderer logs it too (a warning when it is a software rasteriser).
 
-Speed (see :func:`benchmark_render_fps`): shadows, reflections and multisample antialiasing are off by default;
-on llvmpipe each of them costs about half the frame rate or more.
+Speed (see :func:`hrgl_bench.bench.render.benchmark_render_fps`): shadows, reflections and multisample
+antialiasing are off by default; on llvmpipe each of them costs about half the frame rate or more.
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -33,18 +32,10 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from hrgl_bench.envs.grid.render import TITLE_PX, render_map_rgb
+from hrgl_bench.gl import default_headless_gl
 
 logger = logging.getLogger(__name__)
 
-
-def ensure_headless_gl() -> None:
-    """Choose EGL when ``MUJOCO_GL`` is unset and there is no display. MuJoCo reads the variable when it is first
-    imported, so this only helps before that import."""
-    if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-        os.environ["MUJOCO_GL"] = "egl"
-
-
-ensure_headless_gl()
 
 Frame = np.ndarray
 Cell = tuple[int, int]
@@ -324,6 +315,7 @@ def gl_backend() -> str:
 
 
 def _gl_context(width: int, height: int):
+    default_headless_gl()
     backend = gl_backend()
     try:
         if backend == "egl":
@@ -687,115 +679,3 @@ def _add_shape(scene, geom_type, size: Sequence[float], pos: Sequence[float], co
         mujoco.mjv_initGeom(geom, geom_type, np.asarray(size, dtype=np.float64), np.asarray(pos, dtype=np.float64),
                             np.eye(3).ravel(), np.asarray(colour, dtype=np.float32))
         geom.emission = emission
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# Benchmarks
-# ---------------------------------------------------------------------------------------------------------------
-
-def _rate(count: int, seconds: float) -> float:
-    return count / seconds if seconds > 0 else float("inf")
-
-
-def _fps(render: Callable[[int], Any], frames: int) -> float:
-    """Frames per second of ``render(i)`` over ``frames`` calls, after one untimed warm-up call."""
-    render(0)
-    start = time.perf_counter()
-    for i in range(frames):
-        render(i)
-    return _rate(frames, time.perf_counter() - start)
-
-
-def _benchmark_overlay(model, target_geom_ids: np.ndarray | None,
-                       frames: int) -> Callable[[int], dict[str, Any]]:
-    """Render arguments of frame i for the benchmark: a 300-point trail, a subgoal and 20 landmarks, and, with
-    target ids, a coverage layer that changes every frame (the merged target boxes are rebuilt each time)."""
-    rng = np.random.default_rng(0)
-    half = float(model.stat.extent) / 2
-    trail = np.column_stack([np.linspace(-half, half, 300), np.sin(np.linspace(0, 6, 300)) * half / 2,
-                             np.full(300, 10.0)])
-    landmarks = [(float(x), float(y), 10.0) for x, y in rng.uniform(-half, half, size=(20, 2))]
-    layers = None
-    if target_geom_ids is not None:
-        order = rng.permutation(np.flatnonzero(target_geom_ids.ravel() >= 0))
-        layers = [np.isin(np.arange(target_geom_ids.size), order[: len(order) * i // max(frames, 1)],
-                          invert=True).reshape(target_geom_ids.shape) for i in range(frames)]
-
-    def overlay(i: int) -> dict[str, Any]:
-        out: dict[str, Any] = {"trail": trail[: 2 + i % 299], "subgoal": (0.0, 0.0, 10.0), "landmarks": landmarks}
-        if layers is not None:
-            out["uncovered"] = layers[i % len(layers)]
-        return out
-
-    return overlay
-
-
-def benchmark_render_fps(model, width: int = 640, height: int = 480, frames: int = 60,
-                         cameras: Sequence[str] = DEFAULT_CAMERAS, *,
-                         target_geom_ids: np.ndarray | None = None) -> dict[str, Any]:
-    """Frames per second of rendering ``model`` headless, with a video's overlays (trail, subgoal, landmarks and,
-    given ``target_geom_ids``, coverage): each camera alone, the side-by-side frame, H.264 encoding of those
-    frames alone, and the whole pipeline (render + encode to MP4, what a video costs).
-
-    ``seconds_per_minute_at_30fps`` is the wall time the pipeline needs for a 60 s flight video at 30 fps
-    (1800 frames), physics excluded.
-    """
-    import mujoco
-
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    overlay = _benchmark_overlay(model, target_geom_ids, frames)
-    out: dict[str, Any] = {"width": width, "height": height, "frames": frames, "views": {}}
-    with MujocoFrameRenderer(model, width, height, cameras, target_geom_ids=target_geom_ids) as renderer, \
-            tempfile.TemporaryDirectory() as tmp:
-        out["gl_renderer"] = renderer.gl_renderer
-        for camera in cameras:
-            out["views"][camera] = _fps(lambda i, cam=camera: renderer.render_views(data, cameras=(cam,),
-                                                                                    **overlay(i)), frames)
-        composed: list[Frame] = []
-        out["side_by_side_fps"] = _fps(lambda i: composed.append(renderer.render(data, **overlay(i))), frames)
-        with VideoWriter(Path(tmp) / "encode.mp4", 30, renderer.size) as writer:
-            out["encode_fps"] = _fps(lambda i: writer.write(composed[i % len(composed)]), frames)
-        with VideoWriter(Path(tmp) / "pipeline.mp4", 30, renderer.size) as writer:
-            out["pipeline_fps"] = _fps(lambda i: writer.write(renderer.render(data, **overlay(i))), frames)
-    out["seconds_per_minute_at_30fps"] = 1800 / out["pipeline_fps"]
-    return out
-
-
-def benchmark_mcap_overhead(steps: int = 2000, map_name: str = "urban", *,
-                            image_size: tuple[int, int] | None = None) -> dict[str, Any]:
-    """Per-step cost of :class:`~hrgl_bench.media.mcap_log.RolloutLogger` on a random walk over ``map_name``.
-
-    Every step logs pose, action, metrics and a changed coverage layer (the worst case: the layer is re-sent
-    each step), plus a subgoal change every 10 steps and, with ``image_size = (width, height)``, a JPEG frame.
-    Only the logger's own calls are timed.
-    """
-    from hrgl_bench.maps.loader import load_map
-    from hrgl_bench.media.mcap_log import RolloutLogger
-
-    gmap = load_map(map_name)
-    rng = np.random.default_rng(0)
-    h, w = gmap.shape
-    uncovered = gmap.target.copy()
-    # A picture of the map stands in for a camera frame: noise would make JPEG sizes meaningless.
-    image = None if image_size is None else np.asarray(
-        Image.fromarray(render_map_rgb(gmap, cell_px=8)).resize(image_size), dtype=np.uint8)
-    elapsed = 0.0
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "bench.mcap"
-        log = RolloutLogger(path, gmap)
-        for step in range(steps):
-            r, c = int(rng.integers(h)), int(rng.integers(w))
-            uncovered[r, c] = not uncovered[r, c]
-            metrics = {"coverage": float(step) / steps, "battery": steps - step, "landed": False}
-            subgoal = (r // 10 * 10, c // 10 * 10) if step % 10 == 0 else None
-            start = time.perf_counter()
-            log.log_step(step * 1_000_000_000, log.cell_position(r, c), 0.0, step % 6, metrics,
-                         uncovered=uncovered, subgoal_cell=subgoal, image=image)
-            elapsed += time.perf_counter() - start
-        start = time.perf_counter()
-        log.close()  # the last chunk, the index and the summary count too
-        elapsed += time.perf_counter() - start
-        size = path.stat().st_size
-    return {"steps": steps, "map": map_name, "image_size": image_size, "us_per_step": 1e6 * elapsed / steps,
-            "bytes_per_step": size / steps, "file_bytes": size}

@@ -6,6 +6,6 @@
 * :mod:`~hrgl_bench.runner.results`: job directories, atomic writes and the resume rules;
 * :mod:`~hrgl_bench.analysis.stats`: IQM and stratified-bootstrap confidence intervals;
 * :mod:`~hrgl_bench.analysis.report` and :mod:`~hrgl_bench.analysis.plots`: tables and figures;
-* :mod:`~hrgl_bench.runner.run`, :mod:`~hrgl_bench.runner.commands`: the ``run``, ``report``, ``list`` and
+* :mod:`~hrgl_bench.runner.run` (and :mod:`hrgl_bench.cli.runner`): the ``run``, ``report``, ``list`` and
   ``eval`` commands.
 """

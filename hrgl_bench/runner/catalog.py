@@ -6,8 +6,13 @@ from pathlib import Path
 from typing import TextIO
 
 from hrgl_bench.agents.registry import DESCRIPTIONS, METHOD_BASES
+from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.experiment.evaluate import run_episodes
+from hrgl_bench.experiment.job import load_agent
+from hrgl_bench.experiment.train import summarise
 from hrgl_bench.runner.profiles import PROFILES
 from hrgl_bench.runner.suites import Suite, SuiteError, available_suites, load_suite
+from hrgl_bench.storage import atomic_write_json
 
 METHOD_DESCRIPTIONS = DESCRIPTIONS  # the registry's
 
@@ -53,11 +58,6 @@ def _eval_tasks(suite: Suite):
 def evaluate_checkpoint(checkpoint: Path, suite: Suite, episodes: int, seed: int, stream: TextIO,
                         json_out: Path | None = None) -> dict:
     """Play ``episodes`` greedy episodes of the saved agent on each of the suite's evaluation tasks."""
-    from hrgl_bench.envs.grid.core import GridCore
-    from hrgl_bench.experiment.evaluate import run_episodes
-    from hrgl_bench.experiment.job import load_agent
-    from hrgl_bench.experiment.train import summarise
-
     results = {}
     for task in _eval_tasks(suite):
         agent, payload = load_agent(checkpoint, task)
@@ -71,7 +71,5 @@ def evaluate_checkpoint(checkpoint: Path, suite: Suite, episodes: int, seed: int
               f"{m:.0%} {metrics[f'arrival_{m:.2f}']:.0%}, steps to {m:.0%} {metrics[f'steps_to_{m:.2f}']:.1f} "
               f"(misses count as {task.max_steps or task.battery_range[1]})", file=stream)
     if json_out is not None:
-        from hrgl_bench.storage import atomic_write_json
-
         atomic_write_json(json_out, results)
     return results

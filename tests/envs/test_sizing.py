@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
+from hrgl_bench.bench.map import city_text, run_map_benchmark
 from hrgl_bench.envs.config import TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
-from hrgl_bench.envs.map_bench import city_text, run_map_benchmark
 from hrgl_bench.envs.sizing import MEMORY_ENV, estimate_core_bytes
 from hrgl_bench.maps import visibility
 from hrgl_bench.maps.gridmap import MapError

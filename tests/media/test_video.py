@@ -20,8 +20,6 @@ from hrgl_bench.maps.loader import load_map  # noqa: E402
 from hrgl_bench.media.video import (  # noqa: E402
     MujocoFrameRenderer,
     VideoWriter,
-    benchmark_mcap_overhead,
-    benchmark_render_fps,
     draw_plan,
     gl_backend,
     gl_info,
@@ -188,17 +186,6 @@ def test_renderer_checks_cameras_and_size(urban_scene):
         MujocoFrameRenderer(model, VIEW_W, VIEW_H, cameras=("top", "nope"))
     with pytest.raises(ValueError, match="offscreen buffer"):
         MujocoFrameRenderer(model, 10_000, VIEW_H)
-
-
-# -- benchmarks (smoke: the report's keys, not its speed) ------------------------------------------------------
-
-def test_benchmark_functions_report(urban_scene):
-    scene, model, _ = urban_scene
-    render = benchmark_render_fps(model, 64, 48, frames=2, target_geom_ids=scene.target_geom_ids(model))
-    assert render["gl_renderer"] and set(render["views"]) == {"top", "quadrotor/chase"}
-    assert render["pipeline_fps"] > 0 and render["seconds_per_minute_at_30fps"] > 0
-    mcap = benchmark_mcap_overhead(20)
-    assert mcap["us_per_step"] > 0 and mcap["bytes_per_step"] > 0
 
 
 def test_a_video_appears_under_its_name_only_when_complete(tmp_path):

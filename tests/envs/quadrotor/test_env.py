@@ -12,7 +12,6 @@ from hrgl_bench.envs.config import Action, TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.grid.env import GridCoverageEnv
 from hrgl_bench.envs.quadrotor import MapFrame, SceneParams, build_scene
-from hrgl_bench.envs.quadrotor.bench import format_quadrotor_rates, measure_map
 from hrgl_bench.envs.quadrotor.config import Outcome, QuadrotorConfig
 from hrgl_bench.envs.quadrotor.energy import calibrate_flight
 from hrgl_bench.envs.quadrotor.env import QuadrotorCoverageEnv
@@ -509,21 +508,3 @@ def test_render_hides_the_cells_that_are_not_this_episodes_random_targets():
     off = (ids >= 0) & ~task.coverage.target_map(0)
     assert off.any() and np.all(task.model.geom_rgba[ids[off], 3] == 0)
     env.close()
-
-
-def test_benchmark_reports_rates():
-    rate = measure_map("urban", seconds=0.05, quadrotor=QuadrotorConfig(control_period=2))
-    # No ordering between env and raw is asserted: at this size they differ by less than the machine's noise.
-    assert rate.raw_steps_per_s > 0 and rate.env_real_time > 0 and rate.raw_batched_step > 0
-    assert rate.control_period == 2
-    table = format_quadrotor_rates([rate])
-    assert "| urban |" in table and "controller every 2 physics steps" in table
-
-
-def test_benchmark_cli_rejects_a_bad_control_period(capsys):
-    from hrgl_bench.cli import main
-
-    with pytest.raises(SystemExit) as exited:
-        main(["bench", "quadrotor", "--maps", "urban", "--control-period", "0"])
-    assert exited.value.code == 2
-    assert "--control-period: expected an integer >= 1, got 0" in capsys.readouterr().err

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from hrgl_bench.agents.dqn.learner import resolve_device
-from hrgl_bench.bench import format_training_rates, training_rates, update_floor
+from hrgl_bench.bench.train import format_training_rates, training_rates, update_floor
 
 
 def test_training_rates_time_the_update_path_against_the_floor():

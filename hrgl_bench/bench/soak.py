@@ -25,6 +25,7 @@ import numpy as np
 
 from hrgl_bench.envs.config import task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.envs.quadrotor.env import QuadrotorCoverageEnv
 
 MAX_REPORTED = 5
 """Violations described in full (all are counted)."""
@@ -114,8 +115,6 @@ def soak_grid(map_name: str, steps: int, num_envs: int = 1024, seed: int = 0) ->
 
 def soak_mujoco(map_name: str, actions: int, seed: int = 0) -> SoakResult:
     """``actions`` uniformly random discrete actions flown by the quadrotor env on ``map_name``."""
-    from hrgl_bench.envs.quadrotor.env import QuadrotorCoverageEnv
-
     env = QuadrotorCoverageEnv(task_config_for_map(map_name))
     rng = np.random.default_rng(seed)
     result = SoakResult("mujoco", map_name, 0, 0, 0, 0.0)

@@ -37,6 +37,7 @@ def city_text(size: int) -> str:
 
 def _measure(path: str, num_envs: int) -> dict:
     start = time.perf_counter()
+    # Imported here, in the child, because their import time is measured (and reported apart from the rest).
     from hrgl_bench.envs.config import TaskConfig
     from hrgl_bench.envs.grid.core import GridCore
     from hrgl_bench.envs.task_map import load_task_map
@@ -59,7 +60,7 @@ def run_map_benchmark(size: int, num_envs: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"city{size}.txt"
         path.write_text(city_text(size), encoding="utf-8")
-        child = subprocess.run([sys.executable, "-m", "hrgl_bench.envs.map_bench", str(path), str(num_envs)],
+        child = subprocess.run([sys.executable, "-m", "hrgl_bench.bench.map", str(path), str(num_envs)],
                                capture_output=True, text=True, check=False)
     if child.returncode != 0:
         raise RuntimeError(child.stderr.strip().splitlines()[-1] if child.stderr.strip() else "child failed")

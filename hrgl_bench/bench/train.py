@@ -1,122 +1,27 @@
-"""Environment throughput benchmark: ``hrgl-bench bench env``.
+"""Training throughput benchmark: ``hrgl-bench bench train``.
 
-Speeds are reported beside MiniGrid's ``MiniGrid-Empty-16x16-v0`` measured in the same run, because the
-machines this runs on are shared and noisy: the ratio is the figure to compare.
+Each method trains once on a map with its suite's settings, and its largest learner's update path is set
+against the bare-torch floor of the same network and batch (:func:`update_floor`), measured in the same minute.
 """
 
 from __future__ import annotations
 
-import time
+import copy
+import cProfile
+import io
+import pstats
 from dataclasses import dataclass
 
-import numpy as np
+import torch
+import torch.nn.functional as F
 
+from hrgl_bench.agents.dqn.learner import configure_torch, resolve_device
+from hrgl_bench.agents.dqn.networks import build_mlp
+from hrgl_bench.agents.factory import build_agent, method_config
+from hrgl_bench.bench.timing import timed_loop
 from hrgl_bench.envs.config import task_config_for_map
-from hrgl_bench.envs.grid.core import GridCore
-
-
-@dataclass(frozen=True)
-class Rate:
-    name: str
-    env_steps_per_s: float
-    detail: str = ""
-
-
-def _timed_loop(step, min_seconds: float) -> tuple[int, float]:
-    """Call ``step()`` (which returns env-steps done) until ``min_seconds`` pass."""
-    done, start = 0, time.perf_counter()
-    while True:
-        for _ in range(20):
-            done += step()
-        elapsed = time.perf_counter() - start
-        if elapsed >= min_seconds:
-            return done, elapsed
-
-
-def single_env_rate(map_name: str, seconds: float, *, wrapped: bool = True) -> float:
-    import gymnasium as gym
-
-    from hrgl_bench.envs.registration import grid_env_id
-
-    env = gym.make(grid_env_id(map_name)) if wrapped else gym.make(grid_env_id(map_name)).unwrapped
-    env.reset(seed=0)
-    actions = np.random.default_rng(0).integers(0, env.action_space.n, size=4096).tolist()
-    state = {"i": 0}
-
-    def step() -> int:
-        i = state["i"] = (state["i"] + 1) % len(actions)
-        _, _, terminated, truncated, _ = env.step(actions[i])
-        if terminated or truncated:
-            env.reset()
-        return 1
-
-    done, elapsed = _timed_loop(step, seconds)
-    return done / elapsed
-
-
-def batched_rate(map_name: str, num_envs: int, seconds: float) -> float:
-    """Env-steps/s of the batched core with next-step autoreset and full observations every step."""
-    core = GridCore(task_config_for_map(map_name), num_envs, seed=0)
-    core.reset()
-    rng = np.random.default_rng(0)
-    pool = rng.integers(0, core.num_actions, size=(64, num_envs))
-    state = {"i": 0}
-
-    def step() -> int:
-        state["i"] = (state["i"] + 1) % len(pool)
-        if core.done.any():
-            core.reset(np.flatnonzero(core.done), observe=False)
-        core.step(pool[state["i"]])
-        core.observe()
-        return num_envs
-
-    done, elapsed = _timed_loop(step, seconds)
-    return done / elapsed
-
-
-def minigrid_rate(seconds: float) -> float | None:
-    """Random-action steps/s of MiniGrid-Empty-16x16-v0 through ``gym.make``; None if not installed."""
-    try:
-        import gymnasium as gym
-        import minigrid  # noqa: F401
-    except ImportError:
-        return None
-    env = gym.make("MiniGrid-Empty-16x16-v0")
-    env.reset(seed=0)
-    env.action_space.seed(0)
-
-    def step() -> int:
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        if terminated or truncated:
-            env.reset()
-        return 1
-
-    done, elapsed = _timed_loop(step, seconds)
-    return done / elapsed
-
-
-def run_env_benchmark(maps: tuple[str, ...] = ("urban", "mahan"), sizes: tuple[int, ...] = (1, 64, 1024),
-                      seconds: float = 2.0) -> list[Rate]:
-    from hrgl_bench.agents.dqn.learner import configure_torch
-
-    configure_torch(1)
-    rates: list[Rate] = []
-    reference = minigrid_rate(seconds)
-    if reference is not None:
-        rates.append(Rate("MiniGrid-Empty-16x16-v0 (gym.make, reference)", reference))
-    for name in maps:
-        single = single_env_rate(name, seconds)
-        ratio = f"{single / reference:.1f}x MiniGrid" if reference else ""
-        rates.append(Rate(f"{name}: single env (gym.make)", single, ratio))
-        for n in sizes:
-            rates.append(Rate(f"{name}: batched core N={n}", batched_rate(name, n, seconds)))
-    return rates
-
-
-def format_rates(rates: list[Rate]) -> str:
-    lines = ["| measure | env-steps/s | note |", "|---|---:|---|"]
-    lines += [f"| {r.name} | {r.env_steps_per_s:,.0f} | {r.detail} |" for r in rates]
-    return "\n".join(lines)
+from hrgl_bench.experiment.train import TrainConfig, train
+from hrgl_bench.runner.suites import UnknownNameError, load_suites
 
 
 @dataclass(frozen=True)
@@ -142,13 +47,6 @@ def update_floor(in_dim: int, hidden: tuple[int, ...], num_actions: int, batch_s
     """Updates/s of the bare Double-DQN update in plain torch: the online argmax and target value on s', the
     online Q on s, a Huber loss, backward, fused Adam and a fused soft target update, on random tensors that
     are already on the device. It is the floor an agent's update path is measured against."""
-    import copy
-
-    import torch
-    import torch.nn.functional as F
-
-    from hrgl_bench.agents.dqn.networks import build_mlp
-
     generator = torch.Generator().manual_seed(0)
     online = build_mlp(in_dim, hidden, num_actions).to(device)
     target = copy.deepcopy(online).requires_grad_(False)
@@ -171,7 +69,7 @@ def update_floor(in_dim: int, hidden: tuple[int, ...], num_actions: int, batch_s
         return 1
 
     step()
-    done, elapsed = _timed_loop(step, seconds)
+    done, elapsed = timed_loop(step, seconds)
     return done / elapsed
 
 
@@ -191,10 +89,6 @@ def training_rates(methods: tuple[str, ...], map_name: str = "urban", env_steps:
     exists. The milestone columns give the first learning-curve point whose greedy evaluation reaches a mean
     coverage of ``milestone``, or None when the budget ends first.
     """
-    from hrgl_bench.agents.dqn.learner import configure_torch, resolve_device
-    from hrgl_bench.agents.factory import build_agent, method_config
-    from hrgl_bench.experiment.train import TrainConfig, train
-
     configure_torch(1)
     device = resolve_device(device)
     task, suite_params = _suite_setting(map_name)
@@ -222,8 +116,6 @@ def training_rates(methods: tuple[str, ...], map_name: str = "urban", env_steps:
 
 def _suite_setting(map_name: str):
     """The task and per-method parameters of the map's suite (quick profile), or the registered defaults."""
-    from hrgl_bench.runner.suites import UnknownNameError, load_suites
-
     try:
         suite = load_suites([map_name])[0]
     except UnknownNameError:
@@ -247,10 +139,6 @@ def format_training_rates(rates: list[TrainingRate], milestone: float = 0.65) ->
 
 def profile_training(method: str, map_name: str = "urban", env_steps: int = 4_000, top: int = 15) -> str:
     """cProfile of one short training run: where the time goes, by internal time."""
-    import cProfile
-    import io
-    import pstats
-
     profiler = cProfile.Profile()
     profiler.enable()
     training_rates((method,), map_name, env_steps, eval_every=env_steps)

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hrgl_bench.bench.soak import soak_grid, soak_mujoco
 from hrgl_bench.envs.grid.core import GridCore
-from hrgl_bench.soak import soak_grid, soak_mujoco
 
 
 def test_short_grid_soak_holds_every_invariant():

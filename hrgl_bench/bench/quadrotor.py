@@ -26,7 +26,8 @@ import mujoco
 import numpy as np
 
 from hrgl_bench.envs.config import task_config_for_map
-from hrgl_bench.envs.quadrotor.env import QuadrotorConfig, QuadrotorCoverageTask
+from hrgl_bench.envs.quadrotor.config import QuadrotorConfig
+from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask
 from hrgl_bench.maps.loader import SHIPPED_MAPS
 
 GOALS = {"urban": 200.0, "metropolis": 100.0}

@@ -1,0 +1,103 @@
+"""``hrgl-bench bench TARGET``: one sub-command per benchmark, each with its own options (their handlers, which
+import torch or MuJoCo, are in :mod:`hrgl_bench.cli.bench_handlers`)."""
+
+from __future__ import annotations
+
+import argparse
+
+from hrgl_bench.agents.registry import LEARNED
+from hrgl_bench.cli.args import comma_list, non_negative_int, positive_float, positive_int
+from hrgl_bench.maps.loader import SHIPPED_MAPS
+
+HANDLERS = "hrgl_bench.cli.bench_handlers"
+map_names = comma_list("map names or paths")
+sizes = comma_list("integers >= 1", positive_int)
+
+
+def learned_method(name: str) -> str:
+    """An argparse type: the name of a learned method."""
+    if name not in LEARNED:
+        raise argparse.ArgumentTypeError(f"unknown learned method {name!r} (valid: {', '.join(LEARNED)})")
+    return name
+
+
+def _maps(parser: argparse.ArgumentParser, default: tuple[str, ...], what: str = "maps") -> None:
+    parser.add_argument("--maps", type=map_names, default=default,
+                        help=f"comma-separated {what} (default: {','.join(default)})")
+
+
+def _seconds(parser: argparse.ArgumentParser, what: str = "seconds per measurement") -> None:
+    parser.add_argument("--seconds", type=positive_float, default=2.0, help=f"{what} (default: 2)")
+
+
+def _env(env: argparse.ArgumentParser) -> None:
+    _maps(env, ("urban", "mahan"))
+    env.add_argument("--sizes", type=sizes, default=(1, 64, 1024), help="batched core sizes N (default: 1,64,1024)")
+    _seconds(env)
+
+
+def _train(train: argparse.ArgumentParser) -> None:
+    _maps(train, ("urban",), "maps (the first is trained on)")
+    train.add_argument("--methods", type=comma_list("method names", learned_method), default=LEARNED,
+                       help=f"methods (default: {','.join(LEARNED)})")
+    train.add_argument("--env-steps", type=positive_int, default=20_000,
+                       help="env steps per method (default: 20000)")
+    _seconds(train, "seconds of each update floor measurement, at least 1")
+    train.add_argument("--profile", default=None, metavar="METHOD", help="also profile one short run")
+    # Checked when training starts (a choices= list would import torch's module for --help).
+    train.add_argument("--device", default="auto", metavar="DEVICE",
+                       help="torch device of the learners: auto, cpu or cuda (default: %(default)s)")
+
+
+def _render(render: argparse.ArgumentParser) -> None:
+    _maps(render, ("urban", "metropolis"))
+    render.add_argument("--width", type=positive_int, default=640, help="width of each view (default: 640)")
+    render.add_argument("--height", type=positive_int, default=480, help="height of each view (default: 480)")
+    render.add_argument("--frames", type=positive_int, default=60, help="frames per measurement (default: 60)")
+
+
+def _mcap(mcap: argparse.ArgumentParser) -> None:
+    _maps(mcap, ("urban", "metropolis"))
+    mcap.add_argument("--steps", type=positive_int, default=2000, help="steps to log (default: 2000)")
+
+
+def _quadrotor(quadrotor: argparse.ArgumentParser) -> None:
+    _maps(quadrotor, SHIPPED_MAPS)
+    _seconds(quadrotor)
+    quadrotor.add_argument("--control-period", type=positive_int, default=None,
+                           help="physics steps per controller update (default: QuadrotorConfig.control_period)")
+
+
+def _map(city: argparse.ArgumentParser) -> None:
+    city.add_argument("--map-size", type=positive_int, default=512, help="side of the city map (default: 512)")
+    city.add_argument("--sizes", type=sizes, default=(1, 64, 1024),
+                      help="numbers of envs to build, one fresh process each (default: 1,64,1024)")
+
+
+def _soak(soak: argparse.ArgumentParser) -> None:
+    _maps(soak, SHIPPED_MAPS)
+    soak.add_argument("--grid-steps", type=positive_int, default=10_000_000,
+                      help="batched grid env-steps per map (default: 10^7)")
+    soak.add_argument("--mujoco-actions", type=non_negative_int, default=100_000,
+                      help="MuJoCo actions per map, 0 for none (default: 10^5)")
+
+
+TARGETS = {
+    "env": (_env, "env-steps/s of the single env and the batched core, beside MiniGrid"),
+    "train": (_train, "training throughput of each method, against a bare-torch update floor"),
+    "render": (_render, "MuJoCo rendering and H.264 encoding fps of a video's views"),
+    "mcap": (_mcap, "per-step cost and size of an MCAP rollout log"),
+    "quadrotor": (_quadrotor, "MuJoCo physics rate and the quadrotor env's real-time factor"),
+    "map": (_map, "time and peak memory to load a big city map and build a batched core"),
+    "soak": (_soak, "invariants over millions of random steps (exit 1 on a violation)"),
+}
+"""Each target: the function adding its options, and its help line."""
+
+
+def add_arguments(bench: argparse.ArgumentParser) -> None:
+    targets = bench.add_subparsers(dest="target", required=True, metavar="TARGET",
+                                   help="what to benchmark: " + ", ".join(TARGETS))
+    for name, (add, help_line) in TARGETS.items():
+        parser = targets.add_parser(name, help=help_line, description=help_line)
+        add(parser)
+        parser.set_defaults(handler=f"{HANDLERS}:run_{name}")
