@@ -971,7 +971,8 @@ def render_rollout(policy, task_config: TaskConfig, *, video: Path | None, mcap:
     The renderer and its GL context are made here, in the calling process; the GL renderer is logged to ``err``.
     """
     from hrgl_bench.media.mcap_log import RolloutLogger
-    from hrgl_bench.media.video import MujocoFrameRenderer, VideoWriter
+    from hrgl_bench.media.mujoco_frames import MujocoFrameRenderer
+    from hrgl_bench.media.video import VideoWriter
 
     if video is None and mcap is None:
         raise ValueError("render_rollout needs a video path, an MCAP path or both")

@@ -225,7 +225,7 @@ def test_render_writes_a_decodable_mp4_and_mcap(tiny_run, tmp_path):
     assert math.floor(expected) + 1 <= rollout.frames <= math.ceil(expected) + 2
     assert frames[0].shape == (VIEW.height, 2 * VIEW.width, 3)
     assert all(float(f.std()) > 5.0 for f in frames)
-    from hrgl_bench.media.mcap_log import read_mcap
+    from hrgl_bench.media.mcap_read import read_mcap
 
     contents = read_mcap(rollout.mcap)
     assert contents.topic_counts()["/action"] == rollout.metrics["steps"]

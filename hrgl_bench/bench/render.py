@@ -15,7 +15,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from hrgl_bench.media.video import DEFAULT_CAMERAS, Frame, MujocoFrameRenderer, VideoWriter
+from hrgl_bench.media.mujoco_frames import DEFAULT_CAMERAS, MujocoFrameRenderer
+from hrgl_bench.media.video import Frame, VideoWriter
 
 
 def _rate(count: int, seconds: float) -> float:

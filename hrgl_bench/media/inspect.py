@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from hrgl_bench.media.mcap_log import STATIC_METADATA, TOPIC_SUMMARY, read_mcap
+from hrgl_bench.media.mcap_messages import STATIC_METADATA, TOPIC_SUMMARY
+from hrgl_bench.media.mcap_read import read_mcap
 
 
 def summarise_mcap(path: str | Path) -> dict[str, Any]:

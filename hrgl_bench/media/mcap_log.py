@@ -1,4 +1,5 @@
-"""Rollouts as MCAP files that Foxglove opens: the writer, a fault-tolerant reader and a grid rollout recorder.
+"""Rollouts as MCAP files that Foxglove opens: the writer and a grid rollout recorder. The topics and message
+pieces are in :mod:`hrgl_bench.media.mcap_messages`, the fault-tolerant reader in :mod:`hrgl_bench.media.mcap_read`.
 
 File layout (JSON-schema encoding, ``json`` message encoding, chunked, zstd by default):
 
@@ -28,53 +29,72 @@ Grid rollouts fly at the logger's nominal ``altitude``.
 
 Faults: chunks are small (64 KiB uncompressed by default) and every finished chunk is flushed to the operating
 system at once, so a process that dies mid-rollout (exception, ``kill -9``, ``os._exit``) leaves a file whose
-complete chunks :func:`read_mcap` still recovers; a rollout that raises inside ``with RolloutLogger(...)`` is
-closed properly and marked ``aborted`` in its ``rollout`` metadata record.
+complete chunks :func:`~hrgl_bench.media.mcap_read.read_mcap` still recovers; a rollout that raises inside ``with
+RolloutLogger(...)`` is closed properly and marked ``aborted`` in its ``rollout`` metadata record.
 """
 
 from __future__ import annotations
 
-import base64
-import io
 import json
 import math
-from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
-from mcap.reader import NonSeekingReader, make_reader
 from mcap.writer import CompressionType, Writer
-from PIL import Image
 
 from hrgl_bench import __version__
+from hrgl_bench.envs.config import task_config_for_map
+from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.quadrotor.scene import MapFrame, SceneParams, merge_obstacle_rectangles
 from hrgl_bench.maps.gridmap import GridMap
 from hrgl_bench.media import foxglove_schemas as fs
+from hrgl_bench.media.mcap_messages import (
+    COVERAGE_FIELDS,
+    ROLLOUT_METADATA,
+    STATIC_CELL_STRIDE,
+    STATIC_FIELDS,
+    STATIC_METADATA,
+    TOPIC_ACTION,
+    TOPIC_BODY,
+    TOPIC_COVERAGE,
+    TOPIC_IMAGE,
+    TOPIC_MAP,
+    TOPIC_METRICS,
+    TOPIC_NFZ,
+    TOPIC_OBSTACLES,
+    TOPIC_PLAN,
+    TOPIC_POSE,
+    TOPIC_SUMMARY,
+    TOPIC_TF,
+    UAV_FRAME,
+    WORLD_FRAME,
+    Cell,
+    Json,
+    action_message,
+    b64,
+    coverage_bytes,
+    cube,
+    encode_image,
+    grid_message,
+    nfz_volume_height,
+    pose_json,
+    quat_json,
+    quaternion_wxyz,
+    rgba,
+    scene_entity,
+    stamp,
+    static_layers_bytes,
+    text,
+    to_json_value,
+    vec3,
+)
 from hrgl_bench.rollout import Began, rollout
-
-TOPIC_TF = "/tf"
-TOPIC_POSE = "/uav/pose"
-TOPIC_BODY = "/uav/body"
-TOPIC_MAP = "/map/layers"
-TOPIC_COVERAGE = "/map/coverage"
-TOPIC_OBSTACLES = "/map/obstacles"
-TOPIC_NFZ = "/map/nfz"
-TOPIC_PLAN = "/plan"
-TOPIC_ACTION = "/action"
-TOPIC_METRICS = "/metrics"
-TOPIC_IMAGE = "/camera/image"
-TOPIC_SUMMARY = "/episode/summary"
-
-WORLD_FRAME = "world"
-UAV_FRAME = "uav"
-ROLLOUT_METADATA = "rollout"
-STATIC_METADATA = "hrgl_bench"
 
 DEFAULT_CHUNK_SIZE = 64 * 1024
 DEFAULT_ALTITUDE = 10.0
-COVERAGE_NONE, COVERAGE_COVERED, COVERAGE_UNCOVERED = 0, 1, 2
 # The coverage grid floats just above the static layers so the two planes do not z-fight in Foxglove's 3D panel.
 COVERAGE_Z = 0.1
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
@@ -82,196 +102,6 @@ _SCENE_DEFAULTS = SceneParams()
 _SUBGOAL_RGBA = (1.0, 0.45, 0.0, 0.9)
 _LANDMARK_RGBA = (0.6, 0.1, 0.75, 0.9)
 _UAV_RGBA = (1.0, 0.5, 0.0, 1.0)
-_LABEL_RGBA = (1.0, 1.0, 1.0, 1.0)
-_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-_JPEG_MAGIC = b"\xff\xd8"
-
-Cell = tuple[int, int]
-Json = dict[str, Any]
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# Message pieces
-# ---------------------------------------------------------------------------------------------------------------
-
-def stamp(t_ns: int) -> Json:
-    """Foxglove's JSON time: ``{"sec", "nsec"}``."""
-    sec, nsec = divmod(int(t_ns), 1_000_000_000)
-    return {"sec": sec, "nsec": nsec}
-
-
-def b64(data: bytes) -> str:
-    return base64.b64encode(data).decode("ascii")
-
-
-def vec3(x: float, y: float, z: float) -> Json:
-    return {"x": float(x), "y": float(y), "z": float(z)}
-
-
-def rgba(colour: Sequence[float]) -> Json:
-    r, g, b, a = (float(v) for v in colour)
-    return {"r": r, "g": g, "b": b, "a": a}
-
-
-def quaternion_wxyz(orientation: float | Sequence[float] | np.ndarray) -> np.ndarray:
-    """A unit quaternion ``(w, x, y, z)`` from a yaw angle (radians, about +z) or a quaternion in MuJoCo's
-    ``(w, x, y, z)`` order (normalised here)."""
-    arr = np.asarray(orientation, dtype=np.float64)
-    if arr.ndim == 0:
-        half = 0.5 * float(arr)
-        return np.array([math.cos(half), 0.0, 0.0, math.sin(half)])
-    if arr.shape != (4,):
-        raise ValueError(f"orientation must be a yaw (scalar) or a (w, x, y, z) quaternion, got shape {arr.shape}")
-    norm = float(np.linalg.norm(arr))
-    if not math.isfinite(norm) or norm < 1e-9:
-        raise ValueError(f"quaternion {arr.tolist()} has no direction (norm {norm})")
-    return arr / norm
-
-
-def quat_json(q_wxyz: np.ndarray) -> Json:
-    w, x, y, z = (float(v) for v in q_wxyz)
-    return {"x": x, "y": y, "z": z, "w": w}
-
-
-def pose_json(position: Sequence[float], q_wxyz: np.ndarray | None = None) -> Json:
-    q = np.array([1.0, 0.0, 0.0, 0.0]) if q_wxyz is None else q_wxyz
-    return {"position": vec3(*position), "orientation": quat_json(q)}
-
-
-def to_json_value(value: Any) -> Any:
-    """Plain JSON of numpy scalars, arrays, mappings and sequences. Non-finite floats become ``null`` because JSON
-    has no NaN and Foxglove's parser rejects the ``NaN`` token ``json.dumps`` would write."""
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(float(value)) else None
-    if isinstance(value, str) or value is None:
-        return value
-    if isinstance(value, Mapping):
-        return {str(k): to_json_value(v) for k, v in value.items()}
-    if isinstance(value, np.ndarray):
-        return [to_json_value(v) for v in value.tolist()]
-    if isinstance(value, Sequence):
-        return [to_json_value(v) for v in value]
-    raise TypeError(f"cannot log a value of type {type(value).__name__} as JSON: {value!r}")
-
-
-def scene_entity(entity_id: str, t_ns: int, frame_id: str = WORLD_FRAME, *, frame_locked: bool = False,
-                 **primitives: list[Json]) -> Json:
-    """A ``foxglove.SceneEntity``; every primitive list is present (empty unless given) because Foxglove's 3D
-    panel iterates all of them."""
-    entity: Json = {"timestamp": stamp(t_ns), "frame_id": frame_id, "id": entity_id, "lifetime": stamp(0),
-                    "frame_locked": frame_locked, "metadata": []}
-    for kind in ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"):
-        entity[kind] = primitives.pop(kind, [])
-    if primitives:
-        raise ValueError(f"unknown scene primitive kinds: {sorted(primitives)}")
-    return entity
-
-
-def cube(centre: Sequence[float], size: Sequence[float], colour: Sequence[float]) -> Json:
-    return {"pose": pose_json(centre), "size": vec3(*size), "color": rgba(colour)}
-
-
-def text(position: Sequence[float], label: str, font_size: float = 14.0) -> Json:
-    return {"pose": pose_json(position), "billboard": True, "font_size": font_size, "scale_invariant": True,
-            "color": rgba(_LABEL_RGBA), "text": label}
-
-
-def grid_message(t_ns: int, frame: MapFrame, z: float, fields: list[tuple[str, int]], data: bytes,
-                 cell_stride: int) -> Json:
-    """A ``foxglove.Grid`` over the whole map. ``data`` must hold the map's rows bottom (south) row first, since
-    grid row i lies at y = i * cell_size from the corner; ``fields`` are (name, NumericType) in cell order."""
-    half_x, half_y = frame.half_extent
-    offsets = _field_offsets([kind for _, kind in fields])
-    return {
-        "timestamp": stamp(t_ns), "frame_id": WORLD_FRAME,
-        "pose": pose_json((-half_x, -half_y, z)),
-        "column_count": frame.n_cols,
-        "cell_size": {"x": frame.cell_size, "y": frame.cell_size},
-        "row_stride": cell_stride * frame.n_cols, "cell_stride": cell_stride,
-        "fields": [{"name": name, "offset": off, "type": kind}
-                   for (name, kind), off in zip(fields, offsets, strict=True)],
-        "data": b64(data),
-    }
-
-
-_NUMERIC_SIZE = {fs.NUMERIC_TYPES["UINT8"]: 1, fs.NUMERIC_TYPES["FLOAT32"]: 4}
-
-
-def _field_offsets(kinds: list[int]) -> list[int]:
-    offsets, at = [], 0
-    for kind in kinds:
-        offsets.append(at)
-        at += _NUMERIC_SIZE[kind]
-    return offsets
-
-
-def static_layers_bytes(gmap: GridMap, targets: np.ndarray) -> bytes:
-    """Cells of the ``/map/layers`` grid, south row first: four uint8 flags then the float32 height."""
-    cell = np.dtype([("obstacle", "u1"), ("nfz", "u1"), ("landing", "u1"), ("target", "u1"), ("height", "<f4")])
-    out = np.zeros(gmap.shape, dtype=cell)
-    out["obstacle"], out["nfz"], out["landing"] = gmap.obstacle, gmap.nfz, gmap.landing
-    out["target"], out["height"] = targets, gmap.heights
-    return out[::-1].tobytes()
-
-
-STATIC_FIELDS = [("obstacle", fs.NUMERIC_TYPES["UINT8"]), ("nfz", fs.NUMERIC_TYPES["UINT8"]),
-                 ("landing", fs.NUMERIC_TYPES["UINT8"]), ("target", fs.NUMERIC_TYPES["UINT8"]),
-                 ("height", fs.NUMERIC_TYPES["FLOAT32"])]
-COVERAGE_FIELDS = [("coverage", fs.NUMERIC_TYPES["UINT8"])]
-STATIC_CELL_STRIDE = 8
-
-
-def coverage_bytes(targets: np.ndarray, uncovered: np.ndarray) -> bytes:
-    """Cells of the ``/map/coverage`` grid, south row first (see the module table for the values)."""
-    layer = np.where(targets, COVERAGE_COVERED, COVERAGE_NONE).astype(np.uint8)
-    layer[targets & uncovered] = COVERAGE_UNCOVERED
-    return layer[::-1].tobytes()
-
-
-def nfz_volume_height(gmap: GridMap) -> float:
-    """Height of the NFZ volumes: the MuJoCo scene's default rule (1.25 x the tallest building, at least 30 m), so
-    the two views of a map agree."""
-    tallest = float(gmap.heights[gmap.obstacle].max()) if gmap.obstacle.any() else 0.0
-    return max(30.0, 1.25 * tallest)
-
-
-def encode_image(image: np.ndarray | bytes, image_format: str) -> tuple[bytes, str]:
-    """Compressed bytes and their format name: encoded bytes pass through (format read from the magic number),
-    an ``(H, W, 3)`` uint8 array is encoded as ``image_format`` ("jpeg" or "png")."""
-    if isinstance(image, bytes | bytearray):
-        data = bytes(image)
-        if data.startswith(_PNG_MAGIC):
-            return data, "png"
-        if data.startswith(_JPEG_MAGIC):
-            return data, "jpeg"
-        raise ValueError("image bytes are neither PNG nor JPEG (unknown magic number)")
-    arr = np.asarray(image)
-    if arr.dtype != np.uint8 or arr.ndim != 3 or arr.shape[2] != 3:
-        raise ValueError(f"expected an (H, W, 3) uint8 image, got {arr.dtype} {arr.shape}")
-    buf = io.BytesIO()
-    if image_format == "jpeg":
-        Image.fromarray(arr).save(buf, format="JPEG", quality=85)
-    elif image_format == "png":
-        Image.fromarray(arr).save(buf, format="PNG")
-    else:
-        raise ValueError(f"image_format must be 'jpeg' or 'png', got {image_format!r}")
-    return buf.getvalue(), image_format
-
-
-def action_message(t_ns: int, step: int, action: Any, label: str) -> Json:
-    """``/action``: ``value`` holds the action as numbers; a mapping action also adds its own keys."""
-    msg: Json = {"timestamp": stamp(t_ns), "step": step, "value": [], "label": label}
-    if isinstance(action, Mapping):
-        extra = to_json_value(action)
-        msg.update({k: v for k, v in extra.items() if k not in ("timestamp", "step")})
-    else:
-        flat = np.atleast_1d(np.asarray(action, dtype=np.float64)).ravel()
-        msg["value"] = to_json_value(flat)
-    return msg
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -539,144 +369,6 @@ def _checked_layer(layer: np.ndarray, shape: tuple[int, int], what: str) -> np.n
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# Reading back
-# ---------------------------------------------------------------------------------------------------------------
-
-class McapReadError(ValueError):
-    """A file that cannot be read as MCAP at all (not MCAP, or cut inside its header): bad input, so a ValueError
-    like a bad map or suite (the command line's exit status 2)."""
-
-
-@dataclass(frozen=True)
-class LoggedMessage:
-    topic: str
-    schema: str
-    log_time: int
-    data: Json | None
-    """The decoded JSON message, or None when read with ``decode=False``."""
-
-
-@dataclass
-class McapContents:
-    """What :func:`read_mcap` found.
-
-    ``complete`` is whether the file has its summary section (it was closed); ``status`` is ``complete`` or
-    ``aborted`` (from the ``rollout`` metadata record), ``truncated`` (no summary: the writer died; ``error``
-    says how the data ended), ``corrupt`` (closed by its writer, but damaged since) or ``unknown`` (closed, but
-    not written by :class:`RolloutLogger`).
-    """
-
-    path: Path
-    messages: list[LoggedMessage]
-    complete: bool
-    status: str
-    error: str | None = None
-    schemas: dict[str, bytes] = field(default_factory=dict)
-    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
-
-    def topic_counts(self) -> dict[str, int]:
-        counts: dict[str, int] = {}
-        for m in self.messages:
-            counts[m.topic] = counts.get(m.topic, 0) + 1
-        return counts
-
-    def on(self, topic: str) -> list[LoggedMessage]:
-        return [m for m in self.messages if m.topic == topic]
-
-
-Decode = bool | frozenset[str]
-
-
-def _describe(exc: BaseException) -> str:
-    kind = f"{type(exc).__module__}.{type(exc).__qualname__}".removeprefix("builtins.")
-    return f"{kind}: {exc}" if str(exc) else kind
-
-
-def _decode(data: bytes, topic: str, decode: Decode) -> Json | None:
-    wanted = decode if isinstance(decode, bool) else topic in decode
-    return json.loads(data) if wanted else None
-
-
-def read_mcap(path: str | Path, *, decode: bool | Collection[str] = True) -> McapContents:
-    """Read every message of an MCAP file, tolerating a missing summary.
-
-    ``decode`` says whose JSON to parse: all messages (True), none (False: ``data`` is None) or those of the
-    topics given.
-
-    A closed file is read through its index. A file whose writer died has no summary; it is then read linearly
-    and every message of every complete chunk is returned, with ``status="truncated"`` and ``error`` saying where
-    the data stopped. Raises :class:`McapReadError` when the file is not MCAP or ends inside its header.
-    """
-    path = Path(path)
-    wanted: Decode = decode if isinstance(decode, bool) else frozenset(decode)
-    with open(path, "rb") as f:
-        size = f.seek(0, io.SEEK_END)
-        if size < 2 * len(_MCAP_MAGIC):
-            raise McapReadError(f"{path}: not a readable MCAP file ({size} bytes: shorter than its start and end "
-                                "marks)")
-        f.seek(size - len(_MCAP_MAGIC))
-        # A writer that finished wrote the closing magic; a file that has it but does not read is damaged,
-        # not cut off.
-        closed = f.read(len(_MCAP_MAGIC)) == _MCAP_MAGIC
-        f.seek(0)
-        try:
-            reader = make_reader(f)
-        except _READ_ERRORS as exc:
-            raise McapReadError(f"{path}: not a readable MCAP file ({_describe(exc)})") from exc
-        try:
-            summary = reader.get_summary()
-        except _READ_ERRORS:
-            summary = None
-        if summary is not None:
-            try:
-                return _read_indexed(path, reader, summary, wanted)
-            except _READ_ERRORS:
-                pass  # a damaged chunk or index: read what can be read, linearly
-        f.seek(0)
-        return _read_linear(path, f, wanted, closed)
-
-
-_MCAP_MAGIC = b"\x89MCAP0\r\n"
-# A damaged (bit-flipped) file can fail anywhere in the mcap package's decoders, zstd's included.
-_READ_ERRORS: tuple[type[BaseException], ...] = (Exception,)
-
-
-def _read_indexed(path: Path, reader, summary, decode: Decode) -> McapContents:
-    messages = [LoggedMessage(channel.topic, schema.name if schema else "", message.log_time,
-                              _decode(message.data, channel.topic, decode))
-                for schema, channel, message in reader.iter_messages(log_time_order=False)]
-    metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-    status = metadata.get(ROLLOUT_METADATA, {}).get("status", "unknown")
-    schemas = {s.name: s.data for s in summary.schemas.values()}
-    return McapContents(path, messages, True, status, metadata.get(ROLLOUT_METADATA, {}).get("error"),
-                        schemas, metadata)
-
-
-def _read_linear(path: Path, f: IO[bytes], decode: Decode, closed: bool = False) -> McapContents:
-    messages: list[LoggedMessage] = []
-    schemas: dict[str, bytes] = {}
-    failure: BaseException | None = None
-    try:
-        for schema, channel, message in NonSeekingReader(f).iter_messages(log_time_order=False):
-            if schema is not None:
-                schemas.setdefault(schema.name, schema.data)
-            messages.append(LoggedMessage(channel.topic, schema.name if schema else "", message.log_time,
-                                          _decode(message.data, channel.topic, decode)))
-    except _READ_ERRORS as exc:
-        failure = exc
-    if closed:
-        where = f" after {len(messages)} messages ({_describe(failure)})" if failure else ""
-        return McapContents(path, messages, False, "corrupt",
-                            f"the file was closed by its writer but is damaged{where}; the messages before the "
-                            "damage were recovered", schemas, {})
-    error = "the file ends after its last complete record, without a summary section (the writer did not finish)"
-    if failure is not None:
-        error = (f"the data stops inside a record after {len(messages)} messages ({_describe(failure)}); messages "
-                 "of complete chunks were recovered, the rest was lost when the writer died")
-    return McapContents(path, messages, False, "truncated", error, schemas, {})
-
-
-# ---------------------------------------------------------------------------------------------------------------
 # Grid rollouts
 # ---------------------------------------------------------------------------------------------------------------
 
@@ -711,12 +403,8 @@ OverlayFn = Callable[[GridStep], Mapping[str, Any]]
 def grid_core_for(core_or_map: Any, seed: int = 0):
     """A one-env :class:`~hrgl_bench.envs.grid.core.GridCore` for a map name (default task config), or the core
     given."""
-    from hrgl_bench.envs.grid.core import GridCore
-
     if isinstance(core_or_map, GridCore):
         return core_or_map
-    from hrgl_bench.envs.config import task_config_for_map
-
     if not isinstance(core_or_map, str | Path):
         raise TypeError(f"expected a GridCore or a map name/path, got {type(core_or_map).__name__}")
     return GridCore(task_config_for_map(str(core_or_map)), 1, seed=seed)

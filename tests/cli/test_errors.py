@@ -236,7 +236,8 @@ def test_a_bit_flipped_mcap_is_reported_as_damaged_not_as_a_dead_writer(tmp_path
     from hrgl_bench.agents.planners import make_reference_policy
     from hrgl_bench.envs.config import task_config_for_map
     from hrgl_bench.envs.grid.core import GridCore
-    from hrgl_bench.media.mcap_log import McapReadError, log_grid_rollout, read_mcap
+    from hrgl_bench.media.mcap_log import log_grid_rollout
+    from hrgl_bench.media.mcap_read import McapReadError, read_mcap
 
     path = tmp_path / "good.mcap"
     log_grid_rollout(make_reference_policy("greedy"), GridCore(task_config_for_map("urban"), 1, seed=0), path)

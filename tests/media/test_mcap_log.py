@@ -20,7 +20,8 @@ from hrgl_bench.envs.quadrotor.scene import MapFrame
 from hrgl_bench.maps.loader import load_map
 from hrgl_bench.media import foxglove_schemas as fs
 from hrgl_bench.media.inspect import format_summary, summarise_mcap
-from hrgl_bench.media.mcap_log import (
+from hrgl_bench.media.mcap_log import RolloutLogger, iter_grid_steps, log_grid_rollout
+from hrgl_bench.media.mcap_messages import (
     COVERAGE_COVERED,
     COVERAGE_NONE,
     COVERAGE_UNCOVERED,
@@ -35,13 +36,9 @@ from hrgl_bench.media.mcap_log import (
     TOPIC_POSE,
     TOPIC_SUMMARY,
     TOPIC_TF,
-    McapReadError,
-    RolloutLogger,
-    iter_grid_steps,
-    log_grid_rollout,
     quaternion_wxyz,
-    read_mcap,
 )
+from hrgl_bench.media.mcap_read import McapReadError, read_mcap
 
 BATTERY = 30
 REPO = Path(__file__).resolve().parents[1]
