@@ -17,6 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
+from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.envs.task_map import load_task_map
+
+# The child process: its imports (this module's, and through it the package's) are timed apart from the rest.
+_CHILD = ("import json, sys, time; start = time.perf_counter(); from hrgl_bench.bench.map import measure; "
+          "print(json.dumps(measure(sys.argv[1], int(sys.argv[2]), time.perf_counter() - start)))")
+
 
 def city_text(size: int) -> str:
     """A ``size`` x ``size`` city map in the text format (see the module docstring)."""
@@ -35,13 +43,8 @@ def city_text(size: int) -> str:
     return f"name: city{size}\n---\n" + "\n".join("".join(row) for row in grid) + "\n"
 
 
-def _measure(path: str, num_envs: int) -> dict:
-    start = time.perf_counter()
-    # Imported here, in the child, because their import time is measured (and reported apart from the rest).
-    from hrgl_bench.envs.config import TaskConfig
-    from hrgl_bench.envs.grid.core import GridCore
-    from hrgl_bench.envs.task_map import load_task_map
-
+def measure(path: str, num_envs: int, import_s: float) -> dict:
+    """In the child: load and validate the map at ``path``, build ``num_envs`` envs and step them once."""
     imported = time.perf_counter()
     config = TaskConfig(map=path)
     gmap = load_task_map(config, num_envs)
@@ -50,7 +53,7 @@ def _measure(path: str, num_envs: int) -> dict:
     core.reset()
     core.step(np.zeros(num_envs, dtype=np.int64))
     built = time.perf_counter()
-    return {"import_s": imported - start, "load_validate_s": loaded - imported, "build_s": built - loaded,
+    return {"import_s": import_s, "load_validate_s": loaded - imported, "build_s": built - loaded,
             "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             "shape": list(gmap.shape), "num_envs": num_envs}
 
@@ -60,7 +63,7 @@ def run_map_benchmark(size: int, num_envs: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"city{size}.txt"
         path.write_text(city_text(size), encoding="utf-8")
-        child = subprocess.run([sys.executable, "-m", "hrgl_bench.bench.map", str(path), str(num_envs)],
+        child = subprocess.run([sys.executable, "-c", _CHILD, str(path), str(num_envs)],
                                capture_output=True, text=True, check=False)
     if child.returncode != 0:
         raise RuntimeError(child.stderr.strip().splitlines()[-1] if child.stderr.strip() else "child failed")
@@ -72,7 +75,3 @@ def format_map_benchmark(r: dict) -> str:
     return (f"map {r['shape'][0]}x{r['shape'][1]}, {r['num_envs']} envs: load + validate {r['load_validate_s']:.2f} s, "
             f"build core {r['build_s']:.2f} s, total {total:.2f} s (imports {r['import_s']:.2f} s not counted); "
             f"peak memory {r['peak_rss_mib']:.0f} MiB (whole process)")
-
-
-if __name__ == "__main__":
-    print(json.dumps(_measure(sys.argv[1], int(sys.argv[2]))))
