@@ -19,8 +19,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hrgl_bench.agents.registry import COLOURS as METHOD_COLOURS  # noqa: E402
-from hrgl_bench.analysis.report import build_table, suite_metrics  # noqa: E402
 from hrgl_bench.analysis.stats import curve_band, iqm  # noqa: E402
+from hrgl_bench.analysis.tables import build_table, suite_metrics  # noqa: E402
 from hrgl_bench.runner import results as res  # noqa: E402
 from hrgl_bench.storage import atomic_write  # noqa: E402
 

@@ -16,117 +16,15 @@ from __future__ import annotations
 import csv
 import io
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from hrgl_bench.analysis.stats import TRIM, Interval, bootstrap_interval, iqm
+from hrgl_bench.analysis.tables import MIN_TRIMMED_RUNS, MethodRow, Metric, MetricSummary, SuiteTable, build_tables
 from hrgl_bench.runner import results as res
 
-CLASSICAL = ("greedy", "boustrophedon")
-MIN_TRIMMED_RUNS = int(np.ceil(1 / TRIM))
-"""Seeds the interquartile mean needs before it trims a run from each end (4: floor(0.25 n) >= 1)."""
 REPORT_DIR = "report"
 PLOTS_DIR = "plots"
-
-
-@dataclass(frozen=True)
-class Metric:
-    key: str
-    title: str
-    """Column title of the final-evaluation table."""
-    curve_title: str
-    """Axis title of the learning curve."""
-    percent: bool
-
-
-def suite_metrics(milestone: float) -> list[Metric]:
-    return [Metric("coverage", "Final coverage", "coverage rate", True),
-            Metric("landed", "Landed", "landing rate", True),
-            Metric("crashed", "Crashed", "crash rate", True),
-            Metric(f"arrival_{milestone:.2f}", f"Arrival at {milestone:.0%}", f"arrival rate at {milestone:.0%}", True),
-            Metric(f"steps_to_{milestone:.2f}", f"Steps to {milestone:.0%}", f"steps to {milestone:.0%}", False)]
-
-
-@dataclass
-class MetricSummary:
-    interval: Interval
-    mean: float
-    values: list[float]
-
-    def as_dict(self) -> dict[str, Any]:
-        i = self.interval
-        return {"iqm": i.point, "ci_low": i.low, "ci_high": i.high, "mean": self.mean, "values": self.values}
-
-
-@dataclass
-class MethodRow:
-    name: str
-    label: str
-    base: str
-    role: str
-    seeds: list[int]
-    metrics: dict[str, MetricSummary]
-    ceiling: bool = False
-
-
-@dataclass
-class SuiteTable:
-    suite: str
-    meta: dict[str, Any]
-    profile: str
-    metrics: list[Metric]
-    rows: list[MethodRow]
-    incomplete: list[str] = field(default_factory=list)
-    budget: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def milestone(self) -> float:
-        return float(self.meta["milestone"])
-
-
-def _summary(values: list[float], seed: int) -> MetricSummary:
-    arr = np.asarray(values, dtype=np.float64)
-    interval = bootstrap_interval(arr, iqm, seed=seed) if len(arr) else Interval(math.nan, math.nan, math.nan, 0)
-    return MetricSummary(interval, float(arr.mean()) if len(arr) else math.nan, [float(v) for v in arr])
-
-
-def build_table(suite: res.SuiteResults, profile: str) -> SuiteTable:
-    metrics = suite_metrics(float(suite.meta["milestone"]))
-    by_method: dict[str, list[res.JobRecord]] = {}
-    for job in suite.jobs:
-        by_method.setdefault(job.method, []).append(job)
-    ordered = sorted(suite.meta["methods"], key=lambda m: m["role"] != "method")
-    rows = []
-    for m in ordered:
-        jobs = sorted(by_method.get(m["name"], []), key=lambda j: j.seed)
-        # A method with only failed jobs keeps its row (n/a), one never run into this directory has none.
-        if not jobs and not any(path.split("/")[1] == m["name"] for path in suite.incomplete):
-            continue
-        summaries = {metric.key: _summary([j.final["final"][metric.key] for j in jobs], seed=index)
-                     for index, metric in enumerate(metrics)}
-        rows.append(MethodRow(m["name"], m["label"], m["base"], m["role"], [j.seed for j in jobs], summaries))
-    _mark_ceiling(rows)
-    budget = suite.jobs[0].config["job"]["train"] | {"final_episodes": suite.jobs[0].config["job"]["final_episodes"]} \
-        if suite.jobs else {}
-    pretrained = {int(j.final["pretrained_low"]["env_steps"]) for j in suite.jobs if j.final.get("pretrained_low")}
-    if pretrained:
-        budget["pretrained_low_steps"] = max(pretrained)
-    return SuiteTable(suite.name, suite.meta, profile, metrics, rows, suite.incomplete, budget)
-
-
-def _mark_ceiling(rows: list[MethodRow]) -> None:
-    classical = [r for r in rows if r.base in CLASSICAL and r.seeds]
-    if classical:
-        best = max(classical, key=lambda r: r.metrics["coverage"].interval.point)
-        best.ceiling = True
-
-
-def build_tables(run: res.RunResults) -> list[SuiteTable]:
-    profile = str(run.manifest.get("profile", "?"))
-    return [build_table(s, profile) for s in run.suites.values()]
 
 
 # --- Markdown -------------------------------------------------------------------------------------------------
@@ -274,7 +172,7 @@ def write_report(out: Path, suites: list[str] | None = None, *, plots: bool = Tr
         res.write_or_raise(lambda: res.atomic_write_text(path, markdown), out)
         files.append(path)
     if plots:
-        from hrgl_bench.analysis.plots import plot_suite
+        from hrgl_bench.analysis.plots import plot_suite  # lazy: matplotlib costs a second at import
 
         for name, suite in run.suites.items():
             res.write_or_raise(lambda s=suite, n=name: files.extend(plot_suite(s, out / PLOTS_DIR / n)), out)
