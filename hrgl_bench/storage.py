@@ -5,6 +5,10 @@ directory, are flushed and fsynced, and the file is renamed over the target (the
 a kill, a full disk or a crash never leaves a half-written file under a final name. Text, JSON, PNGs, plots and
 checkpoints all go through it.
 
+**A job's results are trusted through its marker.** A finished job directory (:class:`JobPaths`) holds a
+``COMPLETE`` marker with a SHA-256 of every file the job wrote; :func:`changed_files` says which no longer
+matches, and :func:`verify_checkpoint` refuses a checkpoint its marker does not vouch for.
+
 **Checkpoints cannot run code.** A checkpoint is a ``torch.save`` file holding only strings and tensors, read
 back with ``torch.load(weights_only=True)``, which refuses every pickled object other than tensors and plain
 containers. The structure of the payload (nested dicts, lists, tuples, numbers, strings, numpy arrays and
@@ -28,8 +32,9 @@ import tempfile
 import warnings
 import zipfile
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any, BinaryIO, Protocol
 
 import numpy as np
 import torch
@@ -317,3 +322,108 @@ def read_checkpoint(path: str | os.PathLike[str], kind: str) -> dict[str, Any]:
     if not isinstance(payload, dict):
         raise CheckpointError(f"{source}: corrupt checkpoint (payload is not a mapping)")
     return payload
+
+
+# --- a job directory and the completion marker that vouches for it -------------------------------------------
+
+MARKER = "COMPLETE"
+"""Written last into a job directory: the job's fingerprint and a SHA-256 of every file it wrote."""
+CHECKPOINT = "checkpoint.pt"
+
+
+class JobKey(Protocol):
+    """What names a job's directory (a :class:`~hrgl_bench.experiment.job.JobSpec` has it)."""
+
+    suite: str
+    method: str
+    seed: int
+
+
+@dataclass(frozen=True)
+class JobPaths:
+    """The files of one job directory, ``<out>/<suite>/<method>/seed<S>/``."""
+
+    root: Path
+
+    @classmethod
+    def of(cls, out: Path, spec: JobKey) -> JobPaths:
+        return cls(Path(out) / spec.suite / spec.method / f"seed{spec.seed}")
+
+    @property
+    def config(self) -> Path:
+        return self.root / "config.json"
+
+    @property
+    def curve_json(self) -> Path:
+        return self.root / "curve.json"
+
+    @property
+    def curve_csv(self) -> Path:
+        return self.root / "curve.csv"
+
+    @property
+    def final(self) -> Path:
+        return self.root / "final.json"
+
+    @property
+    def episodes(self) -> Path:
+        return self.root / "episodes.csv"
+
+    @property
+    def trajectory(self) -> Path:
+        return self.root / "trajectory.json"
+
+    @property
+    def checkpoint(self) -> Path:
+        return self.root / CHECKPOINT
+
+    @property
+    def error(self) -> Path:
+        return self.root / "error.json"
+
+    @property
+    def marker(self) -> Path:
+        return self.root / MARKER
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def changed_files(paths: JobPaths) -> str | None:
+    """Why the job's files are not what its ``COMPLETE`` marker recorded (a file missing, or its SHA-256 changed),
+    or None when every recorded file is intact. Resume, report, transfer, eval and render all trust a job's
+    results only through this check."""
+    try:
+        marker = read_json(paths.marker)
+        files = marker["files"]
+        if not isinstance(files, dict) or not isinstance(marker.get("fingerprint"), str):
+            raise TypeError
+        config = read_json(paths.config)
+        if not isinstance(config, dict) or config.get("fingerprint") != marker["fingerprint"]:
+            return "completion marker belongs to another configuration"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "completion marker or config.json is unreadable"
+    for name, digest in files.items():
+        path = paths.root / name
+        if not path.is_file():
+            return f"{name} is missing"
+        if file_sha256(path) != digest:
+            return f"{name} does not match its recorded hash (changed since the job finished)"
+    return None
+
+
+def verify_checkpoint(path: Path) -> None:
+    """Refuse a checkpoint inside a job directory whose marker recorded another hash for it; a checkpoint
+    outside any finished job is left to the checkpoint reader."""
+    paths = JobPaths(Path(path).parent)
+    if Path(path).name != CHECKPOINT or not paths.marker.exists():
+        return
+    problem = changed_files(paths)
+    if problem is not None:
+        raise CheckpointError(f"{path}: its job directory's {MARKER} does not vouch for it ({problem}); rerun the "
+                              "job (hrgl-bench run --resume) or pass a checkpoint you trust")

@@ -27,7 +27,7 @@ from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.experiment.evaluate import run_episodes
 from hrgl_bench.experiment.train import CurvePoint, TrainConfig, pretrain_low_level, summarise, train
 from hrgl_bench.seeding import stream
-from hrgl_bench.storage import CheckpointError, read_checkpoint, write_checkpoint
+from hrgl_bench.storage import CheckpointError, read_checkpoint, verify_checkpoint, write_checkpoint
 
 CHECKPOINT_KIND = "agent"
 
@@ -167,8 +167,6 @@ def load_agent(path: Path, task: TaskConfig):
 
     Raises :class:`~hrgl_bench.storage.CheckpointError` (one line, naming the file) for a missing, corrupt,
     foreign or older file, and :class:`CheckpointLayoutError` for a checkpoint of another layout."""
-    from hrgl_bench.runner.results import verify_checkpoint
-
     path = Path(path)
     verify_checkpoint(path)
     payload = _checked_payload(path, read_checkpoint(path, CHECKPOINT_KIND))

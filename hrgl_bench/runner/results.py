@@ -44,13 +44,12 @@ from typing import Any
 
 from hrgl_bench import __version__, storage
 from hrgl_bench.experiment.job import JobOutcome, JobSpec, task_to_dict
+from hrgl_bench.storage import CHECKPOINT, JobPaths, changed_files, file_sha256
 
 RUN_FORMAT = "hrgl-bench-run"
 RUN_FORMAT_VERSION = 1
 MANIFEST = "run.json"
 SUITE_FILE = "suite.json"
-MARKER = "COMPLETE"
-CHECKPOINT = "checkpoint.pt"
 LOCK = ".lock"
 """Held (``flock``) by the run writing into the directory; the OS drops it when that process ends."""
 # OSErrors that mean "this output location cannot take our files", as opposed to a bug in a job.
@@ -76,14 +75,6 @@ atomic_write_bytes = storage.atomic_write_bytes
 atomic_write_text = storage.atomic_write_text
 atomic_write_json = storage.atomic_write_json
 read_json = storage.read_json
-
-
-def file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def check_writable(out: Path) -> None:
@@ -164,53 +155,6 @@ class JobState(enum.Enum):
     FAILED = "failed"
 
 
-@dataclass(frozen=True)
-class JobPaths:
-    """The files of one job directory."""
-
-    root: Path
-
-    @classmethod
-    def of(cls, out: Path, spec: JobSpec) -> JobPaths:
-        return cls(Path(out) / spec.suite / spec.method / f"seed{spec.seed}")
-
-    @property
-    def config(self) -> Path:
-        return self.root / "config.json"
-
-    @property
-    def curve_json(self) -> Path:
-        return self.root / "curve.json"
-
-    @property
-    def curve_csv(self) -> Path:
-        return self.root / "curve.csv"
-
-    @property
-    def final(self) -> Path:
-        return self.root / "final.json"
-
-    @property
-    def episodes(self) -> Path:
-        return self.root / "episodes.csv"
-
-    @property
-    def trajectory(self) -> Path:
-        return self.root / "trajectory.json"
-
-    @property
-    def checkpoint(self) -> Path:
-        return self.root / CHECKPOINT
-
-    @property
-    def error(self) -> Path:
-        return self.root / "error.json"
-
-    @property
-    def marker(self) -> Path:
-        return self.root / MARKER
-
-
 def job_state(paths: JobPaths, spec: JobSpec) -> tuple[JobState, str]:
     """What is on disk for ``spec``; raises IncompatibleRunError if the directory holds another config."""
     if not paths.root.exists():
@@ -239,43 +183,6 @@ def _verify_marker(paths: JobPaths, spec: JobSpec) -> tuple[JobState, str]:
     if read_json(paths.marker).get("fingerprint") != fingerprint(spec):
         return JobState.CORRUPT, "completion marker belongs to another configuration"
     return JobState.COMPLETE, ""
-
-
-def changed_files(paths: JobPaths) -> str | None:
-    """Why the job's files are not what its ``COMPLETE`` marker recorded (a file missing, or its SHA-256 changed),
-    or None when every recorded file is intact. Resume, report, transfer, eval and render all trust a job's
-    results only through this check."""
-    try:
-        marker = read_json(paths.marker)
-        files = marker["files"]
-        if not isinstance(files, dict) or not isinstance(marker.get("fingerprint"), str):
-            raise TypeError
-        config = read_json(paths.config)
-        if not isinstance(config, dict) or config.get("fingerprint") != marker["fingerprint"]:
-            return "completion marker belongs to another configuration"
-    except (OSError, ValueError, KeyError, TypeError):
-        return "completion marker or config.json is unreadable"
-    for name, digest in files.items():
-        path = paths.root / name
-        if not path.is_file():
-            return f"{name} is missing"
-        if file_sha256(path) != digest:
-            return f"{name} does not match its recorded hash (changed since the job finished)"
-    return None
-
-
-def verify_checkpoint(path: Path) -> None:
-    """Refuse a checkpoint inside a job directory whose marker recorded another hash for it; a checkpoint
-    outside any finished job is left to the checkpoint reader."""
-    from hrgl_bench.storage import CheckpointError
-
-    paths = JobPaths(Path(path).parent)
-    if Path(path).name != CHECKPOINT or not paths.marker.exists():
-        return
-    problem = changed_files(paths)
-    if problem is not None:
-        raise CheckpointError(f"{path}: its job directory's {MARKER} does not vouch for it ({problem}); rerun the "
-                              "job (hrgl-bench run --resume) or pass a checkpoint you trust")
 
 
 def clear_job(paths: JobPaths) -> None:

@@ -13,7 +13,7 @@ import pytest
 from hrgl_bench.analysis.report import table_markdown, write_report
 from hrgl_bench.runner import results as res
 from hrgl_bench.runner.run import EXIT_OK, EXIT_USAGE, RunOptions, run_benchmark
-from hrgl_bench.storage import CheckpointError
+from hrgl_bench.storage import MARKER, CheckpointError, file_sha256
 
 
 @pytest.fixture(scope="module")
@@ -64,9 +64,9 @@ def _specs():
 
 def _rehash(job: Path) -> None:
     """What a careful forger does: rewrite the marker's hashes to match the edited files."""
-    marker = json.loads((job / res.MARKER).read_text())
-    marker["files"] = {name: res.file_sha256(job / name) for name in marker["files"]}
-    (job / res.MARKER).write_text(json.dumps(marker))
+    marker = json.loads((job / MARKER).read_text())
+    marker["files"] = {name: file_sha256(job / name) for name in marker["files"]}
+    (job / MARKER).write_text(json.dumps(marker))
 
 
 def test_structurally_wrong_files_are_listed_by_name_not_a_traceback(run_copy):
