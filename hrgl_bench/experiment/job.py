@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
 from hrgl_bench.agents.dqn.learner import resolve_device
@@ -94,15 +93,11 @@ def run_job(spec: JobSpec, checkpoint_path: Path | None = None,
                       episode_rows(log.records, spec.seed, core.map.shape[1], eval_task.milestones), pretrained)
 
 
-EPISODE_COLUMNS = ("seed", "episode", "env", "start_row", "start_col", "start_battery", "coverage", "landed",
-                   "crashed", "steps", "battery", "safety_activations", "return")
-"""The columns of a job's ``episodes.csv``, then one ``steps_to_<m>`` column per milestone (-1: not reached)."""
-
-
 def episode_rows(records: list[dict[str, float]], seed: int, width: int,
                  milestones: tuple[float, ...]) -> list[dict[str, Any]]:
-    """The final episodes as table rows, ordered by env and then by each env's episode order, so that row i of
-    two methods of one seed is the same episode start (env i's stream is the seed's, whatever the method)."""
+    """The final episodes as the rows of a job's ``episodes.csv`` (one ``steps_to_<m>`` column per milestone, -1
+    where it was not reached), ordered by env and then by each env's episode order, so that row i of two
+    methods of one seed is the same episode start (env i's stream is the seed's, whatever the method)."""
     rows = []
     ordered = sorted(range(len(records)), key=lambda i: (int(records[i]["env"]), i))
     for index, record in enumerate(records[i] for i in ordered):
@@ -207,19 +202,3 @@ def task_from_dict(data: dict[str, Any]) -> TaskConfig:
         if key in values and values[key] is not None:
             values[key] = tuple(values[key])
     return TaskConfig(**values)
-
-
-def outcome_to_dict(outcome: JobOutcome) -> dict[str, Any]:
-    return {
-        "final": outcome.final,
-        "curve": [{"env_steps": p.env_steps, "wall_time": p.wall_time, **p.metrics} for p in outcome.curve],
-        "wall_time": outcome.wall_time,
-        "env_steps": outcome.env_steps,
-        "gradient_updates": outcome.gradient_updates,
-        "trajectory": [list(map(int, rc)) for rc in outcome.trajectory],
-        "episodes": outcome.episodes,
-    }
-
-
-def mean_of(values: list[float]) -> float:
-    return float(np.mean(values)) if values else float("nan")

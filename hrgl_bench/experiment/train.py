@@ -135,11 +135,6 @@ def train(agent: LearningAgent, config: TaskConfig, train_config: TrainConfig,
     return result
 
 
-def describe_throughput(result: TrainResult) -> dict[str, Any]:
-    return {"env_steps_per_s": result.env_steps / max(result.wall_time, 1e-9),
-            "updates_per_s": result.gradient_updates / max(result.wall_time, 1e-9)}
-
-
 def pretrain_low_level(task: TaskConfig, config) -> dict[str, Any]:
     """Train a hierarchy's low level for ``config.pretrain_low_steps`` env steps on random subgoals (see
     :mod:`hrgl_bench.agents.hierarchy.pretrain`); returns its weights (online and target networks and the
