@@ -29,6 +29,9 @@ PURPOSES: dict[str, int] = {
     "reference": 17,
     "pretrain": 18,
 }
+EVAL_SEED_BASE = 50_000
+"""The seed of the episodes a saved agent plays after its run (``hrgl-bench eval``; the transfer study plays job
+seed S with seed EVAL_SEED_BASE + S): a plain integer seed, far above the small seeds of the runs' jobs."""
 
 
 def stream(seed: int, purpose: str) -> np.random.SeedSequence:

@@ -57,9 +57,8 @@ import numpy as np
 
 from hrgl_bench.agents.registry import HIERARCHICAL, LEARNED
 from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.seeding import EVAL_SEED_BASE
 
-EVAL_SEED_BASE = 50_000
-"""Episodes of job seed S are drawn with seed EVAL_SEED_BASE + S: the runner's final evaluation's seed."""
 DEFAULT_EPISODES = 10
 MODES = ("discrete", "subgoal")
 GRID = "grid"

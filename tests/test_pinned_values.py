@@ -1,5 +1,5 @@
 """Values pinned by hand, never read back from the code: the reward constants (against the README and uavSim),
-``training.summarise``, and the high level's loss composition ``L_TD + lambda_adj L_adj + lambda_lm L_lm``."""
+``evaluate.summarise``, and the high level's loss composition ``L_TD + lambda_adj L_adj + lambda_lm L_lm``."""
 
 from __future__ import annotations
 
@@ -14,8 +14,7 @@ from hrgl_bench.agents.hierarchy.adjacency import adjacency_loss, policy_weighte
 from hrgl_bench.agents.hierarchy.landmarks import landmark_loss
 from hrgl_bench.envs.config import Action, RewardConfig, TaskConfig
 from hrgl_bench.envs.grid.env import GridCoverageEnv
-from hrgl_bench.experiment.evaluate import EpisodeLog
-from hrgl_bench.experiment.train import summarise
+from hrgl_bench.experiment.evaluate import EpisodeLog, summarise
 from hrgl_bench.maps.loader import parse_map_text
 
 README = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")

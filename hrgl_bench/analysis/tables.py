@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 
 from hrgl_bench.analysis.stats import TRIM, Interval, bootstrap_interval, iqm
+from hrgl_bench.envs.task import milestone_key
+from hrgl_bench.experiment.evaluate import arrival_key
 from hrgl_bench.runner import results as res
 
 CLASSICAL = ("greedy", "boustrophedon")
@@ -33,8 +35,8 @@ def suite_metrics(milestone: float) -> list[Metric]:
     return [Metric("coverage", "Final coverage", "coverage rate", True),
             Metric("landed", "Landed", "landing rate", True),
             Metric("crashed", "Crashed", "crash rate", True),
-            Metric(f"arrival_{milestone:.2f}", f"Arrival at {milestone:.0%}", f"arrival rate at {milestone:.0%}", True),
-            Metric(f"steps_to_{milestone:.2f}", f"Steps to {milestone:.0%}", f"steps to {milestone:.0%}", False)]
+            Metric(arrival_key(milestone), f"Arrival at {milestone:.0%}", f"arrival rate at {milestone:.0%}", True),
+            Metric(milestone_key(milestone), f"Steps to {milestone:.0%}", f"steps to {milestone:.0%}", False)]
 
 
 @dataclass

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from hrgl_bench.cli.args import comma_list, non_negative_int, positive_int
 from hrgl_bench.runner.profiles import DEFAULT_PROFILE, PROFILES
+from hrgl_bench.seeding import EVAL_SEED_BASE
 from hrgl_bench.transfer import add_run_transfer_arguments
 
 HANDLERS = "hrgl_bench.cli.runner_handlers"
@@ -80,7 +81,7 @@ def add_eval(ev: argparse.ArgumentParser) -> None:
     ev.add_argument("checkpoint", type=Path, metavar="CHECKPOINT", help="a checkpoint.pt from a job directory")
     ev.add_argument("--suite", required=True, metavar="NAME", help="suite whose task to evaluate on")
     ev.add_argument("--episodes", type=positive_int, default=50, metavar="N", help="episodes (default: %(default)s)")
-    ev.add_argument("--seed", type=int, default=50_000, metavar="S",
+    ev.add_argument("--seed", type=int, default=EVAL_SEED_BASE, metavar="S",
                     help="seed of the evaluation episodes (default: %(default)s)")
     ev.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write the metrics as JSON")
     ev.set_defaults(handler=f"{HANDLERS}:evaluate")

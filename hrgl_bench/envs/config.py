@@ -220,6 +220,12 @@ class TaskConfig:
         return (Action.NORTH, Action.EAST, Action.SOUTH, Action.WEST, Action.LAND)
 
     @property
+    def max_episode_steps(self) -> int:
+        """The most steps an episode can last: ``max_steps``, else the largest battery (an action costs one unit).
+        A milestone an episode never reaches counts as this many steps."""
+        return self.max_steps or self.battery_range[1]
+
+    @property
     def num_actions(self) -> int:
         return len(self.actions)
 

@@ -1,4 +1,4 @@
-"""Run a policy for a number of episodes on a batched core and collect per-episode metrics."""
+"""Run a policy for a number of episodes on a batched core, collect per-episode metrics and summarise them."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hrgl_bench.agents.base import Policy
+from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.rollout import Began, SteppedTask, rollout, split_episodes
 
 
@@ -46,3 +47,25 @@ def run_episodes(policy: Policy, core: SteppedTask, episodes: int, *, explore: b
                 if record_trajectories:
                     log.trajectories.append(paths[i])
     return log
+
+
+def arrival_key(milestone: float) -> str:
+    """Summary key of the share of episodes that reached ``milestone`` coverage (beside :func:`milestone_key`)."""
+    return f"arrival_{milestone:.2f}"
+
+
+def steps_to_milestone(steps: np.ndarray, miss_steps: int) -> np.ndarray:
+    """Episodes' steps to a milestone (-1: never reached, as the envs report it), a miss counting as
+    ``miss_steps`` (the task's :attr:`~hrgl_bench.envs.config.TaskConfig.max_episode_steps`)."""
+    steps = np.asarray(steps, dtype=np.float64)
+    return np.where(steps >= 0, steps, miss_steps)
+
+
+def summarise(log: EpisodeLog, milestones: tuple[float, ...], miss_steps: int) -> dict[str, float]:
+    """Mean coverage, landing, cral; per milestone the arrival rate and mean steps (see :func:`steps_to_milestone`)."""
+    out = {key: log.mean(key) for key in ("coverage", "landed", "crashed", "cral", "steps", "return")}
+    for m in milestones:
+        steps = log.column(milestone_key(m))
+        out[arrival_key(m)] = float((steps >= 0).mean())
+        out[milestone_key(m)] = float(steps_to_milestone(steps, miss_steps).mean())
+    return out

@@ -23,8 +23,8 @@ from hrgl_bench.agents.registry import HIERARCHICAL, LEARNED, METHOD_BASES
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.task import milestone_key
-from hrgl_bench.experiment.evaluate import run_episodes
-from hrgl_bench.experiment.train import CurvePoint, TrainConfig, pretrain_low_level, summarise, train
+from hrgl_bench.experiment.evaluate import run_episodes, summarise
+from hrgl_bench.experiment.train import CurvePoint, TrainConfig, pretrain_low_level, train
 from hrgl_bench.seeding import stream
 from hrgl_bench.storage import CheckpointError, read_checkpoint, verify_checkpoint, write_checkpoint
 
@@ -85,7 +85,7 @@ def run_job(spec: JobSpec, checkpoint_path: Path | None = None,
     # The final episodes depend on the seed alone: paired across methods, disjoint across seeds.
     core = GridCore(eval_task, min(10, spec.final_episodes), seed=stream(spec.seed, "final-eval"))
     log = run_episodes(agent, core, spec.final_episodes, record_trajectories=True)
-    final = summarise(log, eval_task.milestones, eval_task.max_steps or eval_task.battery_range[1])
+    final = summarise(log, eval_task.milestones, eval_task.max_episode_steps)
     if not curve:
         # Classical references do not learn: their curve is flat at their final performance.
         curve = [CurvePoint(0, 0.0, final), CurvePoint(spec.train.total_env_steps, 0.0, final)]

@@ -15,7 +15,7 @@ from hrgl_bench.agents.factory import build_agent
 from hrgl_bench.agents.hierarchy.pretrain import PRETRAIN_ENVS, PRETRAIN_SEED
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore, StepResult
-from hrgl_bench.experiment.evaluate import EpisodeLog, run_episodes
+from hrgl_bench.experiment.evaluate import run_episodes, summarise
 from hrgl_bench.maps.gridmap import GridMap
 from hrgl_bench.rollout import Began, rollout
 from hrgl_bench.seeding import stream
@@ -75,22 +75,11 @@ class TrainResult:
     train_episodes: int = 0
 
 
-def summarise(log: EpisodeLog, milestones: tuple[float, ...], max_steps: int) -> dict[str, float]:
-    """Mean coverage, landing, cral; per milestone the arrival rate and mean steps (misses count max_steps)."""
-    out = {key: log.mean(key) for key in ("coverage", "landed", "crashed", "cral", "steps", "return")}
-    for m in milestones:
-        steps = log.column(f"steps_to_{m:.2f}")
-        arrived = steps >= 0
-        out[f"arrival_{m:.2f}"] = float(arrived.mean())
-        out[f"steps_to_{m:.2f}"] = float(np.where(arrived, steps, max_steps).mean())
-    return out
-
-
 def evaluate(agent, config: TaskConfig, episodes: int, num_envs: int, seed: int | np.random.SeedSequence,
              gmap: GridMap | None = None) -> dict[str, float]:
     core = GridCore(config, min(num_envs, episodes), seed=seed, gmap=gmap)
     log = run_episodes(agent, core, episodes, explore=False)
-    return summarise(log, config.milestones, config.max_steps or config.battery_range[1])
+    return summarise(log, config.milestones, config.max_episode_steps)
 
 
 def train(agent: LearningAgent, config: TaskConfig, train_config: TrainConfig,

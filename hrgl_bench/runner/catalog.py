@@ -7,9 +7,9 @@ from typing import TextIO
 
 from hrgl_bench.agents.registry import DESCRIPTIONS, METHOD_BASES
 from hrgl_bench.envs.grid.core import GridCore
-from hrgl_bench.experiment.evaluate import run_episodes
+from hrgl_bench.envs.task import milestone_key
+from hrgl_bench.experiment.evaluate import arrival_key, run_episodes, summarise
 from hrgl_bench.experiment.job import load_agent
-from hrgl_bench.experiment.train import summarise
 from hrgl_bench.runner.profiles import PROFILES
 from hrgl_bench.runner.suites import Suite, SuiteError, available_suites, load_suite
 from hrgl_bench.storage import atomic_write_json
@@ -63,13 +63,13 @@ def evaluate_checkpoint(checkpoint: Path, suite: Suite, episodes: int, seed: int
         agent, payload = load_agent(checkpoint, task)
         core = GridCore(task, min(10, episodes), seed=seed)
         log = run_episodes(agent, core, episodes)
-        metrics = summarise(log, task.milestones, task.max_steps or task.battery_range[1])
+        metrics = summarise(log, task.milestones, task.max_episode_steps)
         results[task.map] = metrics
         m = suite.milestone
         print(f"{payload['method']} (seed {payload['seed']}) on {task.map}, {episodes} episodes: coverage "
               f"{metrics['coverage']:.1%}, landed {metrics['landed']:.0%}, cral {metrics['cral']:.1%}, arrival at "
-              f"{m:.0%} {metrics[f'arrival_{m:.2f}']:.0%}, steps to {m:.0%} {metrics[f'steps_to_{m:.2f}']:.1f} "
-              f"(misses count as {task.max_steps or task.battery_range[1]})", file=stream)
+              f"{m:.0%} {metrics[arrival_key(m)]:.0%}, steps to {m:.0%} {metrics[milestone_key(m)]:.1f} "
+              f"(misses count as {task.max_episode_steps})", file=stream)
     if json_out is not None:
         atomic_write_json(json_out, results)
     return results

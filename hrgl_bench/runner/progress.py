@@ -24,7 +24,7 @@ from hrgl_bench.runner.executor import Event, JobFinished, JobProgress, JobStart
 def job_work(task: JobTask) -> float:
     """Work units of a job, in env steps."""
     spec = task.spec
-    episode_steps = spec.task.max_steps or spec.task.battery_range[1]
+    episode_steps = spec.task.max_episode_steps
     final = spec.final_episodes * episode_steps
     return float(spec.train.total_env_steps + final if spec.base in LEARNED else final)
 

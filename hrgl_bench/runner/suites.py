@@ -196,7 +196,7 @@ class Suite:
     @property
     def max_steps(self) -> int:
         """What an episode that never reaches the milestone counts as."""
-        return self.task.max_steps or self.task.battery_range[1]
+        return self.task.max_episode_steps
 
     def seeds(self, count: int | None = None) -> tuple[int, ...]:
         """The suite's first ``count`` seeds, continued past its list with the next integers."""
