@@ -17,6 +17,8 @@ from hrgl_bench.runner.catalog import evaluate_checkpoint
 from hrgl_bench.runner.suites import load_suite
 from tests.runner.helpers import ROOT, cli
 
+pytestmark = pytest.mark.slow  # end-to-end runs: -m "not slow" leaves them out
+
 SUITES = ("urban", "mahan")
 JOB_FILES = {"config.json", "curve.json", "curve.csv", "final.json", "trajectory.json", "episodes.csv", "COMPLETE"}
 

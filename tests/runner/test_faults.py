@@ -18,6 +18,8 @@ from hrgl_bench.runner.run import EXIT_FAILED, EXIT_OK, EXIT_OUTPUT, RunOptions,
 from tests.runner.helpers import cli, complete_markers, pid_gone, start_cli, wait_for, worker_pids
 from tests.runner.test_e2e import markdown_table
 
+pytestmark = pytest.mark.slow  # end-to-end runs: -m "not slow" leaves them out
+
 SMOKE = ("--profile", "smoke", "--seeds", "2", "--quiet", "--no-plots")
 
 

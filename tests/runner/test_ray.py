@@ -8,6 +8,8 @@ import pytest
 
 from tests.runner.helpers import cli, complete_markers
 
+pytestmark = pytest.mark.slow  # end-to-end runs: -m "not slow" leaves them out
+
 pytest.importorskip("ray")
 
 
