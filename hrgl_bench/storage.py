@@ -23,6 +23,7 @@ nothing, and is refused with a message saying so.
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import io
 import json
@@ -427,3 +428,47 @@ def verify_checkpoint(path: Path) -> None:
     if problem is not None:
         raise CheckpointError(f"{path}: its job directory's {MARKER} does not vouch for it ({problem}); rerun the "
                               "job (hrgl-bench run --resume) or pass a checkpoint you trust")
+
+
+# --- the run directory's manifest, and the errors of writing into it ------------------------------------------
+
+RUN_FORMAT = "hrgl-bench-run"
+RUN_FORMAT_VERSION = 1
+MANIFEST = "run.json"
+SUITE_FILE = "suite.json"
+# OSErrors that mean "this output location cannot take our files", as opposed to a bug in a job.
+WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOTDIR,
+                          errno.EFBIG, errno.EISDIR})
+
+
+class IncompatibleRunError(RuntimeError):
+    """The output directory holds results of another version, profile or job configuration."""
+
+
+class OutputError(RuntimeError):
+    """The output directory cannot be written (full disk, read-only, not a directory...)."""
+
+
+def is_write_error(exc: BaseException) -> bool:
+    return isinstance(exc, OSError) and exc.errno in WRITE_ERRNOS
+
+
+def write_or_raise(write, out: Path) -> None:
+    """Run ``write``; turn a full disk or a read-only location into :class:`OutputError`."""
+    try:
+        write()
+    except OSError as exc:
+        if is_write_error(exc):
+            raise OutputError(f"cannot write to {out}: {exc.strerror or exc}") from None
+        raise
+
+
+def read_manifest(path: Path) -> dict:
+    """A run directory's manifest; raises :class:`IncompatibleRunError` for an unreadable or foreign file."""
+    try:
+        manifest = read_json(path)
+    except (OSError, ValueError) as exc:
+        raise IncompatibleRunError(f"{path} is unreadable ({exc}); choose another --out") from None
+    if not isinstance(manifest, dict) or manifest.get("format") != RUN_FORMAT:
+        raise IncompatibleRunError(f"{path} is not an hrgl-bench run manifest; choose another --out")
+    return manifest

@@ -287,11 +287,12 @@ class SuiteJobs:
 
 def load_suite_jobs(out: Path, suites: Sequence[str], methods: Sequence[str] | None = None) -> list[SuiteJobs]:
     """The complete jobs of ``suites`` in the run directory ``out`` (all methods, or those named)."""
+    from hrgl_bench.analysis.runs import load_run
     from hrgl_bench.experiment.job import task_from_dict
     from hrgl_bench.runner import results as res
 
     try:
-        run = res.load_run(Path(out), list(suites))
+        run = load_run(Path(out), list(suites))
     except FileNotFoundError as exc:
         raise TransferError(str(exc)) from None
     chosen = []

@@ -19,9 +19,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hrgl_bench.agents.registry import COLOURS as METHOD_COLOURS  # noqa: E402
+from hrgl_bench.analysis.runs import JobRecord, SuiteResults  # noqa: E402
 from hrgl_bench.analysis.stats import curve_band, iqm  # noqa: E402
 from hrgl_bench.analysis.tables import build_table, suite_metrics  # noqa: E402
-from hrgl_bench.runner import results as res  # noqa: E402
 from hrgl_bench.storage import atomic_write  # noqa: E402
 
 COLOURS = METHOD_COLOURS  # the registry's (the paper's Fig. 9, where HRGL is blue)
@@ -29,16 +29,16 @@ FIG_SIZE = (7.0, 4.2)
 DPI = 110
 
 
-def _method_meta(suite: res.SuiteResults) -> list[dict[str, Any]]:
+def _method_meta(suite: SuiteResults) -> list[dict[str, Any]]:
     present = {j.method for j in suite.jobs}
     return [m for m in suite.meta["methods"] if m["name"] in present]
 
 
-def _jobs_of(suite: res.SuiteResults, method: str) -> list[res.JobRecord]:
+def _jobs_of(suite: SuiteResults, method: str) -> list[JobRecord]:
     return sorted((j for j in suite.jobs if j.method == method), key=lambda j: j.seed)
 
 
-def aligned_curves(jobs: list[res.JobRecord], metric: str) -> tuple[np.ndarray, np.ndarray]:
+def aligned_curves(jobs: list[JobRecord], metric: str) -> tuple[np.ndarray, np.ndarray]:
     """``x`` (env steps of the first seed) and ``(seeds, len(x))`` values, interpolated where needed."""
     x = np.array([p["env_steps"] for p in jobs[0].curve], dtype=np.float64)
     ys = []
@@ -53,7 +53,7 @@ def _colour(meta: dict[str, Any], index: int) -> str:
     return COLOURS.get(meta["name"], COLOURS.get(meta["base"], f"C{index % 10}"))
 
 
-def plot_learning_curves(suite: res.SuiteResults, metric_key: str, title: str, path: Path,
+def plot_learning_curves(suite: SuiteResults, metric_key: str, title: str, path: Path,
                          percent: bool) -> Path:
     fig, ax = plt.subplots(figsize=FIG_SIZE)
     for index, meta in enumerate(_method_meta(suite)):
@@ -87,7 +87,7 @@ def _save(fig, path: Path) -> Path:
         plt.close(fig)
 
 
-def _ablation_order(suite: res.SuiteResults, parameter: str | None) -> list[dict[str, Any]]:
+def _ablation_order(suite: SuiteResults, parameter: str | None) -> list[dict[str, Any]]:
     from hrgl_bench.runner.suites import param_value
 
     methods = _method_meta(suite)
@@ -96,7 +96,7 @@ def _ablation_order(suite: res.SuiteResults, parameter: str | None) -> list[dict
     return sorted(methods, key=lambda m: float(param_value(m["params"], parameter)))
 
 
-def plot_ablation(suite: res.SuiteResults, path: Path) -> Path:
+def plot_ablation(suite: SuiteResults, path: Path) -> Path:
     """Final coverage of each variant with its 95% CI (Fig. 10: against the swept value; Fig. 11: bars)."""
     ablation = suite.meta["ablation"]
     table = build_table(suite, "")
@@ -121,7 +121,7 @@ def plot_ablation(suite: res.SuiteResults, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _eval_map(job: res.JobRecord):
+def _eval_map(job: JobRecord):
     from hrgl_bench.maps.loader import load_map
     from hrgl_bench.maps.validation import MapChecks
 
@@ -141,7 +141,7 @@ def uncovered_after(gmap, trajectory: list[list[int]], half_size: int, rule: str
     return gmap.target & ~seen
 
 
-def plot_trajectories(suite: res.SuiteResults, out_dir: Path) -> list[Path]:
+def plot_trajectories(suite: SuiteResults, out_dir: Path) -> list[Path]:
     """One picture per method (its first seed's final episode) and a side-by-side montage."""
     from hrgl_bench.envs.grid.render import render_map_rgb, save_png
 
@@ -166,7 +166,7 @@ def plot_trajectories(suite: res.SuiteResults, out_dir: Path) -> list[Path]:
     return paths
 
 
-def plot_suite(suite: res.SuiteResults, out_dir: Path) -> list[Path]:
+def plot_suite(suite: SuiteResults, out_dir: Path) -> list[Path]:
     """Every figure of one suite under ``out_dir``."""
     if not suite.jobs:
         return []

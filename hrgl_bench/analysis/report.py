@@ -20,8 +20,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hrgl_bench.analysis.runs import load_run
 from hrgl_bench.analysis.tables import MIN_TRIMMED_RUNS, MethodRow, Metric, MetricSummary, SuiteTable, build_tables
-from hrgl_bench.runner import results as res
+from hrgl_bench.storage import atomic_write_json, atomic_write_text, write_or_raise
 
 REPORT_DIR = "report"
 PLOTS_DIR = "plots"
@@ -151,7 +152,7 @@ class ReportOutput:
 def write_report(out: Path, suites: list[str] | None = None, *, plots: bool = True) -> ReportOutput:
     """Tables (and plots) of the run in ``out``; raises OutputError when they cannot be written."""
     out = Path(out)
-    run = res.load_run(out, suites)
+    run = load_run(out, suites)
     tables = build_tables(run)
     report_dir = out / REPORT_DIR
     files: list[Path] = []
@@ -161,19 +162,19 @@ def write_report(out: Path, suites: list[str] | None = None, *, plots: bool = Tr
         sections.append(md)
         for suffix, text in ((".md", md), (".csv", table_csv(table))):
             path = report_dir / f"{table.suite}{suffix}"
-            res.write_or_raise(lambda p=path, t=text: res.atomic_write_text(p, t), out)
+            write_or_raise(lambda p=path, t=text: atomic_write_text(p, t), out)
             files.append(path)
         path = report_dir / f"{table.suite}.json"
-        res.write_or_raise(lambda p=path, t=table: res.atomic_write_json(p, table_json(t)), out)
+        write_or_raise(lambda p=path, t=table: atomic_write_json(p, table_json(t)), out)
         files.append(path)
     markdown = "\n".join(sections)
     if tables:
         path = report_dir / "tables.md"
-        res.write_or_raise(lambda: res.atomic_write_text(path, markdown), out)
+        write_or_raise(lambda: atomic_write_text(path, markdown), out)
         files.append(path)
     if plots:
         from hrgl_bench.analysis.plots import plot_suite  # lazy: matplotlib costs a second at import
 
         for name, suite in run.suites.items():
-            res.write_or_raise(lambda s=suite, n=name: files.extend(plot_suite(s, out / PLOTS_DIR / n)), out)
+            write_or_raise(lambda s=suite, n=name: files.extend(plot_suite(s, out / PLOTS_DIR / n)), out)
     return ReportOutput(markdown, files, tables)

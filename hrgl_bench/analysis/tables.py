@@ -11,10 +11,10 @@ from typing import Any
 
 import numpy as np
 
+from hrgl_bench.analysis.runs import JobRecord, RunResults, SuiteResults
 from hrgl_bench.analysis.stats import TRIM, Interval, bootstrap_interval, iqm
 from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.experiment.evaluate import arrival_key
-from hrgl_bench.runner import results as res
 
 CLASSICAL = ("greedy", "boustrophedon")
 MIN_TRIMMED_RUNS = int(np.ceil(1 / TRIM))
@@ -82,9 +82,9 @@ def _summary(values: list[float], seed: int) -> MetricSummary:
     return MetricSummary(interval, float(arr.mean()) if len(arr) else math.nan, [float(v) for v in arr])
 
 
-def build_table(suite: res.SuiteResults, profile: str) -> SuiteTable:
+def build_table(suite: SuiteResults, profile: str) -> SuiteTable:
     metrics = suite_metrics(float(suite.meta["milestone"]))
-    by_method: dict[str, list[res.JobRecord]] = {}
+    by_method: dict[str, list[JobRecord]] = {}
     for job in suite.jobs:
         by_method.setdefault(job.method, []).append(job)
     ordered = sorted(suite.meta["methods"], key=lambda m: m["role"] != "method")
@@ -113,6 +113,6 @@ def _mark_ceiling(rows: list[MethodRow]) -> None:
         best.ceiling = True
 
 
-def build_tables(run: res.RunResults) -> list[SuiteTable]:
+def build_tables(run: RunResults) -> list[SuiteTable]:
     profile = str(run.manifest.get("profile", "?"))
     return [build_table(s, profile) for s in run.suites.values()]

@@ -27,6 +27,7 @@ from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import Any, Protocol
 
+from hrgl_bench import storage
 from hrgl_bench.experiment.job import JobSpec
 from hrgl_bench.runner import results as res
 
@@ -125,7 +126,7 @@ def execute_job(task: JobTask, emit: Emit) -> JobResult:
         res.write_job_outcome(paths, spec, outcome)
     except Exception as exc:  # a job's failure is data: record it and let the other jobs go on
         trace = traceback.format_exc()
-        if res.is_write_error(exc):
+        if storage.is_write_error(exc):
             return JobResult(task.job_id, "unwritable", time.perf_counter() - start,
                              message=f"{paths.root}: {exc.strerror or exc}")
         try:

@@ -28,7 +28,6 @@ import csv
 import dataclasses
 import datetime as dt
 import enum
-import errno
 import hashlib
 import io
 import json
@@ -37,36 +36,29 @@ import platform
 import shutil
 import subprocess
 import tempfile
-from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 from hrgl_bench import __version__, storage
 from hrgl_bench.experiment.job import JobOutcome, JobSpec, task_to_dict
-from hrgl_bench.storage import CHECKPOINT, JobPaths, changed_files, file_sha256
+from hrgl_bench.storage import (
+    CHECKPOINT,
+    MANIFEST,
+    RUN_FORMAT,
+    RUN_FORMAT_VERSION,
+    SUITE_FILE,
+    IncompatibleRunError,
+    JobPaths,
+    OutputError,
+    changed_files,
+    file_sha256,
+    read_manifest,
+    write_or_raise,
+)
 
-RUN_FORMAT = "hrgl-bench-run"
-RUN_FORMAT_VERSION = 1
-MANIFEST = "run.json"
-SUITE_FILE = "suite.json"
 LOCK = ".lock"
 """Held (``flock``) by the run writing into the directory; the OS drops it when that process ends."""
-# OSErrors that mean "this output location cannot take our files", as opposed to a bug in a job.
-WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOTDIR,
-                          errno.EFBIG, errno.EISDIR})
-
-
-class IncompatibleRunError(RuntimeError):
-    """The output directory holds results of another version, profile or job configuration."""
-
-
-class OutputError(RuntimeError):
-    """The output directory cannot be written (full disk, read-only, not a directory...)."""
-
-
-def is_write_error(exc: BaseException) -> bool:
-    return isinstance(exc, OSError) and exc.errno in WRITE_ERRNOS
 
 
 # --- atomic writes: one writer for the whole project (hrgl_bench/storage.py) ---------------------------------
@@ -260,7 +252,7 @@ def check_run_dir(out: Path, *, resume: bool, profile: str, origin: dict[str, An
         if not resume:
             raise IncompatibleRunError(f"{out} already holds a run; pass --resume to finish it, or choose "
                                        "another --out")
-        manifest = _read_manifest(manifest_path)
+        manifest = read_manifest(manifest_path)
         _check_manifest(out, manifest, profile, origin)
         return manifest
     if out.is_dir() and any(p.name not in (".gitkeep", LOCK) for p in out.iterdir()):
@@ -278,16 +270,6 @@ def write_manifest(out: Path, manifest: dict[str, Any], suites: list[str], origi
                 "git_commit": origin.get("git_commit"), "updated": _now(),
                 "suites": sorted(set(manifest.get("suites", [])) | set(suites))}
     write_or_raise(lambda: atomic_write_json(out / MANIFEST, manifest), out)
-    return manifest
-
-
-def _read_manifest(path: Path) -> dict:
-    try:
-        manifest = read_json(path)
-    except (OSError, ValueError) as exc:
-        raise IncompatibleRunError(f"{path} is unreadable ({exc}); choose another --out") from None
-    if not isinstance(manifest, dict) or manifest.get("format") != RUN_FORMAT:
-        raise IncompatibleRunError(f"{path} is not an hrgl-bench run manifest; choose another --out")
     return manifest
 
 
@@ -355,16 +337,6 @@ class RunLock:
         self.release()
 
 
-def write_or_raise(write, out: Path) -> None:
-    """Run ``write``; turn a full disk or a read-only location into :class:`OutputError`."""
-    try:
-        write()
-    except OSError as exc:
-        if is_write_error(exc):
-            raise OutputError(f"cannot write to {out}: {exc.strerror or exc}") from None
-        raise
-
-
 def write_suite_metadata(out: Path, name: str, meta: dict[str, Any]) -> None:
     """Record the suite beside its jobs; the method list keeps methods of earlier runs into this directory."""
     path = Path(out) / name / SUITE_FILE
@@ -376,127 +348,3 @@ def write_suite_metadata(out: Path, name: str, meta: dict[str, Any]) -> None:
         except (OSError, ValueError, KeyError, TypeError):
             pass
     write_or_raise(lambda: atomic_write_json(path, meta), out)
-
-
-# --- reading a run back (for reports) -------------------------------------------------------------------------
-
-
-@dataclass
-class JobRecord:
-    suite: str
-    method: str
-    seed: int
-    config: dict[str, Any]
-    final: dict[str, Any]
-    curve: list[dict[str, Any]]
-    trajectory: list[list[int]]
-    root: Path
-
-
-@dataclass
-class SuiteResults:
-    name: str
-    meta: dict[str, Any]
-    jobs: list[JobRecord]
-    incomplete: list[str]
-    """Job directories without a completion marker (failed, partial or corrupt)."""
-
-
-@dataclass
-class RunResults:
-    out: Path
-    manifest: dict[str, Any]
-    suites: dict[str, SuiteResults]
-
-
-class CorruptRunFileError(ValueError):
-    """A file of a run directory that the report needs but cannot read; the message names it."""
-
-
-def load_run(out: Path, suites: list[str] | None = None) -> RunResults:
-    """Every complete and intact job of the run in ``out`` (all suites, or those named).
-
-    A job whose files changed since its marker was written, or that is unreadable, is left out and listed in
-    ``incomplete`` with the reason, as ``--resume`` would rerun it. An unreadable ``suite.json`` raises
-    :class:`CorruptRunFileError` naming it."""
-    out = Path(out)
-    manifest_path = out / MANIFEST
-    if not manifest_path.exists():
-        raise FileNotFoundError(f"{out} holds no {MANIFEST}: not an hrgl-bench run directory")
-    manifest = _read_manifest(manifest_path)
-    names = suites if suites is not None else manifest.get("suites", [])
-    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-        raise CorruptRunFileError(f"{manifest_path}: 'suites' is not a list of names")
-    results = {}
-    for name in names:
-        meta_path = out / name / SUITE_FILE
-        if not meta_path.exists():
-            continue
-        meta = _read_suite_meta(meta_path)
-        jobs, incomplete = _load_suite_jobs(out / name)
-        results[name] = SuiteResults(name, meta, jobs, incomplete)
-    return RunResults(out, manifest, results)
-
-
-def _read_suite_meta(path: Path) -> dict[str, Any]:
-    try:
-        meta = read_json(path)
-    except (OSError, ValueError) as exc:
-        raise CorruptRunFileError(f"{path}: unreadable ({' '.join(str(exc).split())})") from None
-    methods = meta.get("methods") if isinstance(meta, dict) else None
-    if not isinstance(methods, list) or not all(isinstance(m, dict) and isinstance(m.get("name"), str)
-                                                for m in methods):
-        raise CorruptRunFileError(f"{path}: not a suite record (no list of methods)")
-    return meta
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
-def _record_problem(config: Any, final: Any, curve: Any, trajectory: Any) -> str | None:
-    """What is structurally wrong with a job's files, for files that pass the hash check but were not written
-    by this version (or were written by hand with fresh hashes)."""
-    job = config.get("job") if isinstance(config, dict) else None
-    if not isinstance(job, dict) or not isinstance(job.get("suite"), str) or not isinstance(job.get("method"), str) \
-            or not isinstance(job.get("seed"), int):
-        return "config.json has no job suite/method/seed"
-    metrics = final.get("final") if isinstance(final, dict) else None
-    if not isinstance(metrics, dict) or not all(_is_number(v) for v in metrics.values()):
-        return "final.json has no table of numeric metrics under 'final'"
-    if not isinstance(curve, list) or not all(isinstance(p, dict) and _is_number(p.get("env_steps"))
-                                              and all(_is_number(v) for v in p.values()) for p in curve):
-        return "curve.json is not a list of numeric points"
-    if not isinstance(trajectory, list) or not all(
-            isinstance(rc, list) and len(rc) == 2 and all(isinstance(v, int) for v in rc) for rc in trajectory):
-        return "trajectory.json is not a list of [row, col] cells"
-    return None
-
-
-def _load_suite_jobs(suite_dir: Path) -> tuple[list[JobRecord], list[str]]:
-    jobs, incomplete = [], []
-    for seed_dir in sorted(suite_dir.glob("*/seed*")):
-        paths = JobPaths(seed_dir)
-        name = str(seed_dir.relative_to(suite_dir.parent))
-        if not paths.marker.exists():
-            incomplete.append(name)
-            continue
-        problem = changed_files(paths)
-        if problem is not None:
-            incomplete.append(f"{name} ({problem})")
-            continue
-        try:
-            config, final = read_json(paths.config), read_json(paths.final)
-            curve, trajectory = read_json(paths.curve_json), read_json(paths.trajectory)
-        except (OSError, ValueError) as exc:
-            incomplete.append(f"{name} (unreadable: {' '.join(str(exc).split())})")
-            continue
-        problem = _record_problem(config, final, curve, trajectory)
-        if problem is not None:
-            incomplete.append(f"{name} ({problem})")
-            continue
-        job = config["job"]
-        jobs.append(JobRecord(job["suite"], job["method"], int(job["seed"]), config, final, curve, trajectory,
-                              seed_dir))
-    jobs.sort(key=lambda j: (j.method, j.seed))
-    return jobs, incomplete

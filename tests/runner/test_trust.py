@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from hrgl_bench.analysis.report import table_markdown, write_report
+from hrgl_bench.analysis.runs import CorruptRunFileError
 from hrgl_bench.runner import results as res
 from hrgl_bench.runner.run import EXIT_OK, EXIT_USAGE, RunOptions, run_benchmark
 from hrgl_bench.storage import MARKER, CheckpointError, file_sha256
@@ -83,10 +84,10 @@ def test_structurally_wrong_files_are_listed_by_name_not_a_traceback(run_copy):
 
 def test_a_corrupt_suite_file_is_named(run_copy):
     (run_copy / "urban" / "suite.json").write_text("{broken")
-    with pytest.raises(res.CorruptRunFileError, match=r"urban/suite.json: unreadable"):
+    with pytest.raises(CorruptRunFileError, match=r"urban/suite.json: unreadable"):
         write_report(run_copy, plots=False)
     (run_copy / "urban" / "suite.json").write_text("[]")
-    with pytest.raises(res.CorruptRunFileError, match="not a suite record"):
+    with pytest.raises(CorruptRunFileError, match="not a suite record"):
         write_report(run_copy, plots=False)
 
 
