@@ -22,6 +22,10 @@ from hrgl_bench.agents.registry import COLOURS as METHOD_COLOURS  # noqa: E402
 from hrgl_bench.analysis.runs import JobRecord, SuiteResults  # noqa: E402
 from hrgl_bench.analysis.stats import curve_band, iqm  # noqa: E402
 from hrgl_bench.analysis.tables import build_table, suite_metrics  # noqa: E402
+from hrgl_bench.envs.grid.render import render_map_rgb, save_png  # noqa: E402
+from hrgl_bench.maps.loader import load_map  # noqa: E402
+from hrgl_bench.maps.validation import MapChecks  # noqa: E402
+from hrgl_bench.maps.visibility import visible_mask  # noqa: E402
 from hrgl_bench.storage import atomic_write  # noqa: E402
 
 COLOURS = METHOD_COLOURS  # the registry's (the paper's Fig. 9, where HRGL is blue)
@@ -122,9 +126,6 @@ def plot_ablation(suite: SuiteResults, path: Path) -> Path:
 
 
 def _eval_map(job: JobRecord):
-    from hrgl_bench.maps.loader import load_map
-    from hrgl_bench.maps.validation import MapChecks
-
     task = job.config["job"]["eval_task"] or job.config["job"]["task"]
     checks = MapChecks(task["sensor_half_size"], task.get("line_of_sight", "segment"),
                        not task.get("random_targets", False))
@@ -133,8 +134,6 @@ def _eval_map(job: JobRecord):
 
 def uncovered_after(gmap, trajectory: list[list[int]], half_size: int, rule: str = "segment") -> np.ndarray:
     """Targets the UAV never saw along ``trajectory`` (the camera acts after each step, not at the start)."""
-    from hrgl_bench.maps.visibility import visible_mask
-
     seen = np.zeros(gmap.shape, dtype=bool)
     for row, col in trajectory[1:]:
         seen |= visible_mask(gmap, int(row), int(col), half_size, rule)
@@ -143,8 +142,6 @@ def uncovered_after(gmap, trajectory: list[list[int]], half_size: int, rule: str
 
 def plot_trajectories(suite: SuiteResults, out_dir: Path) -> list[Path]:
     """One picture per method (its first seed's final episode) and a side-by-side montage."""
-    from hrgl_bench.envs.grid.render import render_map_rgb, save_png
-
     paths, images = [], []
     for meta in _method_meta(suite):
         job = _jobs_of(suite, meta["name"])[0]

@@ -20,7 +20,7 @@ from hrgl_bench.agents.dqn.learner import resolve_device
 from hrgl_bench.agents.factory import build_agent, method_config
 from hrgl_bench.agents.hierarchy.pretrain import pretrained_low_level
 from hrgl_bench.agents.registry import HIERARCHICAL, LEARNED, METHOD_BASES
-from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.envs.config import RewardConfig, TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.experiment.evaluate import run_episodes, summarise
@@ -194,8 +194,6 @@ def task_to_dict(task: TaskConfig) -> dict[str, Any]:
 
 
 def task_from_dict(data: dict[str, Any]) -> TaskConfig:
-    from hrgl_bench.envs.config import RewardConfig
-
     values = dict(data)
     values["reward"] = RewardConfig(**values.get("reward", {}))
     for key in ("battery_range", "target_fraction", "milestones"):
