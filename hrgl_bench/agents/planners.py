@@ -6,8 +6,8 @@ config), as a practitioner's planner with a map would, and both are deterministi
 Shortest paths
 --------------
 Each planner flies towards one target cell at a time (a goal, a waypoint, the nearest landing cell) down
-that cell's BFS distance field over the 4-connected free cells (:func:`bfs_distances`), so every flight
-is a shortest path. Where several next cells are equally short, it takes the one whose camera sees the
+that cell's BFS distance field over the 4-connected free cells (:func:`~hrgl_bench.maps.graph.bfs_distances`),
+so every flight is a shortest path. Where several next cells are equally short, it takes the one whose camera sees the
 most uncovered targets right now (then the first of N, E, S, W). With arbitrary tie-breaks instead (the
 order in which the graph stores neighbours), two storage orders moved mean coverage by up to 8 points on
 a shipped map (industrial: 0.918 against 0.842); this rule ties the choice to the task rather than to
@@ -42,14 +42,13 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import breadth_first_order
 
 from hrgl_bench.agents.base import GridState, Policy, RandomPolicy
 from hrgl_bench.agents.registry import REFERENCE_POLICIES
 from hrgl_bench.envs.config import MOVES, Action
 from hrgl_bench.envs.grid.core import sensor_cells
-from hrgl_bench.envs.masks import UNREACHABLE, ActionMasker
+from hrgl_bench.envs.masks import ActionMasker
+from hrgl_bench.maps.graph import UNREACHABLE, GridGraph, bfs_distances
 from hrgl_bench.maps.gridmap import GridMap
 from hrgl_bench.maps.visibility import cached_visibility, footprint_offsets
 
@@ -58,19 +57,6 @@ COMPASS = (Action.NORTH, Action.EAST, Action.SOUTH, Action.WEST)
 
 
 # --- map tables shared by both planners -------------------------------------------------------------------
-
-def grid_graph(blocked: np.ndarray) -> csr_matrix:
-    """Symmetric adjacency of the 4-connected free cells; blocked cells have no edges."""
-    h, w = blocked.shape
-    index = np.arange(h * w).reshape(h, w)
-    free = ~blocked
-    across = free[:, :-1] & free[:, 1:]
-    down = free[:-1, :] & free[1:, :]
-    a = np.concatenate([index[:, :-1][across], index[:-1, :][down]])
-    b = np.concatenate([index[:, 1:][across], index[1:, :][down]])
-    rows, cols = np.concatenate([a, b]), np.concatenate([b, a])
-    return csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(h * w, h * w))
-
 
 def neighbour_table(blocked: np.ndarray) -> np.ndarray:
     """``(H*W, 4)`` int64: the free cell one move away in each :data:`COMPASS` direction, -1 if none."""
@@ -86,35 +72,12 @@ def neighbour_table(blocked: np.ndarray) -> np.ndarray:
     return table
 
 
-def bfs_distances(graph: csr_matrix, source: int) -> np.ndarray:
-    """``(H*W,)`` int32 hop distances from ``source``, ``UNREACHABLE`` where there is no path.
-
-    scipy's BFS returns the tree but not the depths; pointer doubling over the tree recovers them in
-    log2(depth) vectorised passes, about twice as fast as its unweighted Dijkstra.
-    """
-    order, pred = breadth_first_order(graph, source, directed=True, return_predecessors=True)
-    local = np.empty(graph.shape[0], dtype=np.int64)
-    local[order] = np.arange(len(order))
-    parents = pred[order]
-    parents[0] = source
-    jump = local[parents]  # index into `order` of each reached cell's parent; the source points at itself
-    hops = np.ones(len(order), dtype=np.int32)
-    hops[0] = 0
-    # Invariant: hops[i] is the distance from cell order[i] up to its current ancestor order[jump[i]].
-    while jump.any():
-        hops = hops + hops[jump]
-        jump = jump[jump]
-    dist = np.full(graph.shape[0], UNREACHABLE, dtype=np.int32)
-    dist[order] = hops
-    return dist
-
-
 @dataclass(frozen=True, eq=False)
 class PlannerTables:
     """What both planners precompute once per (map, config, coverage layout)."""
 
     width: int
-    graph: csr_matrix
+    graph: GridGraph
     neighbours: np.ndarray
     """(H*W, 4) free neighbour in each :data:`COMPASS` direction, -1 if none."""
     returns: ActionMasker
@@ -130,7 +93,7 @@ class PlannerTables:
 
 def build_tables(state: GridState, safety_margin: int) -> PlannerTables:
     gmap, config = state.map, state.config
-    graph = grid_graph(gmap.blocked)
+    graph = gmap.graph()
     index = {action: k for k, action in enumerate(config.actions)}
     return PlannerTables(
         width=gmap.shape[1], graph=graph, neighbours=neighbour_table(gmap.blocked),

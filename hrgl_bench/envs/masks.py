@@ -19,7 +19,7 @@ step closer to home stays allowed, and a row that would have none (an episode st
 budget to get anywhere) falls back to the non-refused actions, then to all of them.
 
 ``home_dist`` is the 4-connected BFS distance to the nearest landing cell over the cells that can be flown
-(:func:`distance_field`), computed once per map.
+(:func:`~hrgl_bench.maps.graph.bfs_distances`), computed once per map.
 """
 
 from __future__ import annotations
@@ -30,40 +30,16 @@ from typing import Literal
 import numpy as np
 
 from hrgl_bench.envs.config import MOVES, Action
+from hrgl_bench.maps.graph import bfs_distances
 from hrgl_bench.maps.gridmap import GridMap
 
 MaskRule = Literal["none", "refused", "return"]
 MASK_RULES: tuple[str, ...] = ("none", "refused", "return")
 
-UNREACHABLE = np.iinfo(np.int32).max
-"""Distance of a cell with no path to the field's sources."""
-
-
-def distance_field(gmap: GridMap, sources: np.ndarray) -> np.ndarray:
-    """``(H*W,)`` int32 4-connected moves from the nearest of ``sources`` (flat cells) over the cells that
-    can be flown; :data:`UNREACHABLE` where there is no path. One numpy frontier expansion per level."""
-    h, w = gmap.shape
-    free = ~gmap.blocked
-    dist = np.full((h, w), UNREACHABLE, dtype=np.int32)
-    frontier = np.zeros((h, w), dtype=bool)
-    frontier.reshape(-1)[np.asarray(sources, dtype=np.int64)] = True
-    frontier &= free
-    level = 0
-    while frontier.any():
-        dist[frontier] = level
-        grown = np.zeros_like(frontier)
-        grown[1:] |= frontier[:-1]
-        grown[:-1] |= frontier[1:]
-        grown[:, 1:] |= frontier[:, :-1]
-        grown[:, :-1] |= frontier[:, 1:]
-        frontier = grown & free & (dist == UNREACHABLE)
-        level += 1
-    return dist.reshape(-1)
-
-
 def home_distances(gmap: GridMap) -> np.ndarray:
-    """``(H*W,)`` int32 moves to the nearest landing cell (:data:`UNREACHABLE` where none is reachable)."""
-    return distance_field(gmap, np.flatnonzero(gmap.landing))
+    """``(H*W,)`` int32 moves to the nearest landing cell (:data:`~hrgl_bench.maps.graph.UNREACHABLE` where
+    none is reachable)."""
+    return bfs_distances(gmap.graph(), np.flatnonzero(gmap.landing))
 
 
 @dataclass(frozen=True, eq=False)

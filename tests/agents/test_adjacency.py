@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 import pytest
@@ -17,7 +16,6 @@ from hrgl_bench.agents.hierarchy.adjacency import (
     adjacency_accuracy,
     adjacency_loss,
     adjacency_mask,
-    bfs_distances,
     contrastive_loss,
     normalised_coordinates,
 )
@@ -67,21 +65,6 @@ def reference_adjacency(trajectories: list[list[int]], num_cells: int, k: int) -
                 if traj[a] != traj[b]:
                     adjacency[traj[a], traj[b]] = adjacency[traj[b], traj[a]] = True
     return adjacency
-
-
-def reference_bfs(gmap: GridMap, source: int) -> np.ndarray:
-    h, w = gmap.shape
-    dist = np.full(h * w, -1)
-    dist[source] = 0
-    queue = deque([source])
-    while queue:
-        node = queue.popleft()
-        r, c = divmod(node, w)
-        for nr, nc in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
-            if 0 <= nr < h and 0 <= nc < w and not gmap.blocked[nr, nc] and dist[nr * w + nc] < 0:
-                dist[nr * w + nc] = dist[node] + 1
-                queue.append(nr * w + nc)
-    return dist
 
 
 @pytest.fixture(scope="module")
@@ -272,15 +255,3 @@ def test_adjacency_accuracy_is_above_chance_after_training(wall_map: GridMap, tr
     assert trained > 0.85
     untrained = adjacency_accuracy(AdjacencyNetwork(), wall_map, DOOR_K, rng=1)
     assert untrained == pytest.approx(0.5, abs=0.1)  # an untrained psi calls (almost) everything adjacent
-
-
-def test_bfs_distances_match_a_reference_bfs(wall_map: GridMap):
-    sources = np.array([cell(0, 0), cell(0, 5), cell(8, 4)])
-    dist = bfs_distances(wall_map, sources)
-    for row, source in zip(dist, sources, strict=True):
-        np.testing.assert_array_equal(row, reference_bfs(wall_map, int(source)))
-    assert dist[0, cell(0, 5)] == 8 + 5 + 8  # down to the door row, across, and back up
-    enclosed = parse_map_text("L.#.\n..#.\n###.\n....\n", validate=False)
-    assert bfs_distances(enclosed, [0])[0, 3] == -1
-    with pytest.raises(ValueError, match="unblocked"):
-        bfs_distances(enclosed, [2])

@@ -16,10 +16,10 @@ from hrgl_bench.agents.hierarchy.config import HierarchyConfig
 from hrgl_bench.agents.hierarchy.subgoals import build_subgoal_space
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
-from hrgl_bench.envs.masks import distance_field
 from hrgl_bench.experiment.evaluate import run_episodes
 from hrgl_bench.experiment.job import CheckpointLayoutError, JobSpec, load_agent, save_agent
 from hrgl_bench.experiment.train import TrainConfig, train
+from hrgl_bench.maps.graph import bfs_distances
 from hrgl_bench.maps.loader import parse_map_text
 from hrgl_bench.typed import ConfigError
 
@@ -83,7 +83,7 @@ def test_subgoals_aim_at_block_centres_or_the_nearest_free_cell():
 def test_nearest_landing_follows_paths_not_straight_lines():
     gmap = parse_map_text("L.#.L\n..#..\n..T..\n")
     space = build_subgoal_space(gmap, 1)
-    dist_left = distance_field(gmap, np.array([0])).reshape(gmap.shape)
+    dist_left = bfs_distances(gmap.graph(), 0).reshape(gmap.shape)
     assert space.nearest_landing[1] == 0 and space.nearest_landing[3] == 4
     assert dist_left[0, 3] == 7  # around the wall
 

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-import scipy.ndimage
 import torch
 
 from hrgl_bench.agents.hierarchy.landmarks import (
@@ -120,14 +119,6 @@ def test_queue_drops_covered_cells():
 
 
 # --- dynamic goal ---------------------------------------------------------------------------------------------
-
-def test_connected_components_match_scipy():
-    binary = np.random.default_rng(0).random((15, 12)) < 0.45
-    labels, count = connected_components(binary)
-    expected, expected_count = scipy.ndimage.label(binary)
-    assert count == expected_count
-    np.testing.assert_array_equal(labels, expected)
-
 
 GOALS = np.array([
     [0.9, 0.8, 0.0, 0.0, 0.0, 0.0],

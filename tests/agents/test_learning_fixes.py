@@ -133,9 +133,7 @@ def test_the_losses_weigh_only_the_subgoals_the_high_level_may_pick():
     agent._loss_battery_scale = 1000.0
     np.testing.assert_array_equal(agent._loss_mask(position, torch.tensor([[1.0]])).numpy()[0], expected)
     np.testing.assert_array_equal(agent._loss_mask(position, torch.tensor([[0.001]])).numpy()[0], expected)
-    from hrgl_bench.agents.planners import grid_graph
-
-    graph = grid_graph(core.map.blocked)
+    graph = core.map.graph().edges
     dist = dijkstra(graph, indices=on_subgoal, unweighted=True)[cells]
     landing = np.flatnonzero(core.map.landing.reshape(-1))
     home = dijkstra(graph, indices=landing, unweighted=True, min_only=True)[cells]

@@ -5,16 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.sparse.csgraph import dijkstra
 
 from hrgl_bench.agents.base import Policy, RandomPolicy
 from hrgl_bench.agents.planners import (
-    UNREACHABLE,
     BoustrophedonPlanner,
     GreedyFrontierPlanner,
-    bfs_distances,
     count_turns,
-    grid_graph,
     plan_sweep,
 )
 from hrgl_bench.envs.config import TaskConfig, task_config_for_map
@@ -68,18 +64,6 @@ def test_act_before_begin_episodes_is_an_error(planner_cls):
 def test_safety_margin_must_not_be_negative():
     with pytest.raises(ValueError, match="safety_margin"):
         GreedyFrontierPlanner(safety_margin=-1)
-
-
-def test_bfs_distances_match_scipy_dijkstra():
-    rng = np.random.default_rng(3)
-    blocked = rng.random((23, 31)) < 0.3
-    graph = grid_graph(blocked)
-    for source in np.flatnonzero(~blocked)[::40]:
-        ours = bfs_distances(graph, int(source))
-        ref = dijkstra(graph, indices=int(source), unweighted=True)
-        finite = np.isfinite(ref)
-        np.testing.assert_array_equal(ours[finite], ref[finite])
-        assert (ours[~finite] == UNREACHABLE).all()
 
 
 @pytest.mark.parametrize("planner_cls", PLANNERS)

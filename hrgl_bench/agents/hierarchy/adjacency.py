@@ -33,6 +33,7 @@ import torch
 from torch import nn
 
 from hrgl_bench.agents.dqn.networks import build_mlp
+from hrgl_bench.maps.graph import UNREACHABLE, bfs_distances
 from hrgl_bench.maps.gridmap import GridMap
 
 Shape = tuple[int, int]
@@ -45,9 +46,6 @@ PADDING = -1
 # Rejection rounds for sampling negatives before enumerating them exactly; by then negatives are rare
 # among visited pairs, so the exact list is small.
 NEGATIVE_REJECTION_ROUNDS = 4
-
-# Cells of source-by-map boolean frontier kept at once by the BFS, bounding its memory on big maps.
-BFS_CHUNK_CELLS = 1 << 22
 
 
 @dataclass(frozen=True)
@@ -481,45 +479,6 @@ class AdjacencyTrainer:
 
 # --- evaluation against the map's true reachability ---------------------------------------------------------
 
-def _dilate4(frontier: np.ndarray) -> np.ndarray:
-    """4-neighbourhood of a stack of ``(S, H, W)`` boolean frontiers (the cells themselves excluded)."""
-    grown = np.zeros_like(frontier)
-    grown[:, 1:, :] |= frontier[:, :-1, :]
-    grown[:, :-1, :] |= frontier[:, 1:, :]
-    grown[:, :, 1:] |= frontier[:, :, :-1]
-    grown[:, :, :-1] |= frontier[:, :, 1:]
-    return grown
-
-
-def _bfs_chunk(passable: np.ndarray, sources: np.ndarray) -> np.ndarray:
-    h, w = passable.shape
-    dist = np.full((sources.size, h, w), -1, dtype=np.int32)
-    frontier = np.zeros((sources.size, h, w), dtype=bool)
-    frontier[np.arange(sources.size), sources // w, sources % w] = True
-    dist[frontier] = 0
-    seen = frontier.copy()
-    step = 0
-    while frontier.any():
-        step += 1
-        frontier = _dilate4(frontier) & passable & ~seen
-        dist[frontier] = step
-        seen |= frontier
-    return dist.reshape(sources.size, h * w)
-
-
-def bfs_distances(gmap: GridMap, source_cells: np.ndarray | Sequence[int]) -> np.ndarray:
-    """``(S, H*W)`` int32 shortest 4-connected path lengths from each source over unblocked cells;
-    -1 where unreachable. All sources expand together as one boolean frontier stack per step."""
-    h, w = gmap.shape
-    sources = _as_cells(source_cells, h * w)
-    passable = ~gmap.blocked
-    if sources.size and not passable.reshape(-1)[sources].all():
-        raise ValueError("BFS sources must be unblocked cells")
-    per_chunk = max(1, BFS_CHUNK_CELLS // (h * w))
-    chunks = [_bfs_chunk(passable, sources[s:s + per_chunk]) for s in range(0, sources.size, per_chunk)]
-    return np.concatenate(chunks) if chunks else np.zeros((0, h * w), dtype=np.int32)
-
-
 def adjacency_accuracy(network: AdjacencyNetwork, gmap: GridMap, k: int, sample_pairs: int = 2000,
                        rng: np.random.Generator | int | None = None, *, epsilon: float = AdjacencyConfig().epsilon,
                        num_sources: int = 64) -> float:
@@ -537,10 +496,12 @@ def adjacency_accuracy(network: AdjacencyNetwork, gmap: GridMap, k: int, sample_
     if cells.size < 2:
         raise ValueError("the map needs two reachable cells to test adjacency")
     sources = rng.choice(cells, size=min(num_sources, cells.size), replace=False)
-    dist = bfs_distances(gmap, sources)
+    graph = gmap.graph()
+    dist = np.stack([bfs_distances(graph, source) for source in sources])
     accuracies = []
     for truth in (True, False):
-        candidates = np.flatnonzero((dist >= 1) & (dist <= k) if truth else dist > k)
+        # A pair with no path between its cells is neither adjacent nor far: it is left out of both classes.
+        candidates = np.flatnonzero((dist >= 1) & (dist <= k) if truth else (dist > k) & (dist != UNREACHABLE))
         if candidates.size == 0:
             continue
         take = sample_pairs // 2

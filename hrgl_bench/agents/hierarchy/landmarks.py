@@ -4,8 +4,9 @@
   (the paper) or in cell coordinates (HIGL's choice); the caller decides.
 * **Target landmarks:** a fixed-size priority queue of cells inside still-uncovered target areas,
   ranked by Random Network Distillation novelty ``0.5 ||f(x) - f_hat(x)||^2``.
-* **Dynamic goal:** the pooled global target map is binarised, split into 4-connected components by
-  BFS, and the centroid of the largest (the paper's choice) or of the nearest component is the goal.
+* **Dynamic goal:** the pooled global target map is binarised, split into 4-connected components
+  (:func:`~hrgl_bench.maps.graph.connected_components`), and the centroid of the largest (the paper's
+  choice) or of the nearest component is the goal.
 * **Planning:** a complete graph over the current state, the landmarks and the goal, weighted by
   psi-distance, loses its long edges (each node keeps its shortest), and Dijkstra finds the path whose
   first landmark the high-level policy is steered towards through a pseudo-landmark a short step away.
@@ -17,7 +18,6 @@
 from __future__ import annotations
 
 import heapq
-from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -34,13 +34,12 @@ from hrgl_bench.agents.hierarchy.adjacency import (
     policy_weighted_hinge,
     seeded_mlp,
 )
+from hrgl_bench.maps.graph import connected_components
 
 Space = Literal["psi", "xy"]
 LossSpace = Literal["psi", "cell"]
 GoalStrategy = Literal["largest", "nearest"]
 EmbedFn = Callable[[np.ndarray], np.ndarray | torch.Tensor]
-
-NEIGHBOURS_4 = ((-1, 0), (1, 0), (0, -1), (0, 1))
 
 
 def _to_numpy(values: np.ndarray | torch.Tensor | Sequence) -> np.ndarray:
@@ -231,34 +230,6 @@ class TargetLandmarkQueue:
 
 
 # --- the dynamic goal ---------------------------------------------------------------------------------------
-
-def _label_component(binary: np.ndarray, labels: np.ndarray, seed: tuple[int, int], label: int) -> None:
-    h, w = binary.shape
-    labels[seed] = label
-    queue = deque([seed])
-    while queue:
-        r, c = queue.popleft()
-        for dr, dc in NEIGHBOURS_4:
-            nr, nc = r + dr, c + dc
-            if 0 <= nr < h and 0 <= nc < w and binary[nr, nc] and labels[nr, nc] == 0:
-                labels[nr, nc] = label
-                queue.append((nr, nc))
-
-
-def connected_components(binary: np.ndarray) -> tuple[np.ndarray, int]:
-    """4-connected components of a 2-D boolean map by BFS: ``(labels, count)`` with int32 labels 0 for
-    background and 1..count numbered in raster order of each component's first cell."""
-    mask = np.asarray(binary, dtype=bool)
-    if mask.ndim != 2:
-        raise ValueError(f"binary map must be 2-D, got shape {mask.shape}")
-    labels = np.zeros(mask.shape, dtype=np.int32)
-    count = 0
-    for r, c in zip(*np.nonzero(mask), strict=True):
-        if labels[r, c] == 0:
-            count += 1
-            _label_component(mask, labels, (int(r), int(c)), count)
-    return labels, count
-
 
 def component_centroids(labels: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
     """``(count, 2)`` float ``(row, col)`` centroids of labels 1..count and their ``(count,)`` sizes."""

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hrgl_bench.maps.graph import UNREACHABLE, bfs_distances
 from hrgl_bench.maps.gridmap import GridMap
 
 
@@ -49,30 +50,26 @@ def build_subgoal_space(gmap: GridMap, pool: int) -> SubgoalSpace:
     return SubgoalSpace(cells, (gh, gw), pool, _nearest_landing(gmap))
 
 
+# Whose owner a cell reached at BFS level d + 1 takes, among its neighbours at level d: (drow, dcol) of that
+# neighbour, first match wins. It is the order in which the original frontier search claimed cells (its moves
+# N, S, W, E from the frontier reach a cell from its S, N, E, W neighbour), kept so subgoal plans do not change.
+_OWNER_ORDER = ((1, 0), (-1, 0), (0, 1), (0, -1))
+
+
 def _nearest_landing(gmap: GridMap) -> np.ndarray:
-    """Per flat cell, the landing cell reached first by a multi-source BFS from all landing cells."""
+    """Per flat cell, the landing cell nearest by path: each cell takes the landing cell of a neighbour one
+    BFS level closer (:data:`_OWNER_ORDER` breaks ties); cells no landing cell reaches get the first one."""
     h, w = gmap.shape
     landing = np.flatnonzero(gmap.landing.reshape(-1))
-    owner = np.full(h * w, landing[0], dtype=np.int64)
-    free = ~gmap.blocked.reshape(-1)
-    seen = np.zeros(h * w, dtype=bool)
-    frontier = landing.copy()
-    seen[frontier] = True
-    owner[frontier] = frontier
-    rows_cols = ((-1, 0), (1, 0), (0, -1), (0, 1))
-    while len(frontier):
-        fr, fc = np.divmod(frontier, w)
-        nxt_cells = []
-        for dr, dc in rows_cols:
-            nr, nc = fr + dr, fc + dc
-            ok = (nr >= 0) & (nr < h) & (nc >= 0) & (nc < w)
-            cand = nr[ok] * w + nc[ok]
-            src = owner[frontier[ok]]
-            keep = free[cand] & ~seen[cand]
-            cand, src = cand[keep], src[keep]
-            cand, first = np.unique(cand, return_index=True)
-            seen[cand] = True
-            owner[cand] = src[first]
-            nxt_cells.append(cand)
-        frontier = np.unique(np.concatenate(nxt_cells)) if nxt_cells else np.empty(0, dtype=np.int64)
-    return owner
+    dist = bfs_distances(gmap.graph(), landing).reshape(h, w)
+    owner = np.full((h, w), landing[0], dtype=np.int64)
+    owner.reshape(-1)[landing] = landing
+    padded = np.pad(dist, 1, constant_values=UNREACHABLE)
+    for level in range(1, int(dist[dist != UNREACHABLE].max(initial=0)) + 1):
+        todo = dist == level
+        for dr, dc in _OWNER_ORDER:
+            neighbour_closer = padded[1 + dr:1 + dr + h, 1 + dc:1 + dc + w] == level - 1
+            take = todo & neighbour_closer
+            owner[take] = np.roll(owner, (-dr, -dc), axis=(0, 1))[take]
+            todo &= ~take
+    return owner.reshape(-1)
