@@ -28,7 +28,7 @@ import numpy as np
 from hrgl_bench.envs.config import task_config_for_map
 from hrgl_bench.envs.quadrotor.config import QuadrotorConfig
 from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask
-from hrgl_bench.maps.loader import SHIPPED_MAPS
+from hrgl_bench.maps.shipped import SHIPPED_MAPS
 
 GOALS = {"urban": 200.0, "metropolis": 100.0}
 """Real-time factor goals per map; the overhead goal is :data:`OVERHEAD_GOAL`."""

@@ -7,7 +7,7 @@ import argparse
 
 from hrgl_bench.agents.registry import LEARNED
 from hrgl_bench.cli.args import comma_list, non_negative_int, positive_float, positive_int
-from hrgl_bench.maps.loader import SHIPPED_MAPS
+from hrgl_bench.maps.shipped import SHIPPED_MAPS
 
 HANDLERS = "hrgl_bench.cli.bench_handlers"
 map_names = comma_list("map names or paths")

@@ -15,6 +15,9 @@ import numpy as np
 
 from hrgl_bench.maps.gridmap import LINE_OF_SIGHT_RULES
 
+# Per-map defaults for the registered environments, from each shipped map's header; suites may override them.
+from hrgl_bench.maps.shipped import MAP_PRESETS
+
 
 class Action(IntEnum):
     """Primitive actions. North is row - 1 (up in the text map and in renders)."""
@@ -240,16 +243,6 @@ class TaskConfig:
 def _require(condition: bool, name: str, message: str) -> None:
     if not condition:
         raise TaskConfigError(name, message)
-
-
-# Per-map defaults for the registered environments; suites may override any of them. g follows the
-# paper (3 on small maps, 5 on 50x50); battery ranges leave room for the paper's milestone step counts.
-MAP_PRESETS: dict[str, dict] = {
-    "urban": {"global_pool": 3, "battery_range": (50, 100)},
-    "industrial": {"global_pool": 4, "battery_range": (80, 140)},
-    "mahan": {"global_pool": 5, "battery_range": (250, 350)},
-    "metropolis": {"global_pool": 8, "battery_range": (350, 450)},
-}
 
 
 def task_config_for_map(name: str, **overrides) -> TaskConfig:

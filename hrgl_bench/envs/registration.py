@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from hrgl_bench.envs.config import MAP_PRESETS, task_config_for_map
+from hrgl_bench.envs.config import task_config_for_map
 from hrgl_bench.envs.quadrotor.registration import register_quadrotor_envs
-from hrgl_bench.maps.loader import SHIPPED_MAPS
+from hrgl_bench.maps.shipped import SHIPPED_MAPS
 
 NAMESPACE = "hrgl_bench"
 
@@ -42,7 +42,6 @@ def register_envs() -> None:
         env_id = grid_env_id(name)
         if env_id in gym.registry:
             continue
-        assert name in MAP_PRESETS, name
         gym.register(id=env_id, entry_point=f"{__name__}:_make_grid_env",
                      vector_entry_point=f"{__name__}:_make_grid_vector_env", kwargs={"map_name": name})
     register_quadrotor_envs()

@@ -30,7 +30,10 @@ char  cell attributes
 
 Header keys: ``name``, ``cell_size`` (metres per cell, default 10), ``building_height`` (metres of
 ``#`` cells, default 20), ``height_step`` (metres per height digit, default 5) and ``low_building_height``
-(metres of ``b`` cells, default 2: below the quadrotor's 4 m flight altitude).
+(metres of ``b`` cells, default 2: below the quadrotor's 4 m flight altitude). Two more are task presets
+rather than map layers, read by :mod:`~hrgl_bench.maps.shipped` (:func:`read_presets`) and required of a
+shipped map: ``global_pool`` (the pooling g, a positive integer) and ``battery_range`` (``lo, hi``: the
+range the initial battery is drawn from, integers with ``1 <= lo <= hi``).
 
 Rows are indexed top to bottom and columns left to right; "north" is row - 1. A position is stored
 as the flat index ``row * width + col`` (:meth:`GridMap.index_of`, :meth:`GridMap.cell_of`).
@@ -56,7 +59,9 @@ DEFAULT_BUILDING_HEIGHT = 20.0
 DEFAULT_HEIGHT_STEP = 5.0
 # Below the quadrotor's 4 m nominal altitude (QuadrotorConfig.altitude), so it can be flown over.
 DEFAULT_LOW_BUILDING_HEIGHT = 2.0
-HEADER_KEYS = ("name", "cell_size", "building_height", "height_step", "low_building_height")
+# The task presets a shipped map's header gives (see hrgl_bench.maps.shipped); not part of the map model.
+PRESET_KEYS = ("global_pool", "battery_range")
+HEADER_KEYS = ("name", "cell_size", "building_height", "height_step", "low_building_height", *PRESET_KEYS)
 LOW_BUILDING_CHAR = "b"
 # Largest length a header may give, m: nine height steps of it still fit a float32 height.
 MAX_METRES = 10_000.0
@@ -255,6 +260,27 @@ def _parse_float(source: str, line_no: int, key: str, value: str) -> float:
     return number
 
 
+def _parse_preset(source: str, line_no: int, key: str, value: str) -> int | tuple[int, int]:
+    """``global_pool``: a positive integer; ``battery_range``: ``lo, hi`` integers with 1 <= lo <= hi."""
+    parts = [part.strip() for part in value.split(",")]
+    want = 1 if key == "global_pool" else 2
+    if len(parts) != want or not all(part.isascii() and part.isdigit() for part in parts):
+        shape = "a positive integer" if want == 1 else "two integers 'lo, hi'"
+        raise MapError(source, f"header key '{key}' expects {shape}, got '{value}'", line=line_no)
+    numbers = tuple(int(part) for part in parts)
+    if numbers[0] < 1 or numbers != tuple(sorted(numbers)):
+        raise MapError(source, f"header key '{key}' must be >= 1 (and lo <= hi), got '{value}'", line=line_no)
+    return numbers[0] if want == 1 else numbers
+
+
+def _parse_value(source: str, line_no: int, key: str, value: str):
+    if key == "name":
+        return value
+    if key in PRESET_KEYS:
+        return _parse_preset(source, line_no, key, value)
+    return _parse_float(source, line_no, key, value)
+
+
 def _parse_header(source: str, lines: list[str]) -> dict:
     meta: dict = {}
     for i, raw in enumerate(lines, start=1):
@@ -267,8 +293,24 @@ def _parse_header(source: str, lines: list[str]) -> dict:
         if key not in HEADER_KEYS:
             raise MapError(source, f"unknown header key '{key}' (expected one of {', '.join(HEADER_KEYS)})",
                            line=i)
-        meta[key] = value if key == "name" else _parse_float(source, i, key, value)
+        meta[key] = _parse_value(source, i, key, value)
     return meta
+
+
+def _split_text(text: str, source: str) -> tuple[dict, list[str], int]:
+    """The parsed header, the grid rows and the file line of the first grid row."""
+    lines = text.splitlines()
+    stripped = [ln.strip() for ln in lines]
+    if "---" in stripped:
+        sep = stripped.index("---")
+        return _parse_header(source, lines[:sep]), lines[sep + 1:], sep + 2
+    return {}, lines, 1
+
+
+def read_presets(text: str, source: str = "<string>") -> dict:
+    """The task presets (:data:`PRESET_KEYS`) a map text's header gives, in that order."""
+    meta, _, _ = _split_text(text, source)
+    return {key: meta[key] for key in PRESET_KEYS if key in meta}
 
 
 # Per byte of a grid row: index into _KINDS, or -1 for a character outside the legend.
@@ -301,13 +343,7 @@ def parse_grid_text(text: str, source: str = "<string>") -> tuple[GridMap, int]:
     """Parse the text format, unvalidated, and give the file line of the first grid row (for the line numbers
     of validation errors; :func:`hrgl_bench.maps.loader.parse_map_text` validates). Raises :class:`MapError`
     naming the line and column of any fault of the format itself."""
-    lines = text.splitlines()
-    stripped = [ln.strip() for ln in lines]
-    if "---" in stripped:
-        sep = stripped.index("---")
-        meta, body, first_line = _parse_header(source, lines[:sep]), lines[sep + 1:], sep + 2
-    else:
-        meta, body, first_line = {}, lines, 1
+    meta, body, first_line = _split_text(text, source)
     while body and not body[-1].strip():
         body = body[:-1]
     if not body:

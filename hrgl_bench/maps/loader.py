@@ -1,20 +1,18 @@
 """A map named by a string: a shipped name, a ``.txt`` or uavSim ``.png`` file, or a ``generated:`` spec.
 
 The top of the maps package: it reads and validates the text format, and hands PNGs to the importer and
-specs to the generator.
+specs to the generator. The shipped maps are listed by :mod:`hrgl_bench.maps.shipped`.
 """
 
 from __future__ import annotations
 
-from importlib import resources
 from pathlib import Path
 
 from hrgl_bench.maps.generator import generate_map_from_spec
 from hrgl_bench.maps.gridmap import GridMap, MapError, parse_grid_text
+from hrgl_bench.maps.shipped import SHIPPED_MAPS, shipped_map_path
 from hrgl_bench.maps.uavsim_png import load_png_map
 from hrgl_bench.maps.validation import MapChecks, validate_map
-
-SHIPPED_MAPS = ("urban", "industrial", "mahan", "metropolis")
 
 
 def parse_map_text(text: str, source: str = "<string>", *, validate: bool = True,
@@ -41,14 +39,6 @@ def load_map_file(path: str | Path, *, sensor_half_size: int = 2, checks: MapChe
     except UnicodeDecodeError as exc:
         raise MapError(str(path), f"not a UTF-8 text map ({exc.reason}); uavSim maps must end in .png") from None
     return parse_map_text(text, str(path), sensor_half_size=sensor_half_size, checks=checks)
-
-
-def shipped_map_path(name: str) -> Path:
-    key = name.lower()
-    if key not in SHIPPED_MAPS:
-        raise MapError(name, f"unknown map name '{name}' (shipped maps: {', '.join(SHIPPED_MAPS)}; "
-                       "or pass a path to a .txt or .png map)")
-    return Path(str(resources.files("hrgl_bench.assets").joinpath(f"maps/{key}.txt")))
 
 
 def load_map(name_or_path: str | Path | GridMap, *, sensor_half_size: int = 2, target_map: str | Path | None = None,

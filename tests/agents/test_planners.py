@@ -17,7 +17,8 @@ from hrgl_bench.envs.config import TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.experiment.evaluate import EpisodeLog, run_episodes
 from hrgl_bench.maps.gridmap import MapError
-from hrgl_bench.maps.loader import SHIPPED_MAPS, parse_map_text, shipped_map_path
+from hrgl_bench.maps.loader import parse_map_text
+from hrgl_bench.maps.shipped import SHIPPED_MAPS, shipped_map_path
 
 PLANNERS = (GreedyFrontierPlanner, BoustrophedonPlanner)
 

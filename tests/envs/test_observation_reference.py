@@ -9,7 +9,7 @@ import pytest
 import hrgl_bench.envs.observation as observation
 from hrgl_bench.envs.config import task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
-from hrgl_bench.maps.loader import SHIPPED_MAPS
+from hrgl_bench.maps.shipped import SHIPPED_MAPS
 
 
 def reference_observation(core: GridCore, env: int) -> dict[str, np.ndarray]:

@@ -9,6 +9,7 @@ import pytest
 from PIL import Image
 from scipy import ndimage
 
+from hrgl_bench.envs.config import task_config_for_map
 from hrgl_bench.envs.grid.render import (
     COVERED_RGB,
     TARGET_RGB,
@@ -25,8 +26,9 @@ from hrgl_bench.maps.generator import (
     sample_targets,
     target_eligible_cells,
 )
-from hrgl_bench.maps.gridmap import GridMap, MapError
-from hrgl_bench.maps.loader import SHIPPED_MAPS, load_map, load_map_file, parse_map_text
+from hrgl_bench.maps.gridmap import GridMap, MapError, read_presets
+from hrgl_bench.maps.loader import load_map, load_map_file, parse_map_text
+from hrgl_bench.maps.shipped import MAP_PRESETS, SHIPPED_MAPS, discover_maps
 from hrgl_bench.maps.validation import validate_map
 from hrgl_bench.maps.visibility import cached_visibility, footprint_offsets, seeable_cells
 
@@ -383,3 +385,46 @@ def test_render_uses_episode_targets_when_given() -> None:
     np.testing.assert_array_equal(rgb[r * px + 3, c * px + 3], TARGET_RGB.astype(np.uint8))
     plain = render_map_rgb(gmap, cell_px=px)
     assert not np.array_equal(plain[r * px + 3, c * px + 3], TARGET_RGB.astype(np.uint8))
+
+
+# --------------------------------------------------------------------------- shipped maps and their presets
+
+
+def test_shipped_maps_are_the_asset_files_with_their_header_presets() -> None:
+    assert SHIPPED_MAPS == ("urban", "industrial", "mahan", "metropolis")  # smallest first
+    assert MAP_PRESETS["urban"] == {"global_pool": 3, "battery_range": (50, 100)}
+    assert MAP_PRESETS["metropolis"] == {"global_pool": 8, "battery_range": (350, 450)}
+    config = task_config_for_map("industrial")
+    assert (config.global_pool, config.battery_range) == (4, (80, 140))
+
+
+def test_a_map_file_dropped_in_is_discovered_in_size_order(tmp_path: Path) -> None:
+    presets = "global_pool: 2\nbattery_range: 10, 20\n"
+    write_map(tmp_path, f"name: b\n{presets}---\nL.T\n", "big.txt")
+    write_map(tmp_path, f"name: a\n{presets.replace('2', '1', 1)}---\nLT\n", "Small.txt")
+    write_map(tmp_path, "not a map", "notes.md")
+    found = discover_maps(tmp_path)
+    assert list(found) == ["small", "big"]
+    assert found["small"] == {"global_pool": 1, "battery_range": (10, 20)}
+
+
+def test_a_shipped_map_must_give_its_presets(tmp_path: Path) -> None:
+    write_map(tmp_path, "name: c\nglobal_pool: 3\n---\nLT\n", "c.txt")
+    with pytest.raises(MapError, match="must give battery_range"):
+        discover_maps(tmp_path)
+
+
+@pytest.mark.parametrize(("line", "message"), [
+    ("global_pool: 0", "must be >= 1"), ("global_pool: 2.5", "expects a positive integer"),
+    ("battery_range: 30, 20", "lo <= hi"), ("battery_range: 30", "expects two integers"),
+    ("battery_range: 1, ²", "expects two integers"),
+])
+def test_bad_presets_name_their_line(tmp_path: Path, line: str, message: str) -> None:
+    msg = load_error(tmp_path, f"name: t\n{line}\n---\nLT\n")
+    assert message in msg and "line 2" in msg, msg
+
+
+def test_presets_are_not_part_of_the_map_model() -> None:
+    text = "name: t\nglobal_pool: 2\nbattery_range: 5, 9\n---\nLT\n"
+    assert read_presets(text) == {"global_pool": 2, "battery_range": (5, 9)}
+    assert_same_layers(parse_map_text(text), parse_map_text("name: t\n---\nLT\n"))

@@ -14,7 +14,8 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from hrgl_bench.maps.gridmap import GridMap
-from hrgl_bench.maps.loader import SHIPPED_MAPS, load_map
+from hrgl_bench.maps.loader import load_map
+from hrgl_bench.maps.shipped import SHIPPED_MAPS
 
 FREE_RGB = np.array([222, 222, 222], dtype=np.float32)
 LANDING_RGB = np.array([70, 130, 225], dtype=np.float32)

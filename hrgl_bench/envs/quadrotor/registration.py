@@ -9,7 +9,7 @@ from __future__ import annotations
 import gymnasium as gym
 
 from hrgl_bench.envs.config import task_config_for_map
-from hrgl_bench.maps.loader import SHIPPED_MAPS
+from hrgl_bench.maps.shipped import SHIPPED_MAPS
 
 NAMESPACE = "hrgl_bench"
 

@@ -13,7 +13,8 @@ from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.grid.env import GridCoverageEnv, GridCoverageVectorEnv
 from hrgl_bench.envs.registration import grid_env_id
 from hrgl_bench.maps.gridmap import MapError
-from hrgl_bench.maps.loader import SHIPPED_MAPS, parse_map_text
+from hrgl_bench.maps.loader import parse_map_text
+from hrgl_bench.maps.shipped import SHIPPED_MAPS
 from hrgl_bench.maps.visibility import visible_mask
 
 N, E, S, W, HOVER, LAND = (int(a) for a in Action)

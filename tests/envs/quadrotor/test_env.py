@@ -20,7 +20,8 @@ from hrgl_bench.envs.quadrotor.sensing import CameraModel, CameraSensor
 from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask
 from hrgl_bench.experiment.evaluate import run_episodes
 from hrgl_bench.maps.gridmap import GridMap
-from hrgl_bench.maps.loader import SHIPPED_MAPS, load_map, parse_map_text
+from hrgl_bench.maps.loader import load_map, parse_map_text
+from hrgl_bench.maps.shipped import SHIPPED_MAPS
 from hrgl_bench.maps.visibility import visible_mask
 
 NOMINAL = QuadrotorConfig().altitude
