@@ -49,7 +49,7 @@ from hrgl_bench.envs.config import MOVES, Action
 from hrgl_bench.envs.grid.core import sensor_cells
 from hrgl_bench.envs.masks import ActionMasker
 from hrgl_bench.maps.graph import UNREACHABLE, GridGraph, bfs_distances
-from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.maps.gridmap import GridMap, cell_of
 from hrgl_bench.maps.visibility import cached_visibility, footprint_offsets
 
 COMPASS = (Action.NORTH, Action.EAST, Action.SOUTH, Action.WEST)
@@ -61,7 +61,7 @@ COMPASS = (Action.NORTH, Action.EAST, Action.SOUTH, Action.WEST)
 def neighbour_table(blocked: np.ndarray) -> np.ndarray:
     """``(H*W, 4)`` int64: the free cell one move away in each :data:`COMPASS` direction, -1 if none."""
     h, w = blocked.shape
-    rows, cols = np.divmod(np.arange(h * w), w)
+    rows, cols = cell_of(np.arange(h * w), w)
     table = np.full((h * w, len(COMPASS)), -1, dtype=np.int64)
     for k, action in enumerate(COMPASS):
         dr, dc = MOVES[action]
@@ -181,7 +181,7 @@ class _ReferencePlanner(ABC):
         return int(self.tables.returns.reserve(cell))
 
     def _move_action(self, pos: int, nxt: int) -> int:
-        (r0, c0), (r1, c1) = divmod(pos, self.tables.width), divmod(nxt, self.tables.width)
+        (r0, c0), (r1, c1) = cell_of(pos, self.tables.width), cell_of(nxt, self.tables.width)
         return self.tables.move_action[(r1 - r0, c1 - c0)]
 
     def _home_action(self, pos: int, uncovered: np.ndarray) -> int:
@@ -356,7 +356,7 @@ def sweep_lanes(viewpoints: list[list[list[tuple[int, np.ndarray]]]], width: int
     bands = viewpoints if axis == "rows" else [list(band) for band in zip(*viewpoints, strict=True)]
 
     def along_then_across(cell: int) -> tuple[int, int]:
-        row, col = divmod(cell, width)
+        row, col = cell_of(cell, width)
         return (col, row) if axis == "rows" else (row, col)
 
     lanes = [sorted((cell for tile in band for cell, _ in tile), key=along_then_across) for band in bands]
@@ -365,7 +365,7 @@ def sweep_lanes(viewpoints: list[list[list[tuple[int, np.ndarray]]]], width: int
 
 def _straight_and_free(a: int, b: int, blocked: np.ndarray, axis: str) -> bool:
     w = blocked.shape[1]
-    (ra, ca), (rb, cb) = divmod(a, w), divmod(b, w)
+    (ra, ca), (rb, cb) = cell_of(a, w), cell_of(b, w)
     if axis == "rows":
         return ra == rb and not blocked[ra, min(ca, cb):max(ca, cb) + 1].any()
     return ca == cb and not blocked[min(ra, rb):max(ra, rb) + 1, ca].any()

@@ -20,6 +20,7 @@ import numpy as np
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.task_map import load_task_map
+from hrgl_bench.maps.gridmap import cell_of
 
 # The child process: its imports (this module's, and through it the package's) are timed apart from the rest.
 _CHILD = ("import json, sys, time; start = time.perf_counter(); from hrgl_bench.bench.map import measure; "
@@ -29,7 +30,7 @@ _CHILD = ("import json, sys, time; start = time.perf_counter(); from hrgl_bench.
 def city_text(size: int) -> str:
     """A ``size`` x ``size`` city map in the text format (see the module docstring)."""
     grid = np.full((size, size), ".", dtype="<U1")
-    rows, cols = np.divmod(np.arange(size * size), size)
+    rows, cols = cell_of(np.arange(size * size), size)
     rows, cols = rows.reshape(size, size), cols.reshape(size, size)
     in_block = (rows % 9 >= 3) & (cols % 9 >= 3)
     block = (rows // 9) * (size // 9 + 1) + cols // 9

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
+from hrgl_bench.maps.gridmap import cell_of
+
 
 @dataclass(frozen=True)
 class PaddedLayout:
@@ -47,7 +49,7 @@ class PaddedLayout:
         return (np.asarray(rows) + self.pad) * self.padded_width + np.asarray(cols) + self.pad
 
     def flat_to_padded(self, flat: np.ndarray) -> np.ndarray:
-        rows, cols = np.divmod(np.asarray(flat), self.width)
+        rows, cols = cell_of(np.asarray(flat), self.width)
         return self.to_padded(rows, cols)
 
     def pad_layer(self, layer: np.ndarray, value) -> np.ndarray:
@@ -58,7 +60,7 @@ def pooled_block_ids(layout: PaddedLayout, pool: int) -> tuple[np.ndarray, int, 
     """Block id of every padded cell (padding cells map to the extra id ``gh * gw``)."""
     h, w = layout.height, layout.width
     gh, gw = -(-h // pool), -(-w // pool)
-    rows, cols = np.divmod(np.arange(h * w), w)
+    rows, cols = cell_of(np.arange(h * w), w)
     ids = np.full(layout.padded_cells, gh * gw, dtype=np.int64)
     ids[layout.to_padded(rows, cols)] = (rows // pool) * gw + cols // pool
     return ids, gh, gw

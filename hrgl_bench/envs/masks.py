@@ -136,7 +136,7 @@ class ActionMasker:
 def move_tables(gmap: GridMap, actions: tuple[Action, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per (cell, action): the next cell, whether the safety controller refuses it, and whether it lands."""
     h, w = gmap.shape
-    rows, cols = np.divmod(np.arange(h * w), w)
+    rows, cols = gmap.cell_of(np.arange(h * w))
     blocked = gmap.blocked
     next_cell = np.empty((h * w, len(actions)), dtype=np.int64)
     refused = np.zeros((h * w, len(actions)), dtype=bool)

@@ -83,7 +83,7 @@ class ObservationBuilder:
         self.pool = config.global_pool
         self.battery_scale = np.float32(1.0 / config.battery_range[1])
         h, w = gmap.shape
-        rows, cols = np.divmod(np.arange(h * w), w)
+        rows, cols = gmap.cell_of(np.arange(h * w))
         # Top-left corner of each position's crop in padded coordinates.
         self._crop_row = rows + layout.pad - l // 2
         self._crop_col = cols + layout.pad - l // 2

@@ -167,4 +167,4 @@ class CoverageTask:
         return {key: column.item(env) for key, column in self.metric_columns().items()}
 
     def cell_of(self, env: int) -> tuple[int, int]:
-        return tuple(int(v) for v in divmod(int(self.pos[env]), self.map.shape[1]))
+        return self.map.cell_of(int(self.pos[env]))

@@ -29,17 +29,16 @@ def run_episodes(policy: Policy, core: SteppedTask, episodes: int, *, explore: b
                  record_trajectories: bool = False) -> EpisodeLog:
     """Play exactly ``episodes`` episodes over the core's N envs (each env plays its share)."""
     log = EpisodeLog()
-    width = core.map.shape[1]
     paths: list[list[tuple[int, int]]] = [[] for _ in range(core.num_envs)]
     for event in rollout(policy, core, split_episodes(episodes, core.num_envs), explore=explore):
         if isinstance(event, Began):
             if record_trajectories:
                 for i in event.envs:
-                    paths[i] = [divmod(int(core.pos[i]), width)]
+                    paths[i] = [core.map.cell_of(int(core.pos[i]))]
             continue
         if record_trajectories:
             for i in np.flatnonzero(event.running):
-                paths[i].append(divmod(int(core.pos[i]), width))
+                paths[i].append(core.map.cell_of(int(core.pos[i])))
         if len(event.finished):
             metrics = core.metrics()
             for i in event.finished:

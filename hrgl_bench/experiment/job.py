@@ -25,6 +25,7 @@ from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.experiment.evaluate import run_episodes, summarise
 from hrgl_bench.experiment.train import CurvePoint, TrainConfig, pretrain_low_level, train
+from hrgl_bench.maps.gridmap import cell_of
 from hrgl_bench.seeding import stream
 from hrgl_bench.storage import CheckpointError, read_checkpoint, verify_checkpoint, write_checkpoint
 
@@ -101,7 +102,7 @@ def episode_rows(records: list[dict[str, float]], seed: int, width: int,
     rows = []
     ordered = sorted(range(len(records)), key=lambda i: (int(records[i]["env"]), i))
     for index, record in enumerate(records[i] for i in ordered):
-        row, col = divmod(int(record["start_cell"]), width)
+        row, col = cell_of(int(record["start_cell"]), width)
         out: dict[str, Any] = {"seed": seed, "episode": index, "env": int(record["env"]), "start_row": row,
                                "start_col": col, "start_battery": int(record["start_battery"]),
                                "coverage": record["coverage"], "landed": bool(record["landed"]),

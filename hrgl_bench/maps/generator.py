@@ -19,7 +19,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from hrgl_bench.maps.gridmap import DEFAULT_BUILDING_HEIGHT, DEFAULT_HEIGHT_STEP, GridMap, MapError
+from hrgl_bench.maps.gridmap import DEFAULT_BUILDING_HEIGHT, DEFAULT_HEIGHT_STEP, GridMap, MapError, cell_of
 from hrgl_bench.maps.validation import validate_map
 from hrgl_bench.maps.visibility import seeable_cells
 
@@ -192,7 +192,7 @@ def _paint_shapes(eligible: np.ndarray, flat: np.ndarray, rng: np.random.Generat
         remaining = goal - count
         area = max(1.0, remaining / max(n_shapes - i, 1) / max(density, 0.05))
         centre_flat = int(flat[rng.integers(flat.size)])
-        centre = divmod(centre_flat, w)
+        centre = cell_of(centre_flat, w)
         rs, cs, inside = _shape_mask(rng, area, (h, w), centre)
         new = inside & eligible[rs, cs] & ~mask[rs, cs]
         added = int(new.sum())

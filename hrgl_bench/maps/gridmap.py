@@ -101,6 +101,18 @@ class MapError(ValueError):
         super().__init__(f"{', '.join(where)}: {message}")
 
 
+def index_of(row: np.ndarray | int, col: np.ndarray | int, width: int) -> np.ndarray | int:
+    """The flat cell index ``row * width + col`` of (arrays of) row and column on a map ``width`` wide."""
+    return row * width + col
+
+
+def cell_of(index: np.ndarray | int, width: int) -> tuple[np.ndarray, np.ndarray] | tuple[int, int]:
+    """``(row, col)`` of (an array of) flat cell indices on a map ``width`` wide: the inverse of :func:`index_of`.
+    A Python int gives Python ints, an array gives two arrays of its dtype. Code that holds the map calls
+    :meth:`GridMap.cell_of`; this form serves code that holds only a width (a layout, a table, a log)."""
+    return divmod(index, width)
+
+
 @dataclass(frozen=True)
 class MapReport:
     """What an importer changed or could not use, so that nothing is hidden (see :func:`describe_map`)."""
@@ -166,12 +178,12 @@ class GridMap:
         return "\n".join(header + ["---"] + rows) + "\n"
 
     def index_of(self, row: np.ndarray | int, col: np.ndarray | int) -> np.ndarray | int:
-        """The flat cell index ``row * width + col`` of (arrays of) row and column."""
-        return row * self.shape[1] + col
+        """The flat cell index ``row * width + col`` of (arrays of) row and column (:func:`index_of`)."""
+        return index_of(row, col, self.shape[1])
 
     def cell_of(self, index: np.ndarray | int) -> tuple[np.ndarray, np.ndarray] | tuple[int, int]:
-        """``(row, col)`` of (an array of) flat cell indices: the inverse of :meth:`index_of`."""
-        return divmod(index, self.shape[1])
+        """``(row, col)`` of (an array of) flat cell indices (:func:`cell_of`)."""
+        return cell_of(index, self.shape[1])
 
     def graph(self) -> GridGraph:
         """The 4-neighbour moves between flyable (not blocked) cells (see :mod:`hrgl_bench.maps.graph`)."""

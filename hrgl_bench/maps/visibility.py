@@ -30,7 +30,7 @@ from functools import lru_cache
 import numba
 import numpy as np
 
-from hrgl_bench.maps.gridmap import LINE_OF_SIGHT_RULES, GridMap
+from hrgl_bench.maps.gridmap import LINE_OF_SIGHT_RULES, GridMap, cell_of
 
 _EPS = 1e-9
 
@@ -80,7 +80,7 @@ def visibility_table(obstacle: np.ndarray, half_size: int, rule: str = "segment"
         raise ValueError(f"line_of_sight must be one of {', '.join(LINE_OF_SIGHT_RULES)}, got {rule!r}")
     h, w = obstacle.shape
     offsets = footprint_offsets(half_size)
-    rows, cols = np.divmod(np.arange(h * w), w)
+    rows, cols = cell_of(np.arange(h * w), w)
     padded = np.pad(obstacle, half_size, constant_values=True)
 
     def obstacle_at(dr: int, dc: int) -> np.ndarray:
@@ -241,7 +241,7 @@ def seeable_cells(gmap: GridMap, half_size: int = 2, rule: str = "segment") -> n
     table = cached_visibility(gmap, half_size, rule)
     offsets = footprint_offsets(half_size)
     reach = np.flatnonzero(gmap.reachable())
-    rows, cols = np.divmod(reach, w)
+    rows, cols = gmap.cell_of(reach)
     seen = np.zeros((h, w), dtype=bool)
     for k, (dr, dc) in enumerate(offsets):
         ok = table[reach, k]

@@ -34,7 +34,7 @@ from torch import nn
 
 from hrgl_bench.agents.dqn.networks import build_mlp
 from hrgl_bench.maps.graph import UNREACHABLE, bfs_distances
-from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.maps.gridmap import GridMap, cell_of
 
 Shape = tuple[int, int]
 Trajectories = np.ndarray | Sequence[np.ndarray]
@@ -115,7 +115,7 @@ def _as_cells(flat_cells: np.ndarray | Sequence[int] | torch.Tensor, num_cells: 
 def cell_positions(flat_cells: np.ndarray | Sequence[int], shape: Shape) -> np.ndarray:
     """``(M, 2)`` float ``(row, col)`` of flat cell indices ``row * W + col``."""
     h, w = _check_shape(shape)
-    rows, cols = np.divmod(_as_cells(flat_cells, h * w), w)
+    rows, cols = cell_of(_as_cells(flat_cells, h * w), w)
     return np.stack([rows, cols], axis=-1).astype(np.float64)
 
 

@@ -40,7 +40,7 @@ from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.grid.core import GridCore, StepResult, sensor_cells
 from hrgl_bench.envs.masks import ActionMasker
 from hrgl_bench.maps.graph import bfs_distances
-from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.maps.gridmap import GridMap, cell_of
 from hrgl_bench.seeding import derived_seed, stream
 
 HIGH_KEYS = ("global", "battery", "position")
@@ -77,7 +77,7 @@ class HierarchicalAgent:
                              dataclasses.replace(config.low, seed=derived_seed(config.seed, "low")), device)
         self._scale = np.float32(1.0 / max(h, w))
         self._norm = np.array([max(h - 1, 1), max(w - 1, 1)], dtype=np.float32)
-        self._subgoal_rc = np.stack(np.divmod(self.subgoals.cells, w), axis=1).astype(np.float32)
+        self._subgoal_rc = np.stack(gmap.cell_of(self.subgoals.cells), axis=1).astype(np.float32)
         self._options = OptionStore(self._new_option_state)
         # The return rule's tables: the home-distance field and, per subgoal, its distance field, so a
         # decision can check that a subgoal's round trip fits the battery.
@@ -352,8 +352,8 @@ class HierarchicalAgent:
 
     def _intrinsic(self, pos: np.ndarray, subgoal: np.ndarray, arrived: np.ndarray) -> np.ndarray:
         w = self.shape[1]
-        pr, pc = np.divmod(pos, w)
-        gr, gc = np.divmod(subgoal, w)
+        pr, pc = cell_of(pos, w)
+        gr, gc = cell_of(subgoal, w)
         distance = np.sqrt((pr - gr) ** 2 + (pc - gc) ** 2) * self._scale
         return (-distance + self.config.arrival_bonus * arrived).astype(np.float32)
 
@@ -515,7 +515,7 @@ class HierarchicalAgent:
         visited = np.flatnonzero(self.adjacency.memory.visited)
         if len(visited) == 0:
             return
-        rc = np.stack(np.divmod(visited, self.shape[1]), axis=1).astype(np.float32)
+        rc = np.stack(cell_of(visited, self.shape[1]), axis=1).astype(np.float32)
         points = self._embed_rc(rc).numpy() if cfg.space == "psi" else rc
         k = min(cfg.coverage_landmarks, len(visited))
         self._coverage_landmarks = visited[lm.farthest_point_sampling(points, k, start=0)]
@@ -547,7 +547,7 @@ class HierarchicalAgent:
                 queue.drop_covered(self._uncovered_blocks_of(coverage, env))
                 nodes += [int(c) for c in queue.top(cfg.target_landmarks)]
             nodes.append(goal_cell)
-            rc = np.stack(np.divmod(np.array(nodes), w), axis=1).astype(np.float32)
+            rc = np.stack(cell_of(np.array(nodes), w), axis=1).astype(np.float32)
             path = lm.plan_first_landmark(self._embed_rc(rc).numpy(), 0, len(nodes) - 1, cfg.cut_threshold)
             first = path[1] if len(path) > 1 else path[0]
             pseudo = lm.pseudo_landmark(rc[0], rc[first], cfg.pseudo_step * pool)

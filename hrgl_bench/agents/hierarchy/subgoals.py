@@ -39,7 +39,7 @@ def build_subgoal_space(gmap: GridMap, pool: int) -> SubgoalSpace:
     h, w = gmap.shape
     gh, gw = -(-h // pool), -(-w // pool)
     usable = np.flatnonzero(gmap.reachable().reshape(-1))
-    ur, uc = np.divmod(usable, w)
+    ur, uc = gmap.cell_of(usable)
     cells = np.empty(gh * gw, dtype=np.int64)
     for block in range(gh * gw):
         br, bc = divmod(block, gw)

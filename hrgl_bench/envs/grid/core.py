@@ -31,7 +31,7 @@ def sensor_cells(gmap: GridMap, config: TaskConfig, coverage: CoverageTracker) -
     h, w = gmap.shape
     table = cached_visibility(gmap, config.sensor_half_size, config.line_of_sight)
     offsets = footprint_offsets(config.sensor_half_size)
-    rows, cols = np.divmod(np.arange(h * w), w)
+    rows, cols = gmap.cell_of(np.arange(h * w))
     cells = coverage.layout.to_padded(rows[:, None] + offsets[None, :, 0], cols[:, None] + offsets[None, :, 1])
     return np.where(table, cells, coverage.layout.padding_cell)
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from hrgl_bench.maps.gridmap import GridMap
+from hrgl_bench.maps.gridmap import GridMap, cell_of
 from hrgl_bench.maps.loader import load_map
 from hrgl_bench.maps.shipped import SHIPPED_MAPS
 
@@ -102,7 +102,7 @@ def _trajectory_points(trajectory: Sequence[Position] | np.ndarray, width: int) 
     if arr.size == 0:
         return []
     if arr.ndim == 1:
-        rows, cols = np.divmod(arr, width)
+        rows, cols = cell_of(arr, width)
         arr = np.stack([rows, cols], axis=1)
     if arr.ndim != 2 or arr.shape[1] != 2:
         raise ValueError(f"trajectory must be (row, col) pairs or flat indices, got shape {arr.shape}")

@@ -212,7 +212,7 @@ class QuadrotorCoverageTask(CoverageTask):
         self.nfz_entries[0] = 0
         self.outcome, self.divergence = Outcome.RUNNING, ""
         self.energy_used = self.last_action_time = 0.0
-        self._place_vehicle(*divmod(int(self.pos[0]), self.map.shape[1]))
+        self._place_vehicle(*self.map.cell_of(int(self.pos[0])))
         for hook in self.reset_hooks:
             hook(self)
         self._sense_position()
@@ -307,7 +307,7 @@ class QuadrotorCoverageTask(CoverageTask):
         key = int(self.pos[0]) * self.num_actions + index
         cell = int(self.moves.next_cell.flat[key])
         refused = bool(self.moves.refused.flat[key])
-        row, col = divmod(cell, self.map.shape[1])
+        row, col = self.map.cell_of(cell)
         if bool(self.moves.lands.flat[key]):
             return self._land(row, col), False
         x, y = self.frame.cell_to_xy(row, col)
