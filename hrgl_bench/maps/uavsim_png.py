@@ -31,6 +31,7 @@ import zlib
 from pathlib import Path
 
 import numpy as np
+from PIL import Image, UnidentifiedImageError
 
 from hrgl_bench.maps.gridmap import (
     DEFAULT_BUILDING_HEIGHT,
@@ -55,8 +56,6 @@ class MapImportWarning(UserWarning):
 
 def _read_pixels(path: Path, role: str, modes: tuple[str, ...]) -> np.ndarray:
     """``(H, W, C)`` pixel values of a PNG; any fault becomes a :class:`MapError` naming the file."""
-    from PIL import Image, UnidentifiedImageError
-
     source = str(path)
     if path.is_dir():
         raise MapError(source, "is a directory, not a PNG file")
