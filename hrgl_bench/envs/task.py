@@ -6,13 +6,14 @@ Both task cores derive from :class:`CoverageTask`: the grid's :class:`~hrgl_benc
 share: the map and its move tables, the action-mask rule, the coverage bookkeeping, the observation builder, the
 episode draws and the per-env state arrays. The cores add only how an action moves the UAV and what it sees.
 
-To add a per-episode metric, add one entry to :meth:`CoverageTask.metric_columns`: the batched
+To add a per-episode metric, add one entry to :meth:`CoverageTask.read_metrics`: the batched
 :meth:`~CoverageTask.metrics`, the per-env :meth:`~CoverageTask.metrics_of` and so every env's ``info`` derive
 from it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -144,27 +145,31 @@ class CoverageTask:
         of :meth:`observe` are overwritten by the next step)."""
         return self.observer.build_one(int(self.pos[env]), self.coverage, env, self.battery[env].item())
 
-    def metric_columns(self) -> dict[str, np.ndarray]:
-        """The one list of per-episode metrics (uavSim's names where they exist), each an (N,) array that may
-        be the live state: :meth:`metrics` copies them, :meth:`metrics_of` reads one env's scalars."""
+    def read_metrics(self, take: Callable[[np.ndarray], Any]) -> dict[str, Any]:
+        """The one list of per-episode metrics (uavSim's names where they exist), each state array read with
+        ``take``: one env's Python scalar (:meth:`metrics_of`, the per-step info) or the batch's own copy
+        (:meth:`metrics`). The arithmetic is the same on both (true division, float times bool), so the two agree
+        bit for bit; a metric added here is in both and in every env's ``info``."""
         coverage = self.coverage
-        rate = coverage.coverage_rate
-        columns = {
-            "coverage": rate, "landed": self.landed, "crashed": self.crashed, "cral": rate * self.landed,
-            "steps": self.steps, "battery": self.battery, "safety_activations": self.safety_activations,
-            "return": self.return_reward, "start_cell": self.start_cell, "start_battery": self.start_battery,
+        rate = take(coverage.covered) / take(coverage.total)
+        landed = take(self.landed)
+        metrics = {
+            "coverage": rate, "landed": landed, "crashed": take(self.crashed), "cral": rate * landed,
+            "steps": take(self.steps), "battery": take(self.battery),
+            "safety_activations": take(self.safety_activations), "return": take(self.return_reward),
+            "start_cell": take(self.start_cell), "start_battery": take(self.start_battery),
         }
         for k, key in enumerate(self._milestone_keys):
-            columns[key] = coverage.milestone_step[:, k]
-        return columns
+            metrics[key] = take(coverage.milestone_step[:, k])
+        return metrics
 
     def metrics(self) -> dict[str, np.ndarray]:
         """Per-env episode metrics, (N,) arrays of their own."""
-        return {key: column.copy() for key, column in self.metric_columns().items()}
+        return self.read_metrics(np.copy)
 
     def metrics_of(self, env: int) -> dict[str, float | int | bool]:
         """The :meth:`metrics` of one env as Python scalars."""
-        return {key: column.item(env) for key, column in self.metric_columns().items()}
+        return self.read_metrics(lambda column: column.item(env))
 
     def cell_of(self, env: int) -> tuple[int, int]:
         return self.map.cell_of(int(self.pos[env]))

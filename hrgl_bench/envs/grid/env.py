@@ -32,7 +32,7 @@ class GridCoverageEnv(gym.Env):
     * Observation: ``Dict(local, global, battery, position)``; see :mod:`hrgl_bench.envs.observation`.
     * Reward: uavSim's constants (see :class:`~hrgl_bench.envs.config.RewardConfig`).
     * Termination: landing, or an empty battery (a crash unless landed). Truncation: ``max_steps``.
-    * ``info``: the episode metrics of :meth:`~hrgl_bench.envs.task.CoverageTask.metric_columns` (coverage,
+    * ``info``: the episode metrics of :meth:`~hrgl_bench.envs.task.CoverageTask.read_metrics` (coverage,
       landed, crashed, cral, steps, battery, ..., ``steps_to_<milestone>``, -1 until reached) and
       ``action_mask``, the (A,) bool actions allowed next under ``TaskConfig.action_mask`` (also
       :meth:`action_masks`, the method sb3-contrib's MaskablePPO reads).

@@ -75,7 +75,7 @@ class QuadrotorCoverageEnv(gym.Env):
       one;
     * **max_steps** (truncated), as on the grid.
 
-    ``info`` holds the task's episode metrics (:meth:`~hrgl_bench.envs.task.CoverageTask.metric_columns`), the
+    ``info`` holds the task's episode metrics (:meth:`~hrgl_bench.envs.task.CoverageTask.read_metrics`), the
     flight's (``termination``, the reason above or "" while running; ``divergence``, ``nfz_entries``,
     ``flight_time``, ``energy``, ``action_time``) and, in discrete mode, ``action_mask``.
 

@@ -543,7 +543,7 @@ class QuadrotorCoverageTask(CoverageTask):
         return out
 
     def metrics_of(self, env: int = 0) -> dict[str, Any]:
-        """The task's per-episode metrics (:meth:`CoverageTask.metric_columns`) plus the flight's."""
+        """The task's per-episode metrics (:meth:`CoverageTask.read_metrics`) plus the flight's."""
         out: dict[str, Any] = super().metrics_of(env)
         out.update(self._flight_metrics())
         return out
