@@ -82,10 +82,10 @@ class CoverageTracker:
         self.total = np.ones(num_envs, dtype=np.int32)
         self.covered = np.zeros(num_envs, dtype=np.int32)
         self.milestone_step = np.full((num_envs, len(milestones)), -1, dtype=np.int32)
-        self._rows = np.arange(num_envs)[:, None]
         self._windows: dict[int, np.ndarray] = {}
         self._padded_cache: tuple[np.ndarray, np.ndarray] | None = None
         self._block_offsets = (np.arange(num_envs) * (self.num_blocks + 1))[:, None]
+        self._cell_offsets = (np.arange(num_envs, dtype=np.int64) * layout.padded_cells)[:, None]
 
     def reset(self, envs: np.ndarray, targets: np.ndarray) -> None:
         """Restart the given envs with ``targets``: one ``(H, W)`` layer for all, or one per env."""
@@ -117,13 +117,17 @@ class CoverageTracker:
 
         Entries equal to ``layout.padding_cell`` are no-ops, which is how callers mask envs or cells.
         """
-        seen = self.uncovered[self._rows, cells]
-        newly = seen.sum(axis=1, dtype=np.int32)
+        # Flat indices into the (N * padded cells) layer: a 1-d take is several times faster than the 2-d
+        # fancy index, and only the few cells newly seen are written back.
+        flat = cells + self._cell_offsets
+        uncovered = self.uncovered.reshape(-1)
+        seen = uncovered.take(flat)
+        newly = np.count_nonzero(seen, axis=1).astype(np.int32)
         if not newly.any():
             return newly
-        self.uncovered[self._rows, cells] = False
+        uncovered[flat[seen]] = False
         # Few cells are newly covered per step, so a scatter-subtract beats a bincount over every block.
-        blocks = (self.block_ids[cells] + self._block_offsets)[seen]
+        blocks = (self.block_ids.take(cells) + self._block_offsets)[seen]
         np.subtract.at(self.block_uncovered.reshape(-1), blocks, 1)
         self.covered += newly
         self._record_milestones(steps)

@@ -106,6 +106,10 @@ class ObservationBuilder:
         # One env's global map with its static channels set: the template each build_one copies.
         self._global_one = np.zeros(self.shape.global_, dtype=np.float32)
         self._global_one[:3] = self._static_global
+        # Python lists for build_one: indexing them is cheaper than reading numpy scalars.
+        self._crop_one = list(zip(self._crop_row.tolist(), self._crop_col.tolist(), strict=True))
+        self._uav_one = list(zip(self._uav_row.tolist(), self._uav_col.tolist(), strict=True))
+        self._battery_scale_one = float(self.battery_scale)
 
     def _env_index(self, n: int) -> np.ndarray:
         if len(self._env_indices) != n:
@@ -150,15 +154,16 @@ class ObservationBuilder:
         """One env's observation as fresh arrays, with Python-scalar indexing: the values of :meth:`build`'s row
         ``env`` (the same operations per element), without its per-call batch overhead (the single env's path).
         ``pos`` is the flat map cell, ``battery`` the env's battery as a Python number."""
-        l, gh, gw = self.local_size, *self.shape.global_[1:]
+        gh, gw = self.shape.global_[1:]
         local = np.empty(self.shape.local, dtype=np.uint8)
-        row, col = int(self._crop_row[pos]), int(self._crop_col[pos])
+        row, col = self._crop_one[pos]
         local[:3] = self._static_local[pos] if self._static_local is not None else self._static_windows[row, col]
-        local[3] = coverage.windows(l)[env, row, col]
+        local[3] = coverage.windows(self.local_size)[env, row, col]
         glob = self._global_one.copy()
         np.multiply(coverage.block_uncovered[env, :-1].reshape(gh, gw), self._inv_block_area, out=glob[3],
                     casting="unsafe")
-        glob[4, self._uav_row[pos], self._uav_col[pos]] = 1.0
+        uav_row, uav_col = self._uav_one[pos]
+        glob[4, uav_row, uav_col] = 1.0
         # float64 product rounded to float32, as build's unsafe-cast multiply does.
-        battery_obs = np.array([battery * float(self.battery_scale)], dtype=np.float32)
+        battery_obs = np.array([battery * self._battery_scale_one], dtype=np.float32)
         return {"local": local, "global": glob, "battery": battery_obs, "position": self._position[pos].copy()}
