@@ -60,11 +60,8 @@ class GridCore(CoverageTask):
             self._begin_episodes(envs)
         return self.observe() if observe else None
 
-    def observe(self, fresh: bool = False) -> dict[str, np.ndarray]:
-        """Every env's observation: in the core's buffers (overwritten by the next call), or with ``fresh`` in
-        new arrays, built in place of a copy (what a vector env with ``copy=True`` returns)."""
-        out = self.observer.allocate(self.num_envs) if fresh else self._obs
-        return self.observer.build(out, self.pos, self.coverage, self.battery)
+    def observe(self) -> dict[str, np.ndarray]:
+        return self.observer.build(self._obs, self.pos, self.coverage, self.battery)
 
     def budget(self) -> np.ndarray:
         """(N,) actions each env may still take: its battery, or the steps left before ``max_steps``."""

@@ -130,7 +130,7 @@ class GridCoverageVectorEnv(VectorEnv):
             self.action_space.seed(seed)
         self.core.reset(observe=False)
         self._needs_reset[:] = False
-        return self.core.observe(fresh=self.copy), self._info()
+        return self._out(self.core.observe()), self._info()
 
     def step(self, actions):
         # Checked before the autoreset branch, so a bad batch is refused on every step alike.
@@ -143,8 +143,13 @@ class GridCoverageVectorEnv(VectorEnv):
         else:
             result = self.core.step(actions, checked=True)
         self._needs_reset = result.terminated | result.truncated
-        obs = self.core.observe(fresh=self.copy)
-        return obs, result.reward, result.terminated, result.truncated, self._info()
+        obs = self.core.observe()
+        return self._out(obs), result.reward, result.terminated, result.truncated, self._info()
+
+    def _out(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        # Copying the built buffers is about twice as fast as building into fresh arrays (measured at N = 1024:
+        # gathers into new memory are slower than one memcpy of it).
+        return {k: v.copy() for k, v in obs.items()} if self.copy else obs
 
     def _info(self) -> dict[str, Any]:
         info: dict[str, Any] = {}
