@@ -9,7 +9,7 @@ from pathlib import Path
 from hrgl_bench.cli.args import comma_list, non_negative_int, positive_int
 from hrgl_bench.runner.profiles import DEFAULT_PROFILE, PROFILES
 from hrgl_bench.seeding import EVAL_SEED_BASE
-from hrgl_bench.transfer import add_run_transfer_arguments
+from hrgl_bench.transfer.cli import add_run_transfer_arguments
 
 HANDLERS = "hrgl_bench.cli.runner_handlers"
 names = comma_list("names")

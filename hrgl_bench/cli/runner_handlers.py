@@ -12,7 +12,7 @@ from hrgl_bench.runner import results as res
 from hrgl_bench.runner.catalog import evaluate_checkpoint, list_everything
 from hrgl_bench.runner.run import RunOptions, run_benchmark
 from hrgl_bench.runner.suites import SuiteError, UnknownNameError, find_suite, load_suite
-from hrgl_bench.transfer import run_after_benchmark
+from hrgl_bench.transfer.cli import run_after_benchmark
 
 
 def run(args: argparse.Namespace) -> int:

@@ -94,7 +94,7 @@ def test_a_corrupt_suite_file_is_named(run_copy):
 def test_a_changed_checkpoint_is_refused_by_eval_render_and_transfer(run_copy):
     from hrgl_bench.envs.config import TaskConfig
     from hrgl_bench.experiment.job import load_agent
-    from hrgl_bench.transfer import load_suite_jobs
+    from hrgl_bench.transfer.jobs import load_suite_jobs
 
     job = run_copy / "urban" / "flat" / "seed0"
     checkpoint = job / res.CHECKPOINT

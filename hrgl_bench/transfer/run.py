@@ -1,0 +1,123 @@
+"""The transfer evaluation end to end: check the options, find the run directory and its jobs, play every unit,
+build and write the tables (and the showcase videos)."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TextIO
+
+from hrgl_bench.envs.quadrotor.disturbances import VARIANTS
+from hrgl_bench.runner.profiles import check_profile
+from hrgl_bench.runner.run import default_out
+from hrgl_bench.runner.suites import SuiteError, UnknownNameError, load_suites
+from hrgl_bench.seeding import EVAL_SEED_BASE
+from hrgl_bench.transfer.evaluate import SUBGOAL_REACH_CELLS, UnitResult, evaluate_units, plan_units
+from hrgl_bench.transfer.jobs import MODES, SuiteJobs, TransferError, load_suite_jobs
+from hrgl_bench.transfer.render import RolloutReport, VideoSettings, render_showcases
+from hrgl_bench.transfer.tables import (
+    SuiteTables,
+    build_tables,
+    goal_line,
+    job_metrics,
+    robustness_markdown,
+    transfer_markdown,
+    write_outputs,
+)
+
+DEFAULT_EPISODES = 10
+
+
+@dataclass(frozen=True)
+class TransferOptions:
+    suites: tuple[str, ...]
+    out: Path | None = None
+    profile: str = "quick"
+    episodes: int = DEFAULT_EPISODES
+    modes: tuple[str, ...] = ("discrete",)
+    variants: tuple[str, ...] = ("wind", "mass", "thrust", "noise")
+    methods: tuple[str, ...] | None = None
+    workers: int = 2
+    video: bool = False
+    mcap: bool = False
+    video_settings: VideoSettings | None = None
+    suite_dirs: tuple[Path, ...] | None = None
+
+
+@dataclass(frozen=True)
+class TransferReport:
+    out: Path
+    tables: tuple[SuiteTables, ...]
+    units: tuple[UnitResult, ...]
+    files: tuple[Path, ...]
+    videos: tuple[RolloutReport, ...]
+
+
+def resolve_run_dir(options: TransferOptions) -> Path:
+    """``--out``, else the run directory ``hrgl-bench run`` uses for these suites and profile."""
+    try:
+        check_profile(options.profile)
+        suites = load_suites(list(options.suites), list(options.suite_dirs) if options.suite_dirs else None)
+    except (SuiteError, UnknownNameError, ValueError) as exc:
+        raise TransferError(str(exc)) from None
+    return Path(options.out) if options.out is not None else default_out(suites, options.profile)
+
+
+def check_options(options: TransferOptions) -> None:
+    if options.episodes < 1:
+        raise TransferError(f"--episodes must be >= 1, got {options.episodes}")
+    if options.workers < 0:
+        raise TransferError(f"--workers must be >= 0, got {options.workers}")
+    if not options.modes or any(m not in MODES for m in options.modes):
+        raise TransferError(f"modes must be among {', '.join(MODES)}, got {', '.join(options.modes) or 'none'}")
+    unknown = [v for v in options.variants if v not in VARIANTS]
+    if unknown:
+        raise TransferError(f"unknown robustness variant '{unknown[0]}' (valid: {', '.join(VARIANTS)})")
+
+
+def run_transfer(options: TransferOptions, err: TextIO | None = None) -> TransferReport:
+    """Evaluate every job of the suites on the grid and in MuJoCo, build and write the tables (and videos)."""
+    err = err or sys.stderr
+    check_options(options)
+    out = resolve_run_dir(options)
+    suites = load_suite_jobs(out, options.suites, options.methods)
+    for suite in suites:
+        for skipped in suite.skipped:
+            print(f"hrgl-bench transfer: skipping incomplete job {skipped}", file=err)
+    units = plan_units(suites, options.episodes, options.modes, options.variants)
+    if not units:
+        raise TransferError(f"nothing to evaluate: mode(s) {', '.join(options.modes)} fit none of the jobs")
+    print(f"hrgl-bench transfer: {len(units)} evaluations of {options.episodes} episodes, {options.workers} "
+          f"workers, run {out}", file=err, flush=True)
+    results = evaluate_units(units, options.workers, err)
+    by_suite = {s.name: s for s in suites}
+    metrics = {r.unit.key: job_metrics(r.records, by_suite[r.unit.job.suite].milestone,
+                                       by_suite[r.unit.job.suite].max_steps) for r in results}
+    tables = build_tables(metrics, suites, options.modes, options.variants)
+    settings = {"run": str(out), "episodes": options.episodes, "modes": list(options.modes),
+                "variants": list(options.variants), "eval_seed_base": EVAL_SEED_BASE,
+                "subgoal_reach_cells": SUBGOAL_REACH_CELLS, "statistic": "mean over seeds, 95% stratified bootstrap"}
+    files = write_outputs(out, tables, results, settings)
+    videos = _showcases(out, suites, options, err) if options.video or options.mcap else []
+    return TransferReport(out, tuple(tables), tuple(results), tuple(files), tuple(videos))
+
+
+def _showcases(out: Path, suites: list[SuiteJobs], options: TransferOptions, err: TextIO) -> list[RolloutReport]:
+    return render_showcases(out, suites, options.video_settings, video=options.video, mcap=options.mcap,
+                            workers=options.workers, err=err)
+
+
+def render_run_videos(options: TransferOptions, err: TextIO | None = None) -> list[RolloutReport]:
+    """Only the showcase rollouts (``run --video`` without ``--transfer``)."""
+    err = err or sys.stderr
+    check_options(options)
+    out = resolve_run_dir(options)
+    return _showcases(out, load_suite_jobs(out, options.suites, options.methods), options, err)
+
+
+def print_tables(report: TransferReport, stream: TextIO) -> None:
+    for table in report.tables:
+        print(transfer_markdown(table), file=stream)
+        print(goal_line(table) + "\n", file=stream)
+        print(robustness_markdown(table), file=stream)
