@@ -3,7 +3,8 @@
 Every executor runs :func:`execute_job` on a :class:`JobTask` and streams :class:`JobStarted`,
 :class:`JobProgress` and :class:`JobFinished` events back. The job itself writes its directory (so on a
 cluster the results land in the shared output directory from whichever node ran it); the driver only
-schedules, shows progress and builds the report.
+schedules, shows progress and builds the report. The local pool also runs plain function calls
+(:func:`map_in_workers`), so the transfer's evaluations and renders run in the same workers as the jobs.
 
 Local workers are started with ``spawn`` (no forked copies of the driver's threads or torch state),
 ignore SIGINT (the driver decides what an interrupt means and kills them), and exit when the driver dies,
@@ -183,7 +184,12 @@ def _exit_with_parent() -> None:
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
-def _worker_main(conn: Connection) -> None:
+Execute = Callable[[Any, Emit], Any]
+"""What a worker does with a task: :func:`execute_job` for a :class:`JobTask`, :func:`_execute_call` for a
+:class:`Call`; the task needs a ``job_id``, which the pool gives a task lost with its worker."""
+
+
+def _worker_main(conn: Connection, execute: Execute = execute_job) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _exit_with_parent()
     while True:
@@ -193,7 +199,7 @@ def _worker_main(conn: Connection) -> None:
             return
         if task is None:
             return
-        result = execute_job(task, conn.send)
+        result = execute(task, conn.send)
         conn.send(JobFinished(result))
 
 
@@ -207,10 +213,11 @@ class _Worker:
 class LocalExecutor:
     """``workers`` long-lived processes; a worker that dies fails its job and is replaced."""
 
-    def __init__(self, workers: int):
+    def __init__(self, workers: int, execute: Execute = execute_job):
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
         self.workers = workers
+        self._execute = execute
         self._ctx = mp.get_context("spawn")
         self._stop = False
 
@@ -219,7 +226,8 @@ class LocalExecutor:
 
     def _start_worker(self) -> _Worker:
         parent_end, child_end = self._ctx.Pipe(duplex=True)
-        process = self._ctx.Process(target=_worker_main, args=(child_end,), name="hrgl-bench-worker", daemon=True)
+        process = self._ctx.Process(target=_worker_main, args=(child_end, self._execute), name="hrgl-bench-worker",
+                                    daemon=True)
         process.start()
         child_end.close()
         return _Worker(process, parent_end)
@@ -289,6 +297,69 @@ class LocalExecutor:
                 worker.process.kill()
                 worker.process.join(timeout=5)
             worker.conn.close()
+
+
+# --- any function over a list, in the same pool ----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Call:
+    """``function(item)`` as a task of the local pool (the transfer's evaluations and renders); ``index`` is the
+    item's place in the caller's list."""
+
+    function: Callable[[Any], Any]
+    item: Any
+    index: int
+    threads: int = 1
+    """torch threads of the worker, as a job's."""
+
+    @property
+    def job_id(self) -> str:
+        return f"item {self.index}"
+
+
+@dataclass(frozen=True)
+class CallResult:
+    index: int
+    value: Any = None
+    error: Exception | None = None
+    """What the call raised, sent back to be raised in the driver."""
+
+
+def _execute_call(call: Call, emit: Emit) -> CallResult:
+    _limit_threads(call.threads)
+    try:
+        return CallResult(call.index, call.function(call.item))
+    except Exception as exc:  # the driver re-raises it: a call's error is the caller's, not the pool's
+        return CallResult(call.index, error=exc)
+
+
+def map_in_workers(function: Callable[[Any], Any], items: list, workers: int,
+                   on_done: Callable[[Any], None] | None = None) -> list:
+    """``function`` over ``items`` in ``workers`` processes of the local pool (0: in this process), results in item
+    order; ``on_done`` sees each result as it finishes. The first exception of a call is raised here, and the
+    workers are then stopped."""
+    results: list = [None] * len(items)
+    if workers == 0:
+        for i, item in enumerate(items):
+            results[i] = function(item)
+            if on_done is not None:
+                on_done(results[i])
+        return results
+    events = LocalExecutor(workers, _execute_call).run(Call(function, item, i) for i, item in enumerate(items))
+    with contextlib.closing(events):
+        for event in events:
+            if not isinstance(event, JobFinished):
+                continue
+            outcome = event.result
+            if isinstance(outcome, JobResult):  # the worker died with the call
+                raise RuntimeError(f"{outcome.job_id} of {len(items)}: {outcome.message}")
+            if outcome.error is not None:
+                raise outcome.error
+            results[outcome.index] = outcome.value
+            if on_done is not None:
+                on_done(outcome.value)
+    return results
 
 
 # --- Ray ------------------------------------------------------------------------------------------------------

@@ -1,11 +1,8 @@
 """The transfer's episodes: a job's policy on a one-env grid core or MuJoCo quadrotor task (a mode and a
-robustness variant), one :class:`EvalUnit` at a time, in worker processes."""
+robustness variant), one :class:`EvalUnit` at a time, in the runner's worker processes."""
 
 from __future__ import annotations
 
-import concurrent.futures as futures
-import multiprocessing as mp
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
@@ -13,13 +10,13 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from hrgl_bench.agents.dqn.learner import configure_torch
 from hrgl_bench.agents.registry import HIERARCHICAL
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.quadrotor.config import QuadrotorConfig
 from hrgl_bench.envs.quadrotor.disturbances import apply_disturbances, variant
 from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask
+from hrgl_bench.runner.executor import map_in_workers
 from hrgl_bench.seeding import EVAL_SEED_BASE
 from hrgl_bench.transfer.jobs import GRID, MODES, MUJOCO, NOMINAL, TransferError, TransferJob
 from hrgl_bench.transfer.policy import build_policy
@@ -136,39 +133,6 @@ def plan_units(suites: Sequence, episodes: int, modes: Sequence[str], variants: 
     return units
 
 
-def _init_worker() -> None:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    configure_torch(1)
-
-
-def run_parallel(function: Callable, items: Sequence, workers: int,
-                 on_done: Callable[[Any], None] | None = None) -> list:
-    """``function`` over ``items`` in ``workers`` spawned processes (0: in this process), results in item order.
-
-    Spawned, not forked: a forked copy of the parent's torch threads or GL state is unsafe, and each worker
-    creates its own renderer.
-    """
-    results: list = [None] * len(items)
-    if workers == 0:
-        for i, item in enumerate(items):
-            results[i] = function(item)
-            if on_done is not None:
-                on_done(results[i])
-        return results
-    with futures.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
-        pending = {pool.submit(function, item): i for i, item in enumerate(items)}
-        try:
-            for done in futures.as_completed(pending):
-                results[pending[done]] = done.result()
-                if on_done is not None:
-                    on_done(results[pending[done]])
-        except BaseException:
-            for f in pending:
-                f.cancel()
-            raise
-    return results
-
-
 def evaluate_units(units: Sequence[EvalUnit], workers: int, err: TextIO) -> list[UnitResult]:
     """Every unit's episodes (in ``workers`` processes), in the units' order, with a progress line each."""
     finished = []
@@ -179,7 +143,8 @@ def evaluate_units(units: Sequence[EvalUnit], workers: int, err: TextIO) -> list
         print(f"  [{len(finished)}/{len(units)}] {result.unit.describe()}: coverage {coverage:.1%} "
               f"({result.wall_time:.1f} s)", file=err, flush=True)
 
-    # MuJoCo units first: they are the long ones, so the pool ends on short grid units.
+    # MuJoCo units first: they are the long ones, so the pool ends on short grid units. The runner's local pool:
+    # spawned workers (no forked torch threads or GL state; each makes its own renderer), one torch thread each.
     order = sorted(range(len(units)), key=lambda i: units[i].env == GRID)
-    done = run_parallel(evaluate_unit, [units[i] for i in order], workers, progress)
+    done = map_in_workers(evaluate_unit, [units[i] for i in order], workers, progress)
     return [result for _, result in sorted(zip(order, done, strict=True), key=lambda pair: pair[0])]

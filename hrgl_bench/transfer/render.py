@@ -20,12 +20,13 @@ from hrgl_bench.envs.quadrotor.disturbances import variant
 from hrgl_bench.media.mcap_log import RolloutLogger, log_grid_rollout
 from hrgl_bench.media.mujoco_frames import MujocoFrameRenderer
 from hrgl_bench.media.video import VideoWriter, render_grid_rollout
+from hrgl_bench.runner.executor import map_in_workers
 from hrgl_bench.runner.profiles import check_profile
 from hrgl_bench.runner.results import CHECKPOINT, JobPaths
 from hrgl_bench.runner.run import default_out
 from hrgl_bench.runner.suites import SuiteError, UnknownNameError, find_suite, load_suite
 from hrgl_bench.seeding import EVAL_SEED_BASE
-from hrgl_bench.transfer.evaluate import make_task, play_episodes, run_parallel
+from hrgl_bench.transfer.evaluate import make_task, play_episodes
 from hrgl_bench.transfer.jobs import MUJOCO, NOMINAL, SuiteJobs, TransferError, TransferJob
 from hrgl_bench.transfer.policy import build_policy, plan_cells
 from hrgl_bench.transfer.tables import TRANSFER_DIR
@@ -240,7 +241,7 @@ def render_showcases(out: Path, suites: Sequence[SuiteJobs], settings: VideoSett
         print(f"  wrote {wrote} ({report.frames} frames, {report.wall_time:.1f} s)", file=err, flush=True)
 
     print(f"hrgl-bench: rendering {len(units)} rollouts", file=err, flush=True)
-    return run_parallel(render_showcase, units, workers, progress)
+    return map_in_workers(render_showcase, units, workers, progress)
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,8 @@
 """The evaluation units of the tiny run: every unit plays its episodes, paired across the grid and MuJoCo."""
 
+import io
+
+from hrgl_bench.transfer.evaluate import evaluate_units
 from tests.transfer.helpers import EPISODES
 
 
@@ -20,3 +23,13 @@ def test_every_unit_played_paired_episodes(report):
     # covers something (so the comparison is not of two empty episodes).
     assert [r["coverage"] for r in flown.records] == [r["coverage"] for r in grid.records]
     assert all(r["coverage"] > 0 for r in grid.records)
+
+
+def test_units_played_in_a_worker_process_match_this_process(report):
+    # The runner's pool (one spawned worker) plays the same episodes as the in-process evaluation did.
+    units = [r for r in report.units if r.unit.job.method == "greedy" and r.unit.job.seed == 0
+             and r.unit.variant == "nominal"]
+    assert {r.unit.env for r in units} == {"grid", "mujoco"}
+    again = evaluate_units([r.unit for r in units], 1, io.StringIO())
+    assert [r.unit for r in again] == [r.unit for r in units]
+    assert [r.records for r in again] == [r.records for r in units]
