@@ -25,10 +25,19 @@ from hrgl_bench.analysis.tables import MIN_TRIMMED_RUNS, MethodRow, Metric, Metr
 from hrgl_bench.storage import atomic_write_json, atomic_write_text, write_or_raise
 
 REPORT_DIR = "report"
+STATISTIC = "interquartile mean over seeds, 95% stratified-bootstrap percentile CI"
+"""The statistic of every table (the suites' and the transfer's), as their JSON names it."""
 PLOTS_DIR = "plots"
 
 
 # --- Markdown -------------------------------------------------------------------------------------------------
+
+
+def markdown_table(header: list[str], rows: list[list[str]]) -> list[str]:
+    """A GitHub Markdown table's lines: the header, its rule, one line per row (the suite and transfer tables)."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines.extend("| " + " | ".join(cells) + " |" for cells in rows)
+    return lines
 
 
 def _cell(metric: Metric, summary: MetricSummary) -> str:
@@ -80,11 +89,8 @@ def table_markdown(table: SuiteTable) -> str:
                   f"{budget['pretrained_low_steps']} env steps on random subgoals (shared by every hierarchical "
                   "method and seed of the run; not counted in the training steps above).", ""]
     header = ["Method", "Seeds", *(m.title for m in table.metrics)]
-    lines.append("| " + " | ".join(header) + " |")
-    lines.append("|" + "|".join("---" for _ in header) + "|")
-    for row in table.rows:
-        cells = [_row_label(row), str(len(row.seeds)), *(_cell(m, row.metrics[m.key]) for m in table.metrics)]
-        lines.append("| " + " | ".join(cells) + " |")
+    lines += markdown_table(header, [[_row_label(row), str(len(row.seeds)),
+                                      *(_cell(m, row.metrics[m.key]) for m in table.metrics)] for row in table.rows])
     milestone = table.milestone
     ceiling = (" The reference ceiling is the better of greedy and boustrophedon by final coverage."
                if any(r.ceiling for r in table.rows) else "")
@@ -132,7 +138,7 @@ def table_json(table: SuiteTable) -> dict[str, Any]:
     return {
         "suite": table.suite, "profile": table.profile, "milestone": table.milestone,
         "max_steps": table.meta["max_steps"], "misses_count_as": table.meta["max_steps"],
-        "statistic": "interquartile mean over seeds, 95% stratified-bootstrap percentile CI",
+        "statistic": STATISTIC,
         "metrics": [{"key": m.key, "title": m.title} for m in table.metrics],
         "budget": table.budget,
         "rows": [{"method": r.name, "label": r.label, "base": r.base, "role": r.role, "seeds": r.seeds,

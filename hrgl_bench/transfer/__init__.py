@@ -14,15 +14,15 @@ evaluation task (``eval_task``, else ``task``, from its ``config.json``):
   - ``discrete``: the agent runs unchanged; its discrete actions become the waypoints the controller flies (the
     env's discrete action mode);
   - ``subgoal`` (hierarchical agents only): the high level picks grid subgoals as on the grid, and the vehicle flies
-    each subgoal directly (the low level is bypassed), see :class:`SubgoalWaypointPolicy`.
+    each subgoal directly (the low level is bypassed), see :class:`~hrgl_bench.transfer.policy.SubgoalWaypointPolicy`.
 
   Learned agents are rebuilt from ``checkpoint.pt``; classical references (which have none) are built directly and
   flown too, as references.
 
 Episodes of job seed ``S`` use seed ``EVAL_SEED_BASE + S``, the runner's final-evaluation seed. Per job the episode
-metrics are averaged; the tables give, per method, the mean over seeds with a 95% stratified-bootstrap confidence
-interval (:func:`hrgl_bench.analysis.stats.bootstrap_interval`). The transfer gap is paired: per seed, MuJoCo coverage
-minus grid coverage of the same episodes, in percentage points.
+metrics are averaged; the tables give, per method, the interquartile mean over seeds with its 95% stratified-bootstrap
+confidence interval, the statistic of the runner's suite tables (:mod:`hrgl_bench.analysis.stats`). The transfer gap
+is paired: per seed, MuJoCo coverage minus grid coverage of the same episodes, in percentage points.
 
 Robustness: the MuJoCo evaluation is repeated under each variant of
 :data:`~hrgl_bench.envs.quadrotor.disturbances.VARIANTS` (wind gusts, mass +20%, thrust -15%, position noise), in

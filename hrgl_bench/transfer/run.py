@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
+from hrgl_bench.analysis.report import STATISTIC
 from hrgl_bench.envs.quadrotor.disturbances import VARIANTS
 from hrgl_bench.runner.profiles import check_profile
 from hrgl_bench.runner.run import default_out
@@ -97,7 +98,7 @@ def run_transfer(options: TransferOptions, err: TextIO | None = None) -> Transfe
     tables = build_tables(metrics, suites, options.modes, options.variants)
     settings = {"run": str(out), "episodes": options.episodes, "modes": list(options.modes),
                 "variants": list(options.variants), "eval_seed_base": EVAL_SEED_BASE,
-                "subgoal_reach_cells": SUBGOAL_REACH_CELLS, "statistic": "mean over seeds, 95% stratified bootstrap"}
+                "subgoal_reach_cells": SUBGOAL_REACH_CELLS, "statistic": STATISTIC}
     files = write_outputs(out, tables, results, settings)
     videos = _showcases(out, suites, options, err) if options.video or options.mcap else []
     return TransferReport(out, tuple(tables), tuple(results), tuple(files), tuple(videos))

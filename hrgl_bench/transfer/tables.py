@@ -1,6 +1,6 @@
-"""The transfer tables: per job the means over its episodes, per method the statistic over seeds with its
-95% stratified-bootstrap CI (the runner's :mod:`hrgl_bench.analysis.stats`), the paired transfer gap and the
-robustness changes; and their Markdown, CSV and JSON files under ``OUT/transfer/``."""
+"""The transfer tables: per job the means over its episodes; per method the interquartile mean over seeds with its
+95% stratified-bootstrap CI, as in the runner's tables (:mod:`hrgl_bench.analysis.stats`), of each metric, of the
+paired transfer gap and of the robustness changes; and their Markdown, CSV and JSON files under ``OUT/transfer/``."""
 
 from __future__ import annotations
 
@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 
 from hrgl_bench.agents.registry import HIERARCHICAL
-from hrgl_bench.analysis.stats import Interval, bootstrap_interval, mean
+from hrgl_bench.analysis.report import MIN_TRIMMED_RUNS, markdown_table
+from hrgl_bench.analysis.stats import Interval, bootstrap_interval, iqm
 from hrgl_bench.envs.quadrotor.disturbances import VARIANTS
 from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.runner.results import atomic_write_json, atomic_write_text
@@ -61,12 +62,13 @@ def job_metrics(records: Sequence[Mapping[str, Any]], milestone: float, max_step
     return out
 
 
-def interval(values: Sequence[float]):
-    """Mean over seeds and its 95% stratified-bootstrap CI (the runner's stats module)."""
+def interval(values: Sequence[float]) -> Interval:
+    """The interquartile mean over seeds and its 95% stratified-bootstrap CI: the statistic of the runner's tables
+    (:mod:`hrgl_bench.analysis.stats`), so a transfer table's grid column reads like the suite table's."""
     clean = [float(v) for v in values if not math.isnan(float(v))]
     if not clean:
         return Interval(float("nan"), float("nan"), float("nan"), 0)
-    return bootstrap_interval(np.array(clean), mean)
+    return bootstrap_interval(np.array(clean), iqm)
 
 
 @dataclass(frozen=True)
@@ -202,19 +204,24 @@ def format_interval(value, kind: str) -> str:
     return f"{value.point * s:{sign}.1f} [{value.low * s:{sign}.1f}, {value.high * s:{sign}.1f}]"
 
 
-def _markdown(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
-    lines.extend("| " + " | ".join(row) + " |" for row in rows)
-    return "\n".join(lines)
+def _markdown(headers: list[str], rows: list[list[str]]) -> str:
+    return "\n".join(markdown_table(headers, rows))
+
+
+def _few_seeds(rows: Sequence[TableRow]) -> str:
+    """The runner's note: below MIN_TRIMMED_RUNS seeds the interquartile mean is the plain mean."""
+    few = sorted({r.label for r in rows if 0 < r.seeds < MIN_TRIMMED_RUNS})
+    return (f"\n\nWith fewer than {MIN_TRIMMED_RUNS} seeds the interquartile mean trims nothing and is the plain "
+            f"mean ({', '.join(few)}).") if few else ""
 
 
 def transfer_markdown(table: SuiteTables) -> str:
     headers = ["method", "mode", "seeds", *(c.header for c in TRANSFER_COLUMNS)]
     rows = [[r.label, r.mode, str(r.seeds), *(format_interval(r.cells[c.key], c.kind) for c in TRANSFER_COLUMNS)]
             for r in table.transfer]
-    title = (f"### {table.suite}: grid to MuJoCo transfer (mean over seeds [95% CI]; milestone "
-             f"{table.milestone:.0%}; gap = MuJoCo - grid coverage of the same episodes)")
-    return f"{title}\n\n{_markdown(headers, rows)}\n"
+    title = (f"### {table.suite}: grid to MuJoCo transfer (interquartile mean over seeds [95% stratified-bootstrap "
+             f"CI]; milestone {table.milestone:.0%}; gap = MuJoCo - grid coverage of the same episodes, per seed)")
+    return f"{title}\n\n{_markdown(headers, rows)}{_few_seeds(table.transfer)}\n"
 
 
 def robustness_markdown(table: SuiteTables) -> str:
@@ -223,8 +230,9 @@ def robustness_markdown(table: SuiteTables) -> str:
     rows = [[r.label, r.mode, str(r.seeds), *(_robustness_cell(r, v) for v in table.variants)]
             for r in table.robustness]
     legend = "; ".join(f"{v}: {VARIANTS[v].label}" for v in table.variants if v != NOMINAL)
-    title = f"### {table.suite}: robustness in MuJoCo, {table.robust_mode} mode (mean over seeds [95% CI])"
-    return f"{title}\n\n{_markdown(headers, rows)}\n\nVariants: {legend}.\n"
+    title = (f"### {table.suite}: robustness in MuJoCo, {table.robust_mode} mode (interquartile mean over seeds [95% "
+             "stratified-bootstrap CI]; change = variant - nominal coverage, per seed)")
+    return f"{title}\n\n{_markdown(headers, rows)}\n\nVariants: {legend}.{_few_seeds(table.robustness)}\n"
 
 
 def _robustness_cell(row: TableRow, variant_name: str) -> str:
