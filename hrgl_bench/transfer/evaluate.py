@@ -16,6 +16,7 @@ from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.quadrotor.config import QuadrotorConfig
 from hrgl_bench.envs.quadrotor.disturbances import apply_disturbances, variant
 from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask
+from hrgl_bench.rollout import Began, rollout, split_episodes
 from hrgl_bench.runner.executor import map_in_workers
 from hrgl_bench.seeding import EVAL_SEED_BASE
 from hrgl_bench.transfer.jobs import GRID, MODES, MUJOCO, NOMINAL, TransferError, TransferJob
@@ -55,27 +56,26 @@ StepCallback = Callable[[Any, Any, int], None]
 
 
 def play_episodes(policy, task, episodes: int, on_step: StepCallback | None = None) -> list[dict[str, Any]]:
-    """Play ``episodes`` greedy episodes of ``policy`` on a one-env task; returns each episode's final metrics.
+    """Play ``episodes`` greedy episodes of ``policy`` on a one-env task (the grid core or the MuJoCo task, both
+    :class:`~hrgl_bench.rollout.SteppedTask`); returns each episode's final metrics.
 
-    The loop :func:`hrgl_bench.experiment.evaluate.run_episodes` runs for one env, plus the step callback.
+    The one step loop (:func:`hrgl_bench.rollout.rollout`), plus the step callback.
     """
     if task.num_envs != 1:
         raise ValueError(f"play_episodes drives one env, the task has {task.num_envs}")
     records = []
-    for _ in range(episodes):
-        obs = task.reset()
-        policy.begin_episodes(task, np.array([0]))
-        step = 0
-        if on_step is not None:
-            on_step(task, None, step)
-        while not task.done[0]:
-            actions = policy.act(obs, task, explore=False)
-            task.step(actions)
-            step += 1
+    step = 0
+    for event in rollout(policy, task, split_episodes(episodes, 1)):
+        if isinstance(event, Began):
+            step = 0
             if on_step is not None:
-                on_step(task, actions, step)
-            obs = task.observe()
-        records.append(dict(task.metrics_of(0)))
+                on_step(task, None, step)
+            continue
+        step += 1
+        if on_step is not None:
+            on_step(task, event.actions, step)
+        if len(event.finished):  # the ended episode's final state, until the loop starts the next one
+            records.append(dict(task.metrics_of(0)))
     return records
 
 
