@@ -15,8 +15,9 @@ from typing import Any
 import numpy as np
 
 from hrgl_bench.agents.registry import HIERARCHICAL
-from hrgl_bench.analysis.report import MIN_TRIMMED_RUNS, markdown_table
+from hrgl_bench.analysis.report import markdown_table
 from hrgl_bench.analysis.stats import Interval, bootstrap_interval, iqm
+from hrgl_bench.analysis.tables import MIN_TRIMMED_RUNS
 from hrgl_bench.envs.quadrotor.disturbances import VARIANTS
 from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.runner.results import atomic_write_json, atomic_write_text
