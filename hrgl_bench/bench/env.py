@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from hrgl_bench.agents.dqn.learner import configure_torch
 from hrgl_bench.bench.timing import timed_loop
+from hrgl_bench.compute import configure_torch
 from hrgl_bench.envs.config import task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.registration import grid_env_id

@@ -95,7 +95,7 @@ def _resolve(dotted: str) -> Callable:
 def _limit_threads(threads: int) -> None:
     import torch
 
-    from hrgl_bench.agents.dqn.learner import configure_torch
+    from hrgl_bench.compute import configure_torch
 
     configure_torch(threads)
     # A reused worker has set it already; the first setting stays.

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
-from hrgl_bench.agents.dqn.learner import resolve_device
 from hrgl_bench.agents.registry import LEARNED
+from hrgl_bench.compute import resolve_device
 from hrgl_bench.exit_codes import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_OUTPUT, EXIT_USAGE
 from hrgl_bench.runner import results as res
 from hrgl_bench.runner.executor import DEFAULT_JOB_FUNCTION, Executor, JobFinished, JobTask, make_executor

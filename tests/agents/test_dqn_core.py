@@ -26,9 +26,10 @@ from hrgl_bench.agents.dqn.exploration import (
     epsilon_greedy_actions,
     greedy_actions,
 )
-from hrgl_bench.agents.dqn.learner import DoubleDQN, DQNConfig, configure_torch
+from hrgl_bench.agents.dqn.learner import DoubleDQN, DQNConfig
 from hrgl_bench.agents.dqn.networks import KeySpec, ObsSpec, QNetwork, flatten_obs
 from hrgl_bench.agents.dqn.replay import ReplayBuffer
+from hrgl_bench.compute import configure_torch
 
 NUM_ACTIONS = 5
 TINY = DQNConfig(hidden_sizes=(16,), batch_size=8, buffer_size=64, learning_starts=8, train_every=2, seed=3)
@@ -463,37 +464,4 @@ def test_config_documents_and_validates_itself():
         DQNConfig(gamma=1.5)
     with pytest.raises(ValueError, match="unknown DQNConfig field"):
         DQNConfig.from_dict({"learning_rate": 1e-3})
-    assert configure_torch() == 1
 
-
-def _subnormal_count(t: torch.Tensor) -> int:
-    return int(((t != 0) & (t.abs() < torch.finfo(torch.float32).tiny)).sum())
-
-
-@pytest.mark.parametrize("flush", [False, True])
-def test_configure_torch_flushes_the_subnormal_adam_moments_of_dead_inputs(flush):
-    """An input that is nonzero once and then always zero leaves its weights' first Adam moment m decaying by
-    beta1 = 0.9 per update: from |m| ~ 1e-2 it crosses float32's smallest normal (1.18e-38) after
-    ln(1e-2 / 1.18e-38) / ln(1 / 0.9) ~ 790 updates and reaches zero only after ~960. At 850 updates the moments
-    are subnormal, unless the process flushes them (what configure_torch sets for every job)."""
-    configure_torch(1)
-    torch.set_flush_denormal(flush)
-    layer = torch.nn.Linear(4, 8)
-    optimizer = torch.optim.Adam(layer.parameters(), lr=1e-3, fused=True)
-    live = torch.ones(16, 4)
-    dead = torch.cat([torch.zeros(16, 1), torch.ones(16, 3)], dim=1)
-    for step in range(850):
-        optimizer.zero_grad()
-        layer(live if step == 0 else dead).pow(2).mean().backward()
-        optimizer.step()
-    moment = optimizer.state[layer.weight]["exp_avg"][:, 0]
-    assert (_subnormal_count(moment) == 0) == flush
-    assert (torch.tensor([1e-39]) * 1.0).item() == (0.0 if flush else pytest.approx(1e-39, rel=1e-3))
-
-
-def test_every_job_process_flushes_subnormals():
-    from hrgl_bench.runner.executor import _limit_threads
-
-    torch.set_flush_denormal(False)
-    _limit_threads(1)
-    assert (torch.tensor([1e-39]) * 1.0).item() == 0.0

@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import pytest
-import torch
-
-from hrgl_bench.agents.dqn.learner import resolve_device
 from hrgl_bench.bench.train import format_training_rates, training_rates, update_floor
 
 
@@ -22,12 +18,3 @@ def test_training_rates_time_the_update_path_against_the_floor():
 def test_update_floor_runs_for_any_net():
     assert update_floor(10, (8,), 3, 4, seconds=0.05) > 0
 
-
-def test_devices_resolve_and_bad_ones_are_named():
-    assert resolve_device("cpu") == "cpu"
-    assert resolve_device("auto") == ("cuda" if torch.cuda.is_available() else "cpu")
-    with pytest.raises(ValueError, match="device must be one of auto, cpu, cuda, got 'tpu'"):
-        resolve_device("tpu")
-    if not torch.cuda.is_available():
-        with pytest.raises(ValueError, match="torch sees no CUDA GPU"):
-            resolve_device("cuda")

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import random
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -128,51 +127,6 @@ class DQNConfig:
 
 # Fields that change the Q-network's parameter shapes; weights cannot move across them.
 ARCHITECTURE_FIELDS: tuple[str, ...] = ("hidden_sizes", "encoder", "conv_channels")
-
-
-def configure_torch(threads: int | None = None) -> int:
-    """Sets up torch for a training or benchmark process and returns the intra-op thread count in effect.
-
-    Threads (default 1): benchmark runs are many small-batch jobs side by side; one thread each avoids
-    oversubscribing the cores, and fixing the count keeps CPU reductions, hence results, reproducible.
-
-    Subnormal floats flush to zero: Adam's first moment of a weight whose gradient stays zero (a dead ReLU
-    unit, an input cell that is always empty) decays by beta1 per update into the subnormal range after
-    ~800 updates, and on x86 every operation on a subnormal is microcoded. Measured on the low level of
-    HRL after 8,000 Urban env steps: 86,000 subnormal moments, and an update of 5.8 ms against 3.7 ms once
-    they were flushed. The flushed values are below 1.2e-38, far under anything that moves a float32 weight.
-    """
-    count = 1 if threads is None else int(threads)
-    if count < 1:
-        raise ValueError(f"thread count must be >= 1, got {count}")
-    torch.set_num_threads(count)
-    torch.set_flush_denormal(True)  # False (and a no-op) on a CPU without FTZ/DAZ
-    return torch.get_num_threads()
-
-
-DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda")
-
-
-def resolve_device(name: str) -> str:
-    """``auto`` -> ``cuda`` where torch sees a GPU, else ``cpu``; ``cuda`` without one is an error."""
-    if name not in DEVICES:
-        raise ValueError(f"device must be one of {', '.join(DEVICES)}, got {name!r}")
-    if name == "auto":
-        return "cuda" if torch.cuda.is_available() else "cpu"
-    if name == "cuda" and not torch.cuda.is_available():
-        raise ValueError("device 'cuda' was asked for, but torch sees no CUDA GPU (this torch build: "
-                         f"{torch.__version__}); use --device cpu or auto")
-    return name
-
-
-def seed_everything(seed: int) -> None:
-    """Seeds python's, numpy's and torch's global RNGs, for runner code that draws from them.
-
-    Agents do not rely on these: they draw only from the generators they own.
-    """
-    random.seed(seed)
-    np.random.seed(seed % 2**32)
-    torch.manual_seed(seed)
 
 
 def _derived_seeds(seed: int, count: int) -> list[int]:
