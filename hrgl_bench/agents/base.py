@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker
 from hrgl_bench.maps.gridmap import GridMap
+
+if TYPE_CHECKING:  # the learner imports torch; a policy that does not learn needs none
+    from hrgl_bench.agents.dqn.learner import DoubleDQN
 
 
 @runtime_checkable
@@ -37,6 +40,17 @@ class Policy(Protocol):
 
     def act(self, obs: dict[str, np.ndarray], state: GridState, explore: bool = False) -> np.ndarray:
         """One action per env, shape (N,), int64."""
+
+
+@runtime_checkable
+class LearningAgent(Policy, Protocol):
+    """A policy that trains: besides acting, it exposes its Double-DQN learners, so a benchmark or a loader
+    can reach them without knowing the agent's inner structure."""
+
+    learns: bool
+
+    def learners(self) -> dict[str, DoubleDQN]:
+        """Its learners by level name, the one that updates most first."""
 
 
 class RandomPolicy:

@@ -74,8 +74,9 @@ def update_floor(in_dim: int, hidden: tuple[int, ...], num_actions: int, batch_s
 
 
 def _timed_learner(agent):
-    """The learner whose updates dominate a job: the flat DQN, or the hierarchy's low level."""
-    return agent.dqn if hasattr(agent, "dqn") else agent.low
+    """The learner whose updates dominate a job: the first of the agent's ``learners()`` (the flat DQN, or the
+    hierarchy's low level)."""
+    return next(iter(agent.learners().values()))
 
 
 def training_rates(methods: tuple[str, ...], map_name: str = "urban", env_steps: int = 20_000,
