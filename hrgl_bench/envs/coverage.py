@@ -183,3 +183,20 @@ class CoverageTracker:
     def target_map(self, env: int) -> np.ndarray:
         """``(H, W)`` bool of env's targets this episode, covered or not (a copy)."""
         return self._unpad(self.targets[env])
+
+    # What a learned agent may ask of coverage (the hierarchy's landmarks and flight home), without its arrays.
+
+    def count_uncovered(self, envs: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """Uncovered targets among the padded ``cells`` (R, ..., F) of each of the R ``envs``, summed over F."""
+        rows = np.asarray(envs).reshape(-1, *([1] * (cells.ndim - 1)))
+        return self.uncovered[rows, cells].sum(axis=-1)
+
+    def block_has_uncovered(self, cells: np.ndarray) -> np.ndarray:
+        """(N,) bool: whether env i's pooled block around its flat cell ``cells[i]`` still holds uncovered targets."""
+        blocks = self.block_ids[self.layout.flat_to_padded(cells)]
+        return self.block_uncovered[np.arange(len(cells)), blocks] > 0
+
+    def uncovered_blocks(self, env: int) -> np.ndarray:
+        """(H*W,) bool per flat cell: whether its pooled block still holds uncovered targets in ``env``."""
+        padded = self.layout.flat_to_padded(np.arange(self.layout.height * self.layout.width))
+        return self.block_uncovered[env, self.block_ids[padded]] > 0

@@ -180,6 +180,17 @@ def test_replay_overwrites_oldest_rows_circularly():
     assert buffer.action[(buffer.pos - 1) % 5] == 21
 
 
+def test_replay_next_rows_are_where_the_next_adds_land():
+    spec = ObsSpec((KeySpec("x", (1,), "float32"),))
+    buffer = ReplayBuffer(spec, capacity=5)
+    for ids in (np.arange(3), np.arange(3, 7), np.arange(7, 8)):
+        rows = buffer.next_rows(len(ids))
+        x = {"x": ids[:, None].astype(np.float32)}
+        buffer.add_batch(x, ids, ids.astype(np.float32), x, np.zeros(len(ids), bool), np.full(len(ids), 0.5))
+        np.testing.assert_array_equal(buffer.action[rows], ids)
+    np.testing.assert_array_equal(buffer.next_rows(4), [3, 4, 0, 1])
+
+
 def test_replay_refuses_lossy_casts_and_round_trips_state():
     rng = np.random.default_rng(0)
     spec = ObsSpec.from_obs(env_like_obs(rng, 1), keys=AGENT_KEYS)

@@ -88,6 +88,11 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return self.size
 
+    def next_rows(self, count: int) -> np.ndarray:
+        """The rows the next ``count`` (<= capacity) added transitions will occupy, so a caller can keep data of
+        its own beside them (the hierarchy's pseudo-landmarks)."""
+        return (self.pos + np.arange(count)) % self.capacity
+
     @property
     def nbytes(self) -> int:
         """Memory held by the preallocated arrays (it is all allocated up front)."""

@@ -197,7 +197,7 @@ class HierarchicalAgent:
         if ctx.sensor is None:
             ctx.sensor = sensor_cells(state.map, state.config, state.coverage)
         seen = ctx.sensor[self.masker.next_cell[state.pos[rows]]]  # (R, A, F) padded cells
-        return state.coverage.uncovered[rows[:, None, None], seen].sum(axis=2).astype(np.float64)
+        return state.coverage.count_uncovered(rows, seen).astype(np.float64)
 
     def _random_choice(self, mask: np.ndarray) -> np.ndarray:
         """A uniform pick among each row's allowed high-level actions (the prefill's exploration)."""
@@ -364,7 +364,7 @@ class HierarchicalAgent:
         if not len(rows):
             return
         gamma = self.high.config.gamma
-        write = (self.high.replay.pos + np.arange(len(rows))) % self.high.replay.capacity
+        write = self.high.replay.next_rows(len(rows))
         self._pseudo_side[write] = ctx.pseudo[rows]
         next_mask = self.decision_mask(state.pos[rows], remaining_budget(state)[rows], self._return_rule(state))
         self.high.observe(subset(ctx.hl_obs, self.high_spec.names, rows), ctx.hl_action[rows],
@@ -492,9 +492,7 @@ class HierarchicalAgent:
 
     def _offer_target_states(self, ctx: OptionState, pos: np.ndarray, state: GridState) -> None:
         """Offer each UAV's cell to its env's queue when its block still holds uncovered targets."""
-        coverage = state.coverage
-        blocks = coverage.block_ids[coverage.layout.flat_to_padded(pos)]
-        inside = coverage.block_uncovered[np.arange(len(pos)), blocks] > 0
+        inside = state.coverage.block_has_uncovered(pos)
         self._rnd_cells.append(pos.copy())
         if len(self._rnd_cells) >= self.config.landmarks.rnd_update_every:
             self.rnd.update(np.concatenate(self._rnd_cells))
@@ -544,7 +542,7 @@ class HierarchicalAgent:
                 nodes += self._coverage_landmarks.tolist()
             if cfg.use_target and ctx.queues:
                 queue = ctx.queues[env]
-                queue.drop_covered(self._uncovered_blocks_of(coverage, env))
+                queue.drop_covered(coverage.uncovered_blocks(env))
                 nodes += [int(c) for c in queue.top(cfg.target_landmarks)]
             nodes.append(goal_cell)
             rc = np.stack(cell_of(np.array(nodes), w), axis=1).astype(np.float32)
@@ -553,12 +551,6 @@ class HierarchicalAgent:
             pseudo = lm.pseudo_landmark(rc[0], rc[first], cfg.pseudo_step * pool)
             out[j] = np.asarray(pseudo, dtype=np.float32) / self._norm
         return out
-
-    def _uncovered_blocks_of(self, coverage, env: int) -> np.ndarray:
-        """Flat-cell mask: True where the cell's block still holds uncovered targets in ``env``."""
-        h, w = self.shape
-        padded = coverage.layout.flat_to_padded(np.arange(h * w))
-        return coverage.block_uncovered[env, coverage.block_ids[padded]] > 0
 
     # ------------------------------------------------------------------ inspection (videos, logs, transfer)
 
