@@ -8,8 +8,6 @@ import torch
 
 from hrgl_bench.agents.base import RandomPolicy
 from hrgl_bench.agents.dqn.networks import ObsSpec
-
-# Targets in four separate places around two buildings; a random walk from the pad sees few of them.
 from hrgl_bench.agents.factory import build_agent, method_config
 from hrgl_bench.agents.hierarchy.agent import HierarchicalAgent
 from hrgl_bench.agents.hierarchy.config import HierarchyConfig

@@ -1,0 +1,173 @@
+"""The ACHMP and HRGL parts of :class:`~hrgl_bench.agents.hierarchy.agent.HierarchicalAgent`: the adjacency
+and landmark losses on the high level, the hard adjacency mask, and HRGL's landmarks (target states offered to
+the novelty queues, coverage landmarks, and the pseudo-landmark planned at each decision).
+
+:class:`Guidance` is mixed into the agent and reads the agent's attributes: ``config``, ``shape``, ``subgoals``,
+``high``, ``low``, ``adjacency`` (None for HRL), ``rnd`` (None but for HRGL), the subgoal geometry ``_norm`` and
+``_subgoal_rc``, ``_loss_battery_scale`` and ``decision_mask``; it owns the landmark state ``_pseudo_side``,
+``_coverage_landmarks``, ``_landmarks_at`` and ``_rnd_cells`` that the agent allocates and checkpoints.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from hrgl_bench.agents.base import GridState
+from hrgl_bench.agents.hierarchy import adjacency as adj
+from hrgl_bench.agents.hierarchy import landmarks as lm
+from hrgl_bench.agents.hierarchy.options import OptionState
+from hrgl_bench.maps.gridmap import cell_of
+
+
+class Guidance:
+    """ACHMP's and HRGL's additions to the hierarchy (see the module docstring for what it reads)."""
+
+    # ------------------------------------------------------------------ ACHMP
+
+    def _psi_ready(self) -> bool:
+        return self.adjacency is not None and self.adjacency.epochs_trained > 0
+
+    def _hard_adjacency(self) -> bool:
+        return self.config.adjacency_mode == "hard" and self._psi_ready()
+
+    def _embed_rc(self, rc: np.ndarray) -> torch.Tensor:
+        """psi of (row, col) cell coordinates, which may lie between cells."""
+        with torch.no_grad():
+            return self.adjacency.network.embed_positions(np.asarray(rc, dtype=np.float32), self.shape)
+
+    def _psi_subgoals(self) -> torch.Tensor:
+        return self._embed_rc(self._subgoal_rc)
+
+    def _hard_mask(self, high_obs: dict[str, np.ndarray]) -> np.ndarray:
+        with torch.no_grad():
+            psi_s = self.adjacency.network(torch.from_numpy(np.ascontiguousarray(high_obs["position"])))
+        mask = adj.adjacency_mask(psi_s, self._psi_subgoals(), self.adjacency.epsilon)
+        full = np.ones((len(psi_s), self.subgoals.num_actions), dtype=bool)  # return-and-land stays valid
+        full[:, : self.subgoals.num_subgoals] = mask.numpy()
+        return full
+
+    def _high_extra_loss(self, batch, q_all: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
+        zero = q_all.sum() * 0.0
+        if not self._psi_ready():
+            return zero, {}
+        # psi, RND and the landmark tables live on the CPU; the loss is built there (.cpu() is differentiable)
+        # and handed back on the Q-network's device.
+        device = q_all.device
+        q_all = q_all.cpu()
+        position = batch.obs["position"].cpu()
+        battery = batch.obs["battery"].cpu() if "battery" in batch.obs else None
+        temperature = self.high.config.temperature
+        eps = self.adjacency.epsilon
+        with torch.no_grad():
+            psi_s = self.adjacency.network(position.float())
+        # pi is taken over the subgoals the high level may pick there: return-and-land and the subgoal
+        # under the UAV are left out of the softmax. Were return-and-land in it unpenalised, the loss
+        # would lower every subgoal's Q against it and the greedy policy would land at once.
+        psi_g = self._psi_subgoals()
+        valid = self._loss_mask(position, battery)
+        total, metrics = zero.cpu(), {}
+        if self.config.lambda_adj > 0 and self.config.adjacency_mode == "soft":
+            l_adj = adj.adjacency_loss(q_all, temperature, psi_s, psi_g, eps, valid)
+            total = total + self.config.lambda_adj * l_adj
+            metrics["loss_adj"] = float(l_adj.detach())
+        if self.config.uses_landmarks and self.config.lambda_lm > 0:
+            pseudo = torch.from_numpy(self._pseudo_side[batch.indices])
+            has = ~torch.isnan(pseudo[:, 0])
+            if has.any():
+                l_lm = self._landmark_loss(q_all[has], pseudo[has], psi_g, temperature, eps, valid[has])
+                total = total + self.config.lambda_lm * l_lm
+                metrics["loss_lm"] = float(l_lm.detach())
+        return total.to(device), metrics
+
+    def _landmark_loss(self, q, pseudo_norm, psi_g, temperature, eps, valid) -> torch.Tensor:
+        if self.config.landmarks.loss_space == "cell":
+            # Squared cell distance: the margin is the pseudo-landmark step itself, squared.
+            margin = float(self.config.landmarks.pseudo_step * self.subgoals.pool) ** 2
+            pseudo_cells = pseudo_norm * torch.from_numpy(self._norm)
+            return lm.landmark_loss(q, temperature, None, None, margin, valid, space="cell",
+                                    pseudo_cells=pseudo_cells, subgoal_cells=torch.from_numpy(self._subgoal_rc))
+        with torch.no_grad():
+            psi_pseudo = self.adjacency.network(pseudo_norm)
+        return lm.landmark_loss(q, temperature, psi_pseudo, psi_g, eps, valid)
+
+    def _loss_mask(self, position: torch.Tensor, battery: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, A) bool: the subgoals a state's policy may pick (see :meth:`_decision_mask`), land excluded."""
+        rc = torch.round(position.float() * torch.from_numpy(self._norm)).long()
+        cells = (rc[:, 0] * self.shape[1] + rc[:, 1]).numpy()
+        budget = None
+        if self._loss_battery_scale is not None and battery is not None:
+            budget = np.rint(battery.reshape(-1).numpy() * self._loss_battery_scale)
+        mask = self.decision_mask(cells, budget, budget is not None)
+        mask[:, self.subgoals.land_action] = False
+        # A state whose budget fits no subgoal (the flight home) still needs a policy to weigh: the
+        # position-only rule's subgoals.
+        none = ~mask.any(axis=1)
+        if none.any():
+            mask[none] = self.decision_mask(cells[none])
+            mask[none, self.subgoals.land_action] = False
+        return torch.from_numpy(mask)
+
+    # ------------------------------------------------------------------ HRGL
+
+    def _offer_target_states(self, ctx: OptionState, pos: np.ndarray, state: GridState) -> None:
+        """Offer each UAV's cell to its env's queue when its block still holds uncovered targets."""
+        inside = state.coverage.block_has_uncovered(pos)
+        self._rnd_cells.append(pos.copy())
+        if len(self._rnd_cells) >= self.config.landmarks.rnd_update_every:
+            self.rnd.update(np.concatenate(self._rnd_cells))
+            self._rnd_cells = []
+        rows = np.flatnonzero(inside)
+        if len(rows):
+            novelty = self.rnd.novelty(pos[rows])
+            for i, cell, score in zip(rows.tolist(), pos[rows].tolist(), novelty.tolist(), strict=True):
+                ctx.queues[i].offer(np.array([cell]), np.array([score]))
+
+    def _refresh_coverage_landmarks(self) -> None:
+        cfg = self.config.landmarks
+        if not cfg.use_coverage or not self._psi_ready():
+            return
+        steps = self.low.env_steps
+        if self._landmarks_at >= 0 and steps - self._landmarks_at < cfg.refresh_every:
+            return
+        visited = np.flatnonzero(self.adjacency.memory.visited)
+        if len(visited) == 0:
+            return
+        rc = np.stack(cell_of(visited, self.shape[1]), axis=1).astype(np.float32)
+        points = self._embed_rc(rc).numpy() if cfg.space == "psi" else rc
+        k = min(cfg.coverage_landmarks, len(visited))
+        self._coverage_landmarks = visited[lm.farthest_point_sampling(points, k, start=0)]
+        self._landmarks_at = steps
+
+    def _pseudo_landmarks(self, rows: np.ndarray, pos: np.ndarray, high_obs: dict[str, np.ndarray],
+                          state: GridState, ctx: OptionState) -> np.ndarray:
+        """Per deciding env, the pseudo-landmark in normalised (row, col), or NaN without guidance."""
+        out = np.full((len(rows), 2), np.nan, dtype=np.float32)
+        if not self._psi_ready():
+            return out
+        cfg = self.config.landmarks
+        w = self.shape[1]
+        pool = self.subgoals.pool
+        coverage = state.coverage
+        for j, (env, cell) in enumerate(zip(rows.tolist(), pos.tolist(), strict=True)):
+            goal = lm.dynamic_goal(high_obs["global"][j, 3], strategy=cfg.goal_strategy,
+                                   position=(cell // w / pool, cell % w / pool))
+            if goal is None:
+                continue
+            gr = min(int(goal[0]), self.subgoals.global_shape[0] - 1)
+            gc = min(int(goal[1]), self.subgoals.global_shape[1] - 1)
+            goal_cell = int(self.subgoals.cells[gr * self.subgoals.global_shape[1] + gc])
+            nodes = [cell]
+            if cfg.use_coverage:
+                nodes += self._coverage_landmarks.tolist()
+            if cfg.use_target and ctx.queues:
+                queue = ctx.queues[env]
+                queue.drop_covered(coverage.uncovered_blocks(env))
+                nodes += [int(c) for c in queue.top(cfg.target_landmarks)]
+            nodes.append(goal_cell)
+            rc = np.stack(cell_of(np.array(nodes), w), axis=1).astype(np.float32)
+            path = lm.plan_first_landmark(self._embed_rc(rc).numpy(), 0, len(nodes) - 1, cfg.cut_threshold)
+            first = path[1] if len(path) > 1 else path[0]
+            pseudo = lm.pseudo_landmark(rc[0], rc[first], cfg.pseudo_step * pool)
+            out[j] = np.asarray(pseudo, dtype=np.float32) / self._norm
+        return out
