@@ -43,7 +43,7 @@ import torch
 CONTAINER = "hrgl-bench-checkpoint"
 CONTAINER_VERSION = 2
 # Markers of the formats before CONTAINER_VERSION 2: jobs.py's agent files (pickled numpy arrays, loaded with
-# weights_only=False) and agents/checkpoint.py's Double-DQN files.
+# weights_only=False) and the Double-DQN files of the former agents/checkpoint.py.
 _LEGACY_FORMATS = ("hrgl-bench-agent", "hrgl_bench.double_dqn")
 _TAG = "$t"
 # numpy dtype kinds a checkpoint may hold: bool, signed, unsigned, float, complex. Never object.

@@ -1,4 +1,5 @@
-"""The shared DDQN learning core: specs, replay, exploration, Double-DQN updates and checkpoints.
+"""The shared DDQN learning core: specs, replay, exploration and Double-DQN updates (agent checkpoints:
+tests/agents/test_hierarchy.py, the job's one format).
 
 Everything runs on tiny networks and hand-made data so the whole file stays well under the test
 budget, and every test is seeded so it fails the same way twice.
@@ -6,19 +7,10 @@ budget, and every test is seeded so it fails the same way twice.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
 
-from hrgl_bench.agents.checkpoint import (
-    CheckpointMismatchError,
-    load_checkpoint,
-    load_dqn,
-    read_checkpoint,
-    save_checkpoint,
-)
 from hrgl_bench.agents.dqn.exploration import (
     LinearSchedule,
     boltzmann_actions,
@@ -396,83 +388,10 @@ def test_identical_seeds_give_bit_identical_training():
     assert not torch.equal(weights(first)[0], weights(other)[0])
 
 
-# ----------------------------------------------------------------------------- checkpoints
-
-
-def test_checkpoint_round_trip(tmp_path: Path):
-    agent, _ = run_training(TINY, 6)
-    path = save_checkpoint(tmp_path / "ckpt" / "agent.pt", agent, extra={"episode": 7})
-    assert [p.name for p in path.parent.iterdir()] == ["agent.pt"]  # no temp file left behind
-    assert read_checkpoint(path)["replay"] is None
-    restored = load_dqn(path)
-    assert restored.config == agent.config and restored.spec == agent.spec
-    assert (restored.env_steps, restored.updates) == (agent.env_steps, agent.updates)
-    assert_bit_identical(weights(restored), weights(agent))
-    obs = env_like_obs(np.random.default_rng(9), 8)
-    assert torch.equal(restored.q_values(obs), agent.q_values(obs))
-    info = load_checkpoint(path, make_agent())
-    assert info.extra == {"episode": 7} and not info.replay_restored
-
-    # Global RNGs are restored only on request, to their state at save time.
-    saved_draws = (np.random.random(), torch.rand(1))
-    np.random.random(), torch.rand(1)
-    load_checkpoint(path, make_agent(), restore_global_rng=True)
-    replayed = (np.random.random(), torch.rand(1))
-    assert saved_draws[0] == replayed[0] and torch.equal(saved_draws[1], replayed[1])
-
-
-def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path: Path):
-    k = 10
-    straight, straight_actions = run_training(TINY, 2 * k)
-
-    first_half, actions_before = run_training(TINY, k)
-    path = save_checkpoint(tmp_path / "resume.pt", first_half, include_replay=True)
-    fresh = make_agent()
-    assert load_checkpoint(path, fresh).replay_restored
-    resumed, actions_after = run_training(TINY, k, agent=fresh, start=k)
-
-    assert resumed.updates == straight.updates > k
-    np.testing.assert_array_equal(np.concatenate([actions_before, actions_after]), straight_actions)
-    assert_bit_identical(weights(resumed), weights(straight))
-    for a, b in zip(resumed.optimizer.state.values(), straight.optimizer.state.values(), strict=True):
-        for name in a:
-            assert torch.equal(a[name], b[name])
-
-
-def test_mismatched_checkpoints_name_what_differs(tmp_path: Path):
-    path = save_checkpoint(tmp_path / "small_map.pt", make_agent())
-    with pytest.raises(CheckpointMismatchError) as bigger_map:
-        load_checkpoint(path, make_agent(global_hw=(3, 3)))
-    message = str(bigger_map.value)
-    assert "observation key 'global': shape (5, 2, 2) in checkpoint, (5, 3, 3) in agent" in message
-    assert "'local'" not in message.split("checkpoint obs spec")[0]  # only the differing key is listed
-
-    with pytest.raises(CheckpointMismatchError, match="num_actions: 5 in checkpoint, 4 in agent"):
-        load_checkpoint(path, make_agent(actions=4))
-
-    goal_agent = DoubleDQN(make_agent().spec.with_key("subgoal", (2,)), NUM_ACTIONS, TINY)
-    with pytest.raises(CheckpointMismatchError, match="'subgoal' is in agent but not in checkpoint"):
-        load_checkpoint(path, goal_agent)
-
-    wider = DQNConfig(**{**TINY.to_dict(), "hidden_sizes": (32,)})
-    with pytest.raises(CheckpointMismatchError, match="config.hidden_sizes"):
-        load_checkpoint(path, make_agent(wider), strict_config=False)
-
-    faster = DQNConfig(**{**TINY.to_dict(), "lr": 1e-3})
-    with pytest.raises(CheckpointMismatchError, match="config.lr"):
-        load_checkpoint(path, make_agent(faster))
-    relaxed = make_agent(faster)
-    load_checkpoint(path, relaxed, strict_config=False)
-    assert relaxed.optimizer.param_groups[0]["lr"] == 1e-3
-
-
 def test_config_documents_and_validates_itself():
     help_text = DQNConfig.help()
     assert set(help_text) == set(DQNConfig().to_dict()) and all(help_text.values())
-    assert DQNConfig.from_dict(TINY.to_dict()) == TINY
     assert DQNConfig(hidden_sizes=[64, 64]).hidden_sizes == (64, 64)
     with pytest.raises(ValueError, match="gamma"):
         DQNConfig(gamma=1.5)
-    with pytest.raises(ValueError, match="unknown DQNConfig field"):
-        DQNConfig.from_dict({"learning_rate": 1e-3})
 

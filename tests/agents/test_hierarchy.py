@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import gc
+import weakref
+
 import numpy as np
 import pytest
 import torch
 
-from hrgl_bench.agents.base import RandomPolicy
+from hrgl_bench.agents.base import LearningAgent, RandomPolicy
 from hrgl_bench.agents.dqn.networks import ObsSpec
 from hrgl_bench.agents.factory import build_agent, method_config
 from hrgl_bench.agents.hierarchy.agent import HierarchicalAgent
@@ -253,6 +256,12 @@ def test_checkpoint_round_trip_and_layout_mismatch(tmp_path):
         path = save_agent(tmp_path / f"{base}.pt", agent, _spec(task, base))
         loaded, payload = load_agent(path, task)
         assert payload["base"] == base
+        assert all(p.suffix == ".pt" for p in tmp_path.iterdir())  # the atomic writer left no temp file behind
+        for level, learner in agent.learners().items():  # every level's weights, bit for bit, and its counters
+            twin = loaded.learners()[level]
+            assert (twin.env_steps, twin.updates) == (learner.env_steps, learner.updates)
+            for key, value in learner.online.state_dict().items():
+                assert torch.equal(value, twin.online.state_dict()[key]), (base, level, key)
         core = GridCore(task, 4, seed=3)
         obs = core.reset()
         loaded.begin_episodes(core, np.arange(4))
@@ -263,6 +272,28 @@ def test_checkpoint_round_trip_and_layout_mismatch(tmp_path):
             load_agent(path, TaskConfig(map="mahan", global_pool=5))
         with pytest.raises(CheckpointLayoutError, match="observation 'local'"):
             load_agent(path, TaskConfig(map="urban", local_size=9))
+
+
+def test_agents_name_their_learners_busiest_first():
+    hierarchy = make_agent("hrgl")
+    assert list(hierarchy.learners()) == ["low", "high"]
+    assert hierarchy.learners()["low"] is hierarchy.low and hierarchy.learners()["high"] is hierarchy.high
+    flat = make_agent("flat")
+    assert list(flat.learners().values()) == [flat.dqn]
+    assert isinstance(hierarchy, LearningAgent) and isinstance(flat, LearningAgent)
+    assert not isinstance(RandomPolicy(), LearningAgent)
+
+
+def test_option_bookkeeping_is_kept_per_state_and_released_with_it():
+    agent = make_agent("hrl")
+    train_core, eval_core = tiny_core(2), tiny_core(2)
+    assert agent.option_state(train_core) is agent.option_state(train_core)
+    released = weakref.ref(agent.option_state(eval_core))
+    assert released() is not agent.option_state(train_core)
+    del eval_core
+    gc.collect()
+    assert released() is None  # a finished evaluation core's bookkeeping goes with it
+    assert agent.option_state(tiny_core(3)).n == 3
 
 
 def test_hierarchy_config_rejects_bad_values():

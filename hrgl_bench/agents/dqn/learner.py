@@ -116,18 +116,6 @@ class DQNConfig:
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> DQNConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown DQNConfig field(s): {unknown}")
-        return cls(**data)
-
-
-# Fields that change the Q-network's parameter shapes; weights cannot move across them.
-ARCHITECTURE_FIELDS: tuple[str, ...] = ("hidden_sizes", "encoder", "conv_channels")
-
 
 def _derived_seeds(seed: int, count: int) -> list[int]:
     """Independent child seeds, so init, exploration and sampling are separate streams."""
