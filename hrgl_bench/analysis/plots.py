@@ -19,6 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hrgl_bench.agents.registry import COLOURS as METHOD_COLOURS  # noqa: E402
+from hrgl_bench.agents.registry import REFERENCE_POLICIES  # noqa: E402
 from hrgl_bench.analysis.runs import JobRecord, SuiteResults  # noqa: E402
 from hrgl_bench.analysis.stats import curve_band, iqm  # noqa: E402
 from hrgl_bench.analysis.tables import build_table, suite_metrics  # noqa: E402
@@ -63,7 +64,7 @@ def plot_learning_curves(suite: SuiteResults, metric_key: str, title: str, path:
     for index, meta in enumerate(_method_meta(suite)):
         jobs = _jobs_of(suite, meta["name"])
         colour = _colour(meta, index)
-        if meta["base"] in ("greedy", "boustrophedon", "random"):
+        if meta["base"] in REFERENCE_POLICIES:
             level = float(iqm(np.array([j.final["final"][metric_key] for j in jobs])))
             ax.axhline(level, color=colour, linestyle="--", linewidth=1.2, label=f"{meta['label']} (reference)")
             continue

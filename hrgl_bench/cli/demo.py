@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from hrgl_bench.agents.planners import make_reference_policy
+from hrgl_bench.agents.registry import REFERENCE_POLICIES
 from hrgl_bench.cli.args import MAP_HELP, add_map_options, map_task, non_negative_int
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.grid.render import render_map_rgb, save_png
@@ -14,7 +15,8 @@ from hrgl_bench.experiment.evaluate import run_episodes
 
 def add_arguments(demo: argparse.ArgumentParser) -> None:
     demo.add_argument("--map", default="urban", help=MAP_HELP + " (default: urban)")
-    demo.add_argument("--policy", default="greedy", help="greedy, boustrophedon or random (default: greedy)")
+    demo.add_argument("--policy", default=REFERENCE_POLICIES[0],
+                      help=f"{', '.join(REFERENCE_POLICIES)} (default: {REFERENCE_POLICIES[0]})")
     demo.add_argument("--seed", type=non_negative_int, default=0, help="episode seed (default: 0)")
     demo.add_argument("--out", default=None, help="PNG to write (default: demo-output/<map name>.png)")
     add_map_options(demo)
