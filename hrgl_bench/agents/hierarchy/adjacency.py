@@ -35,6 +35,7 @@ from torch import nn
 from hrgl_bench.agents.dqn.networks import build_mlp
 from hrgl_bench.maps.graph import UNREACHABLE, bfs_distances
 from hrgl_bench.maps.gridmap import GridMap, cell_of
+from hrgl_bench.typed import check_fields
 
 Shape = tuple[int, int]
 Trajectories = np.ndarray | Sequence[np.ndarray]
@@ -67,8 +68,6 @@ class AdjacencyConfig:
     seed: int = 0  # seeds the network's initialisation and the pair sampling
 
     def __post_init__(self) -> None:
-        from hrgl_bench.typed import check_fields
-
         check_fields(self)
         if not 0 < self.delta_pos < self.delta_neg:
             raise ValueError(f"need 0 < delta_pos < delta_neg, got {self.delta_pos} and {self.delta_neg}")
