@@ -5,11 +5,18 @@ from __future__ import annotations
 
 import torch
 
+from hrgl_bench.cpu_kernels import check_kernels, kernel_choice
+from hrgl_bench.cpu_kernels import machine_record as cpu_machine_record
+
 DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda")
 
 
-def configure_torch(threads: int | None = None) -> int:
+def configure_torch(threads: int | None = None, device: str = "cpu") -> int:
     """Sets up torch for a training or benchmark process and returns the intra-op thread count in effect.
+
+    CPU kernels: the portable pin of :mod:`hrgl_bench.cpu_kernels` must be in effect (KernelPinError otherwise),
+    and oneDNN is turned off under it. On a CUDA ``device`` deterministic algorithms are required, so a rerun on
+    the same GPU model repeats; across GPU models results may differ.
 
     Threads (default 1): benchmark runs are many small-batch jobs side by side; one thread each avoids
     oversubscribing the cores, and fixing the count keeps CPU reductions, hence results, reproducible.
@@ -25,7 +32,17 @@ def configure_torch(threads: int | None = None) -> int:
         raise ValueError(f"thread count must be >= 1, got {count}")
     torch.set_num_threads(count)
     torch.set_flush_denormal(True)  # False (and a no-op) on a CPU without FTZ/DAZ
+    check_kernels(torch.backends.cpu.get_cpu_capability())
+    if kernel_choice() == "portable":
+        torch.backends.mkldnn.enabled = False  # oneDNN has no reproducible mode (see hrgl_bench.cpu_kernels)
+    if device.startswith("cuda"):
+        torch.use_deterministic_algorithms(True)  # with CUBLAS_WORKSPACE_CONFIG, set by the pin
     return torch.get_num_threads()
+
+
+def machine_record(device: str = "cpu") -> dict[str, str]:
+    """Where this process runs (CPU, kernels in effect, package versions, device), for a job's final.json."""
+    return cpu_machine_record(torch.backends.cpu.get_cpu_capability(), device).to_dict()
 
 
 def resolve_device(name: str) -> str:

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from hrgl_bench.compute import configure_torch, resolve_device
-from hrgl_bench.runner.executor import _limit_threads
+from hrgl_bench.runner.executor import _set_up_torch
 
 
 @pytest.fixture(autouse=True)
@@ -50,8 +50,11 @@ def test_configure_torch_flushes_the_subnormal_adam_moments_of_dead_inputs(flush
 
 def test_every_job_process_flushes_subnormals():
     torch.set_flush_denormal(False)
-    _limit_threads(1)
+    machine = _set_up_torch(1, "cpu")
     assert (torch.tensor([1e-39]) * 1.0).item() == 0.0
+    assert machine["kernels"] == "portable" and machine["torch_capability"] == "AVX2"
+    assert not torch.backends.mkldnn.enabled  # the pin turns oneDNN off
+    torch.backends.mkldnn.enabled = True
 
 
 def test_devices_resolve_and_bad_ones_are_named():

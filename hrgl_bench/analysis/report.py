@@ -21,7 +21,15 @@ from pathlib import Path
 from typing import Any
 
 from hrgl_bench.analysis.runs import load_run
-from hrgl_bench.analysis.tables import MIN_TRIMMED_RUNS, MethodRow, Metric, MetricSummary, SuiteTable, build_tables
+from hrgl_bench.analysis.tables import (
+    MIN_TRIMMED_RUNS,
+    MethodRow,
+    Metric,
+    MetricSummary,
+    SuiteTable,
+    build_tables,
+    separated_pairs,
+)
 from hrgl_bench.storage import atomic_write_json, atomic_write_text, write_or_raise
 
 REPORT_DIR = "report"
@@ -73,6 +81,21 @@ def paper_line(meta: dict[str, Any]) -> str:
     return f"Paper ({paper['source']}): " + "; ".join(parts) + "."
 
 
+def separation_line(table: SuiteTable, key: str = "coverage") -> str:
+    """What the intervals of final coverage separate, in words, and which rows they leave unordered."""
+    pairs = separated_pairs(table.rows, key)
+    labelled = [r for r in table.rows if r.seeds]
+    ordered = {(a, b) for a, below in pairs for b in below}
+    tied = [r.label for r in labelled
+            if any((r.label, o.label) not in ordered and (o.label, r.label) not in ordered
+                   for o in labelled if o is not r)]
+    claims = "; ".join(f"{a} > {', '.join(below)}" for a, below in pairs) or "none"
+    line = f"Final coverage, orderings the 95% intervals separate: {claims}."
+    if tied:
+        line += f" Not separated from at least one other row: {', '.join(tied)}."
+    return line
+
+
 def table_markdown(table: SuiteTable) -> str:
     meta = table.meta
     title = f"### {table.suite}: {meta.get('description') or table.suite}"
@@ -99,6 +122,13 @@ def table_markdown(table: SuiteTable) -> str:
               f"over its final-evaluation episodes. Steps to {milestone:.0%}: an episode that never reaches "
               f"{milestone:.0%} coverage counts as the max steps ({meta['max_steps']}).{ceiling}",
               paper_line(meta)]
+    if any(r.seeds for r in table.rows) and any(m.key == "coverage" for m in table.metrics):
+        lines.append(separation_line(table))
+    if len(table.setups) > 1:
+        lines.append(f"The jobs of this table ran on {len(table.setups)} set-ups that can give different numbers "
+                     "for the same seeds: " + "; ".join(table.setups) + ".")
+    elif table.setups:
+        lines.append(f"Set-up of every job: {table.setups[0]}.")
     few = [r.label for r in table.rows if 0 < len(r.seeds) < MIN_TRIMMED_RUNS]
     if few:
         lines.append(f"With fewer than {MIN_TRIMMED_RUNS} seeds the interquartile mean trims nothing and is the plain "

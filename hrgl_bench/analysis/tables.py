@@ -13,6 +13,7 @@ import numpy as np
 
 from hrgl_bench.analysis.runs import JobRecord, RunResults, SuiteResults
 from hrgl_bench.analysis.stats import TRIM, Interval, bootstrap_interval, iqm
+from hrgl_bench.cpu_kernels import MachineRecord
 from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.experiment.evaluate import arrival_key
 
@@ -70,6 +71,9 @@ class SuiteTable:
     rows: list[MethodRow]
     incomplete: list[str] = field(default_factory=list)
     budget: dict[str, Any] = field(default_factory=dict)
+    setups: list[str] = field(default_factory=list)
+    """One line per distinct set-up the jobs ran on (:meth:`MachineRecord.setup_key`): more than one means the
+    table mixes numbers that may differ by set-up alone."""
 
     @property
     def milestone(self) -> float:
@@ -103,7 +107,37 @@ def build_table(suite: SuiteResults, profile: str) -> SuiteTable:
     pretrained = {int(j.final["pretrained_low"]["env_steps"]) for j in suite.jobs if j.final.get("pretrained_low")}
     if pretrained:
         budget["pretrained_low_steps"] = max(pretrained)
-    return SuiteTable(suite.name, suite.meta, profile, metrics, rows, suite.incomplete, budget)
+    return SuiteTable(suite.name, suite.meta, profile, metrics, rows, suite.incomplete, budget,
+                      job_setups(suite.jobs))
+
+
+def job_setups(jobs: list[JobRecord]) -> list[str]:
+    """The distinct set-ups of ``jobs``, each described once (jobs from before machines were recorded: one line)."""
+    described: dict[tuple[str, ...], str] = {}
+    for job in jobs:
+        record = job.final.get("machine")
+        if not record:
+            described.setdefault(("unrecorded",), "not recorded (a job from before set-ups were recorded)")
+            continue
+        machine = MachineRecord(**record)
+        described.setdefault(machine.setup_key(), (
+            f"{machine.kernels} kernels (torch {machine.torch_capability}, MKL {machine.mkl_cbwr}, numpy "
+            f"{machine.numpy_dispatch}), torch {machine.torch}, numpy {machine.numpy}, mujoco {machine.mujoco}, "
+            f"python {machine.python}, {machine.device}, on {machine.cpu_model} ({machine.cpu_isa})"))
+    return list(described.values())
+
+
+def separated_pairs(rows: list[MethodRow], key: str = "coverage") -> list[tuple[str, list[str]]]:
+    """For each row, the rows whose 95% interval of ``key`` lies wholly below its own: the orderings the table
+    can claim (rows with no such row are left out)."""
+    ranked = sorted((r for r in rows if r.seeds), key=lambda r: -r.metrics[key].interval.point)
+    out = []
+    for row in ranked:
+        low = row.metrics[key].interval.low
+        below = [other.label for other in ranked if other is not row and other.metrics[key].interval.high < low]
+        if below:
+            out.append((row.label, below))
+    return out
 
 
 def _mark_ceiling(rows: list[MethodRow]) -> None:

@@ -92,15 +92,17 @@ def _resolve(dotted: str) -> Callable:
     return getattr(importlib.import_module(module), name)
 
 
-def _limit_threads(threads: int) -> None:
+def _set_up_torch(threads: int, device: str) -> dict[str, str]:
+    """torch's threads and pinned kernels for this worker; returns where the job runs (for its final.json)."""
     import torch
 
-    from hrgl_bench.compute import configure_torch
+    from hrgl_bench.compute import configure_torch, machine_record
 
-    configure_torch(threads)
+    configure_torch(threads, device)
     # A reused worker has set it already; the first setting stays.
     with contextlib.suppress(RuntimeError):
         torch.set_num_interop_threads(threads)
+    return machine_record(device)
 
 
 def execute_job(task: JobTask, emit: Emit) -> JobResult:
@@ -115,7 +117,7 @@ def execute_job(task: JobTask, emit: Emit) -> JobResult:
     except OSError as exc:
         return JobResult(task.job_id, "unwritable", message=f"{paths.root}: {exc.strerror or exc}")
     try:
-        _limit_threads(task.threads)
+        machine = _set_up_torch(task.threads, task.device)
         job = _resolve(task.job_function)
         total = spec.train.total_env_steps
 
@@ -124,7 +126,7 @@ def execute_job(task: JobTask, emit: Emit) -> JobResult:
 
         checkpoint = paths.checkpoint
         outcome = job(spec, checkpoint, on_point, device=task.device)
-        res.write_job_outcome(paths, spec, outcome)
+        res.write_job_outcome(paths, spec, outcome, machine)
     except Exception as exc:  # a job's failure is data: record it and let the other jobs go on
         trace = traceback.format_exc()
         if storage.is_write_error(exc):

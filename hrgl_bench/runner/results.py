@@ -209,14 +209,17 @@ def _csv(rows: list[dict[str, Any]], first: tuple[str, ...], sort_rest: bool = F
     return buffer.getvalue()
 
 
-def write_job_outcome(paths: JobPaths, spec: JobSpec, outcome: JobOutcome) -> None:
-    """Write the job's results, then the marker that makes the directory complete."""
+def write_job_outcome(paths: JobPaths, spec: JobSpec, outcome: JobOutcome,
+                      machine: dict[str, str] | None = None) -> None:
+    """Write the job's results, then the marker that makes the directory complete. ``machine``: where the job
+    ran (:func:`hrgl_bench.cpu_kernels.machine_record`), kept in final.json so a report can tell set-ups apart."""
     rows = curve_rows(outcome)
     atomic_write_json(paths.curve_json, rows)
     atomic_write_text(paths.curve_csv, _curve_csv(rows))
     atomic_write_json(paths.final, {"final": outcome.final, "wall_time": outcome.wall_time,
                                     "env_steps": outcome.env_steps, "gradient_updates": outcome.gradient_updates,
-                                    "episodes": spec.final_episodes, "pretrained_low": outcome.pretrained})
+                                    "episodes": spec.final_episodes, "pretrained_low": outcome.pretrained,
+                                    "machine": machine})
     atomic_write_json(paths.trajectory, [list(map(int, rc)) for rc in outcome.trajectory])
     atomic_write_text(paths.episodes, _csv(outcome.episodes, first=()))
     names = ["config.json", "curve.json", "curve.csv", "final.json", "trajectory.json", "episodes.csv"]
