@@ -329,7 +329,7 @@ class CallResult:
 
 
 def _execute_call(call: Call, emit: Emit) -> CallResult:
-    _limit_threads(call.threads)
+    _set_up_torch(call.threads, "cpu")
     try:
         return CallResult(call.index, call.function(call.item))
     except Exception as exc:  # the driver re-raises it: a call's error is the caller's, not the pool's
