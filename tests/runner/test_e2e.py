@@ -176,9 +176,12 @@ def test_resume_with_another_profile_is_refused(smoke_run):
 
 
 def test_resume_with_another_configuration_is_refused(smoke_run, tmp_path):
-    text = (ROOT / "suites" / "urban.toml").read_text()
+    # The smoke budget lives in the shared layer: change it in a copy beside a copy of the suite.
+    shared = (ROOT / "suites" / "_shared.toml").read_text()
+    assert "total_env_steps = 400\n" in shared
+    (tmp_path / "_shared.toml").write_text(shared.replace("total_env_steps = 400\n", "total_env_steps = 500\n", 1))
     changed = tmp_path / "urban.toml"
-    changed.write_text(text.replace("total_env_steps = 400\n", "total_env_steps = 500\n", 1))
+    changed.write_text((ROOT / "suites" / "urban.toml").read_text())
     proc = cli("run", "--suite", str(changed), "--profile", "smoke", "--seeds", "2", "--out", str(smoke_run.out),
                "--resume")
     assert proc.returncode == 2
