@@ -40,7 +40,9 @@ hidden_sizes = [256, 256]
 exploration = "boltzmann"
 temperature = 0.1
 [methods.flat]
-[profiles.smoke]
+"""
+# The runner asks for every profile; all four get the same budget, with an update every env step.
+BUDGET = """
 total_env_steps = 1500
 num_envs = 4
 eval_every = 1500
@@ -48,28 +50,8 @@ eval_episodes = 2
 eval_envs = 2
 final_episodes = 4
 learner = { learning_starts = 64, train_every = 1 }
-[profiles.quick]
-total_env_steps = 1500
-num_envs = 4
-eval_every = 1500
-eval_episodes = 2
-eval_envs = 2
-final_episodes = 4
-[profiles.standard]
-total_env_steps = 1500
-num_envs = 4
-eval_every = 1500
-eval_episodes = 2
-eval_envs = 2
-final_episodes = 4
-[profiles.paper]
-total_env_steps = 1500
-num_envs = 4
-eval_every = 1500
-eval_episodes = 2
-eval_envs = 2
-final_episodes = 4
 """
+SUITE += "".join(f"[profiles.{name}]{BUDGET}" for name in ("smoke", "quick", "standard", "paper"))
 
 MACHINES = {
     "scalar torch, MKL's SSE2 branch": {"ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "COMPATIBLE"},
