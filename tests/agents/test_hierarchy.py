@@ -333,3 +333,21 @@ def test_evaluation_re_decides_on_arrival_or_after_k_steps_without_observe():
     log = run_episodes(agent, tiny_core(1), 1)
     steps = int(log.records[0]["steps"])
     assert sum(calls) >= steps // 3  # a decision at least every k = 3 steps
+
+
+# --- HRGL's dynamic goal ----------------------------------------------------------------------------------
+
+def test_the_dynamic_goal_lies_in_the_uncovered_component_it_was_drawn_from():
+    # A C-shaped uncovered component on the 4x5 global grid: its centroid (1.5, 1.67) falls in the C's hole,
+    # and so do its floor (1, 1) and its rounding (2, 2). The goal must be a block that holds targets.
+    agent = make_agent("hrgl")
+    targets = np.zeros(agent.subgoals.global_shape, dtype=np.float32)
+    targets[0, :] = targets[3, :] = 0.5
+    targets[1:3, 0] = 0.5
+    block = agent.dynamic_goal_block(targets, cell=0)
+    assert block is not None
+    row, col = divmod(block, agent.subgoals.global_shape[1])
+    assert targets[row, col] > 0, (row, col)
+    # Of the component's blocks, the one nearest the centroid (ties: row-major order).
+    assert (row, col) == (0, 2)
+    assert agent.dynamic_goal_block(np.zeros_like(targets), cell=0) is None

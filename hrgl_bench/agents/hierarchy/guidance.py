@@ -139,6 +139,20 @@ class Guidance:
         self._coverage_landmarks = visited[lm.farthest_point_sampling(points, k, start=0)]
         self._landmarks_at = steps
 
+    def dynamic_goal_block(self, global_targets: np.ndarray, cell: int) -> int | None:
+        """The dynamic goal's global block (a subgoal index) for a UAV at flat ``cell``, from the pooled target
+        map ``global_targets`` (gh, gw); None when no target is left uncovered.
+
+        The component's centroid is snapped to the component's block nearest to it: a centroid can fall
+        outside a non-convex component, and flooring it (as before) put Mahan's goal in a block with no
+        targets, six steps from the north pad."""
+        w, pool = self.shape[1], self.subgoals.pool
+        goal = lm.dynamic_goal(global_targets, strategy=self.config.landmarks.goal_strategy,
+                               position=(cell // w / pool, cell % w / pool), snap_to_component=True)
+        if goal is None:
+            return None
+        return int(round(goal[0])) * self.subgoals.global_shape[1] + int(round(goal[1]))
+
     def _pseudo_landmarks(self, rows: np.ndarray, pos: np.ndarray, high_obs: dict[str, np.ndarray],
                           state: GridState, ctx: OptionState) -> np.ndarray:
         """Per deciding env, the pseudo-landmark in normalised (row, col), or NaN without guidance."""
@@ -150,13 +164,10 @@ class Guidance:
         pool = self.subgoals.pool
         coverage = state.coverage
         for j, (env, cell) in enumerate(zip(rows.tolist(), pos.tolist(), strict=True)):
-            goal = lm.dynamic_goal(high_obs["global"][j, 3], strategy=cfg.goal_strategy,
-                                   position=(cell // w / pool, cell % w / pool))
-            if goal is None:
+            block = self.dynamic_goal_block(high_obs["global"][j, 3], cell)
+            if block is None:
                 continue
-            gr = min(int(goal[0]), self.subgoals.global_shape[0] - 1)
-            gc = min(int(goal[1]), self.subgoals.global_shape[1] - 1)
-            goal_cell = int(self.subgoals.cells[gr * self.subgoals.global_shape[1] + gc])
+            goal_cell = int(self.subgoals.cells[block])
             nodes = [cell]
             if cfg.use_coverage:
                 nodes += self._coverage_landmarks.tolist()
