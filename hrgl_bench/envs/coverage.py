@@ -191,6 +191,10 @@ class CoverageTracker:
         rows = np.asarray(envs).reshape(-1, *([1] * (cells.ndim - 1)))
         return self.uncovered[rows, cells].sum(axis=-1)
 
+    def is_target(self, cells: np.ndarray) -> np.ndarray:
+        """(N,) bool: whether env i's flat cell ``cells[i]`` is one of its episode's targets (covered or not)."""
+        return self.targets[np.arange(len(cells)), self.layout.flat_to_padded(cells)]
+
     def block_has_uncovered(self, cells: np.ndarray) -> np.ndarray:
         """(N,) bool: whether env i's pooled block around its flat cell ``cells[i]`` still holds uncovered targets."""
         blocks = self.block_ids[self.layout.flat_to_padded(cells)]

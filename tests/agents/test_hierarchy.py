@@ -351,3 +351,27 @@ def test_the_dynamic_goal_lies_in_the_uncovered_component_it_was_drawn_from():
     # Of the component's blocks, the one nearest the centroid (ties: row-major order).
     assert (row, col) == (0, 2)
     assert agent.dynamic_goal_block(np.zeros_like(targets), cell=0) is None
+
+
+def test_target_landmarks_outlive_the_episode_and_serve_every_core():
+    # HIGL keeps one novelty queue for the whole run. Before, each env's queue was cleared when its episode
+    # began, and a new core (every evaluation) started with empty queues, so greedy evaluation never planned
+    # over a target landmark.
+    agent = make_agent("hrgl")
+    train(agent, TINY_TASK, TrainConfig(total_env_steps=1200, num_envs=4, eval_every=10_000, eval_episodes=1),
+          gmap=parse_map_text(TINY))
+    core = tiny_core(2, seed=5)
+    core.reset()
+    agent.begin_episodes(core, np.arange(2))
+    coverage_count = len(agent._coverage_landmarks)
+    queued = agent._target_queue.cells
+    assert len(queued) > 0
+    # The queue holds target cells only, and training's offers reached it from every env.
+    assert core.coverage.targets[0, core.coverage.layout.flat_to_padded(queued)].all()
+    for env in range(2):
+        targets = agent.current_landmarks(core, env)[coverage_count:]
+        # Only landmarks whose block still holds uncovered targets in this env's episode are planned over,
+        # best first, at most target_landmarks of them.
+        open_blocks = core.coverage.uncovered_blocks(env)
+        expected = queued[open_blocks[queued]][: agent.config.landmarks.target_landmarks]
+        assert len(expected) > 0 and targets.tolist() == expected.tolist(), env

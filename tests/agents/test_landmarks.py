@@ -105,17 +105,28 @@ def test_queue_order_size_eviction_and_duplicates():
     assert queue.top(2).tolist() == [7, 10] and queue.top(10).tolist() == [7, 10, 12]
 
 
-def test_queue_drops_covered_cells():
+def test_queue_filters_without_forgetting_and_rescores():
     queue = TargetLandmarkQueue(4)
     queue.offer([3, 8, 1, 6], [0.4, 0.3, 0.2, 0.1])
     uncovered = np.ones(9, dtype=bool)
     uncovered[[8, 6]] = False
-    assert queue.drop_covered(uncovered) == 2
-    assert queue.cells.tolist() == [3, 1] and len(queue) == 2
-    queue.offer([2], [0.01])  # room again: even a weak candidate enters
-    assert queue.top(4).tolist() == [3, 1, 2]
+    # One env's episode sees only its still-uncovered entries; the run-wide queue keeps them all.
+    assert queue.top_where(uncovered, 4).tolist() == [3, 1]
+    assert queue.top_where(uncovered, 1).tolist() == [3]
+    assert queue.cells.tolist() == [3, 8, 1, 6]
+    # New novelty (in cells order) re-ranks: 3 has been visited since, 6 has not.
+    queue.rescore([0.05, 0.3, 0.2, 0.5])
+    assert queue.cells.tolist() == [6, 8, 1, 3]
+    np.testing.assert_allclose(queue.scores, [0.5, 0.3, 0.2, 0.05])
+    with pytest.raises(ValueError, match="outside the 5-cell mask"):
+        queue.top_where(np.ones(5, dtype=bool), 2)
+    with pytest.raises(ValueError, match="4 finite scores"):
+        queue.rescore([0.1, 0.2])
     with pytest.raises(ValueError, match="finite"):
         queue.offer([4], [float("nan")])
+    restored = TargetLandmarkQueue(4)
+    restored.load_state_dict(queue.state_dict())
+    assert restored.cells.tolist() == queue.cells.tolist()
 
 
 # --- dynamic goal ---------------------------------------------------------------------------------------------

@@ -153,7 +153,7 @@ def test_the_target_landmark_switch_adds_or_removes_the_queue_from_planning(use_
     agent.begin_episodes(core, np.arange(1))
     ctx = agent.option_state(core)
     target_cells = np.flatnonzero(core.map.target.reshape(-1))[:3]
-    ctx.queues[0].offer(target_cells, np.array([3.0, 2.0, 1.0]))
+    agent._target_queue.offer(target_cells, np.array([3.0, 2.0, 1.0]))
     shown = agent.current_landmarks(core)
     assert sorted(shown.tolist()) == (sorted(target_cells.tolist()) if use_target else [])
     planned = []

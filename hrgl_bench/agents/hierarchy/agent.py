@@ -13,8 +13,9 @@
   ``pi(g|s) = softmax(Q(s, .) / T)``, the loss ``L_adj = E_s sum_g pi(g|s) max(0, ||psi(s) - psi(g)|| - eps)``.
   A DDQN has no actor to penalise, so this is our formulation of the paper's adjacency constraint; the
   ``hard`` mode masks non-adjacent subgoals instead (an ablation).
-* **HRGL** adds coverage landmarks (farthest point sampling over visited cells), target landmarks (an RND
-  novelty queue of states in uncovered target blocks), the dynamic goal (the largest uncovered component
+* **HRGL** adds coverage landmarks (farthest point sampling over visited cells), target landmarks (one RND
+  novelty queue for the run of visited target cells, each episode planning over those still uncovered in it), the
+  dynamic goal (the largest uncovered component
   of the pooled target map), a Dijkstra plan over psi-distances whose first landmark gives a pseudo-
   landmark, and ``L_lm`` of the same hinge form toward it. The pseudo-landmark is computed when the high
   level decides and stored beside its transition, so each update reuses it rather than replanning.
@@ -97,6 +98,9 @@ class HierarchicalAgent(Guidance):
                     if config.uses_landmarks else None)
         self._coverage_landmarks = np.empty(0, dtype=np.int64)
         self._rnd_cells: list[np.ndarray] = []  # visited cells awaiting the next RND update
+        # One target-landmark queue for the whole run, as HIGL keeps it: training offers to it, every env and
+        # every core (evaluation included) plans over its entries still uncovered in that env's episode.
+        self._target_queue = lm.TargetLandmarkQueue(config.landmarks.queue_size) if config.uses_landmarks else None
         self._landmarks_at = -1
         self.last_metrics: dict[str, float] = {}
 
@@ -123,10 +127,7 @@ class HierarchicalAgent(Guidance):
         return ctx
 
     def _new_option_state(self, state: GridState) -> OptionState:
-        ctx = OptionState(state.num_envs, self.high_spec, state.config.battery_range[1] + 2)
-        if self.config.uses_landmarks:
-            ctx.queues = [lm.TargetLandmarkQueue(self.config.landmarks.queue_size) for _ in range(state.num_envs)]
-        return ctx
+        return OptionState(state.num_envs, self.high_spec, state.config.battery_range[1] + 2)
 
     def begin_episodes(self, state: GridState, envs: np.ndarray) -> None:
         ctx = self.option_state(state)
@@ -139,9 +140,6 @@ class HierarchicalAgent(Guidance):
         ctx.length[envs] = 1
         if ctx.hindsight is not None:
             ctx.hindsight.count[envs] = 0
-        for i in np.asarray(envs).tolist():
-            if ctx.queues:
-                ctx.queues[i].clear()
 
     # ------------------------------------------------------------------ acting
 
@@ -313,7 +311,7 @@ class HierarchicalAgent(Guidance):
         ended |= ~ctx.returning & (arrived | (ctx.option_steps >= self.config.subgoal_horizon))
         self._record_trajectories(ctx, pos, result)
         if self.rnd is not None:
-            self._offer_target_states(ctx, pos, state)
+            self._offer_target_states(pos, state)
         if ended.any():
             finished = np.flatnonzero(ended)
             if self.config.hindsight:
@@ -421,9 +419,8 @@ class HierarchicalAgent(Guidance):
             return np.empty(0, dtype=np.int64)
         cfg = self.config.landmarks
         cells = [self._coverage_landmarks] if cfg.use_coverage else []
-        ctx = self.option_state(state)
-        if cfg.use_target and ctx.queues:
-            cells.append(ctx.queues[env].top(cfg.target_landmarks))
+        if cfg.use_target:
+            cells.append(self._target_queue.top_where(state.coverage.uncovered_blocks(env), cfg.target_landmarks))
         return np.concatenate(cells).astype(np.int64) if cells else np.empty(0, dtype=np.int64)
 
     # ------------------------------------------------------------------ state
@@ -444,7 +441,8 @@ class HierarchicalAgent(Guidance):
             state["adjacency"] = self.adjacency.state_dict()
         if self.rnd is not None:
             state["rnd"] = {"module": self.rnd.state_dict(), "optimizer": self.rnd.optimizer.state_dict(),
-                            "pending": [c.copy() for c in self._rnd_cells]}
+                            "pending": [c.copy() for c in self._rnd_cells],
+                            "target_queue": self._target_queue.state_dict()}
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -459,3 +457,5 @@ class HierarchicalAgent(Guidance):
             self.rnd.load_state_dict(state["rnd"]["module"])
             self.rnd.optimizer.load_state_dict(state["rnd"]["optimizer"])
             self._rnd_cells = [np.asarray(c, dtype=np.int64) for c in state["rnd"].get("pending", [])]
+            if "target_queue" in state["rnd"]:  # checkpoints written before the queue was run-wide have none
+                self._target_queue.load_state_dict(state["rnd"]["target_queue"])

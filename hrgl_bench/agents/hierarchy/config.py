@@ -32,7 +32,7 @@ class LandmarkConfig:
     target_landmarks: int = 10
     """Landmarks taken from the top of the RND novelty queue."""
     queue_size: int = 50
-    """Capacity of each env's target-landmark priority queue."""
+    """Capacity of the run's target-landmark priority queue (one for the whole run, as in HIGL)."""
     use_coverage: bool = True
     """Ablation switch (paper Fig. 11): without coverage landmarks."""
     use_target: bool = True

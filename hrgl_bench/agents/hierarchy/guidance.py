@@ -1,11 +1,12 @@
 """The ACHMP and HRGL parts of :class:`~hrgl_bench.agents.hierarchy.agent.HierarchicalAgent`: the adjacency
 and landmark losses on the high level, the hard adjacency mask, and HRGL's landmarks (target states offered to
-the novelty queues, coverage landmarks, and the pseudo-landmark planned at each decision).
+the run's novelty queue, coverage landmarks, and the pseudo-landmark planned at each decision).
 
 :class:`Guidance` is mixed into the agent and reads the agent's attributes: ``config``, ``shape``, ``subgoals``,
 ``high``, ``low``, ``adjacency`` (None for HRL), ``rnd`` (None but for HRGL), the subgoal geometry ``_norm`` and
 ``_subgoal_rc``, ``_loss_battery_scale`` and ``decision_mask``; it owns the landmark state ``_pseudo_side``,
-``_coverage_landmarks``, ``_landmarks_at`` and ``_rnd_cells`` that the agent allocates and checkpoints.
+``_coverage_landmarks``, ``_landmarks_at``, ``_rnd_cells`` and ``_target_queue`` that the agent allocates
+and checkpoints.
 """
 
 from __future__ import annotations
@@ -110,18 +111,22 @@ class Guidance:
 
     # ------------------------------------------------------------------ HRGL
 
-    def _offer_target_states(self, ctx: OptionState, pos: np.ndarray, state: GridState) -> None:
-        """Offer each UAV's cell to its env's queue when its block still holds uncovered targets."""
-        inside = state.coverage.block_has_uncovered(pos)
+    def _offer_target_states(self, pos: np.ndarray, state: GridState) -> None:
+        """Offer the target cells the UAVs stand on to the run's target-landmark queue (the paper: "whenever the
+        UAV visits a new target state"); after each RND update the queue's scores are refreshed, so visited
+        cells lose their rank. Planning keeps only the entries whose block is still uncovered in the deciding
+        env's episode (:meth:`_pseudo_landmarks`): the camera sees two cells ahead, so by the time the UAV
+        stands on a target its own block is mostly covered, and a queue that took only cells of still-uncovered
+        blocks stayed empty (on a map pooled by 2, always)."""
+        inside = state.coverage.is_target(pos)
         self._rnd_cells.append(pos.copy())
         if len(self._rnd_cells) >= self.config.landmarks.rnd_update_every:
             self.rnd.update(np.concatenate(self._rnd_cells))
             self._rnd_cells = []
-        rows = np.flatnonzero(inside)
-        if len(rows):
-            novelty = self.rnd.novelty(pos[rows])
-            for i, cell, score in zip(rows.tolist(), pos[rows].tolist(), novelty.tolist(), strict=True):
-                ctx.queues[i].offer(np.array([cell]), np.array([score]))
+            if len(self._target_queue):
+                self._target_queue.rescore(self.rnd.novelty(self._target_queue.cells))
+        if inside.any():
+            self._target_queue.offer(pos[inside], self.rnd.novelty(pos[inside]))
 
     def _refresh_coverage_landmarks(self) -> None:
         cfg = self.config.landmarks
@@ -171,10 +176,8 @@ class Guidance:
             nodes = [cell]
             if cfg.use_coverage:
                 nodes += self._coverage_landmarks.tolist()
-            if cfg.use_target and ctx.queues:
-                queue = ctx.queues[env]
-                queue.drop_covered(coverage.uncovered_blocks(env))
-                nodes += [int(c) for c in queue.top(cfg.target_landmarks)]
+            if cfg.use_target:
+                nodes += self._target_queue.top_where(coverage.uncovered_blocks(env), cfg.target_landmarks).tolist()
             nodes.append(goal_cell)
             rc = np.stack(cell_of(np.array(nodes), w), axis=1).astype(np.float32)
             path = lm.plan_first_landmark(self._embed_rc(rc).numpy(), 0, len(nodes) - 1, cfg.cut_threshold)

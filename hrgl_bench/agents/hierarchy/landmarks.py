@@ -2,8 +2,9 @@
 
 * **Coverage landmarks:** greedy farthest point sampling over the cells visited so far, in psi-space
   (the paper) or in cell coordinates (HIGL's choice); the caller decides.
-* **Target landmarks:** a fixed-size priority queue of cells inside still-uncovered target areas,
-  ranked by Random Network Distillation novelty ``0.5 ||f(x) - f_hat(x)||^2``.
+* **Target landmarks:** one fixed-size priority queue for the run of the target cells the UAV visited, ranked by
+  Random Network Distillation novelty ``0.5 ||f(x) - f_hat(x)||^2``; each episode plans over the entries whose
+  block it has not yet covered.
 * **Dynamic goal:** the pooled global target map is binarised, split into 4-connected components
   (:func:`~hrgl_bench.maps.graph.connected_components`), and the centroid of the largest (the paper's
   choice) or of the nearest component is the goal.
@@ -211,22 +212,33 @@ class TargetLandmarkQueue:
         ranked = np.lexsort((all_cells, -all_scores))[:self.capacity]
         self._cells, self._scores = all_cells[ranked], all_scores[ranked]
 
-    def drop_covered(self, uncovered_mask_flat: np.ndarray) -> int:
-        """Remove entries whose cell is no longer uncovered; returns how many were removed."""
-        uncovered = np.asarray(uncovered_mask_flat, dtype=bool).reshape(-1)
-        if self._cells.size and self._cells.max() >= uncovered.size:
-            raise ValueError(f"queued cell {self._cells.max()} is outside the {uncovered.size}-cell mask")
-        keep = uncovered[self._cells]
-        self._cells, self._scores = self._cells[keep], self._scores[keep]
-        return int((~keep).sum())
-
     def top(self, k: int) -> np.ndarray:
         """The best ``min(k, len)`` cells, best first."""
         return self._cells[:max(int(k), 0)].copy()
 
-    def clear(self) -> None:
-        self._cells = np.zeros(0, dtype=np.int64)
-        self._scores = np.zeros(0, dtype=np.float64)
+    def top_where(self, allowed_flat_mask: np.ndarray, k: int) -> np.ndarray:
+        """The best ``k`` queued cells that ``allowed_flat_mask`` (one bool per flat cell) allows, best first;
+        the queue itself is left as it is (one run-wide queue serves every env's episode)."""
+        allowed = np.asarray(allowed_flat_mask, dtype=bool).reshape(-1)
+        if self._cells.size and self._cells.max() >= allowed.size:
+            raise ValueError(f"queued cell {self._cells.max()} is outside the {allowed.size}-cell mask")
+        return self._cells[allowed[self._cells]][:max(int(k), 0)].copy()
+
+    def rescore(self, novelty: np.ndarray | Sequence[float]) -> None:
+        """Replace the queued cells' scores (in :attr:`cells` order) and re-rank them: the novelty of a cell
+        falls as the RND predictor trains on it, and a stale score would keep a visited cell on top."""
+        scores = np.asarray(novelty, dtype=np.float64).reshape(-1)
+        if scores.shape != self._scores.shape or not np.isfinite(scores).all():
+            raise ValueError(f"rescore needs {self._scores.size} finite scores, got {scores.size}")
+        order = np.lexsort((self._cells, -scores))
+        self._cells, self._scores = self._cells[order], scores[order]
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        return {"cells": self._cells.copy(), "scores": self._scores.copy()}
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        self._cells = np.asarray(state["cells"], dtype=np.int64).copy()
+        self._scores = np.asarray(state["scores"], dtype=np.float64).copy()
 
 
 # --- the dynamic goal ---------------------------------------------------------------------------------------

@@ -34,7 +34,6 @@ class OptionState:
     hl_obs: dict[str, np.ndarray] = field(init=False)
     trajectory: np.ndarray = field(init=False)
     length: np.ndarray = field(init=False)
-    queues: list = field(init=False)
 
     def __post_init__(self) -> None:
         n = self.n
@@ -50,7 +49,6 @@ class OptionState:
         self.hl_obs = {k.name: np.zeros((n, *k.shape), dtype=k.dtype) for k in self.hl_spec.keys}
         self.trajectory = np.zeros((n, self.max_len), dtype=np.int64)
         self.length = np.zeros(n, dtype=np.int64)
-        self.queues = []
         self.last_low_obs: dict[str, np.ndarray] | None = None
         self.last_low_action = np.zeros(n, dtype=np.int64)
         self.scripted = np.zeros(n, dtype=bool)
