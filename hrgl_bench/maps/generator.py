@@ -314,23 +314,29 @@ def _place_landing(free: np.ndarray, street: np.ndarray, rng: np.random.Generato
     corners, pad = _pad_candidates(free, street, cfg.landing_pad_size)
     if pad == 0:
         return landing
-    placed: list[np.ndarray] = []
+    # Chebyshev gap from each corner to its nearest placed pad, kept up to date one pad at a time: recomputing
+    # it against every pad so far made big maps (256 pads on 512x512) cost O(pads^2 * corners).
+    gap: np.ndarray | None = None
     for _ in range(count):
-        if placed:
-            prev = np.array(placed)
-            # Chebyshev gap to the nearest pad; a gap of pad + 1 keeps a free ring between pads.
-            gap = np.abs(corners[:, None, :] - prev[None, :, :]).max(axis=2).min(axis=1)
+        if gap is None:
+            choices = np.arange(len(corners))
+        else:
+            # A gap of pad + 1 keeps a free ring between pads.
             ok = gap >= pad + 1
             if not ok.any():
                 break
             far = gap >= np.quantile(gap[ok], 0.8)
             choices = np.flatnonzero(ok & far)
-        else:
-            choices = np.arange(len(corners))
         r, c = corners[int(choices[rng.integers(len(choices))])]
         landing[r:r + pad, c:c + pad] = True
-        placed.append(np.array([r, c]))
+        gap = _nearer_gap(gap, corners, r, c)
     return landing
+
+
+def _nearer_gap(gap: np.ndarray | None, corners: np.ndarray, r: int, c: int) -> np.ndarray:
+    """``gap`` lowered to each corner's Chebyshev distance to the corner ``(r, c)`` where it is nearer."""
+    to_new = np.maximum(np.abs(corners[:, 0] - r), np.abs(corners[:, 1] - c))
+    return to_new if gap is None else np.minimum(gap, to_new, out=gap)
 
 
 def _place_nfz(shape: tuple[int, int], landing: np.ndarray, rng: np.random.Generator,
