@@ -30,7 +30,7 @@ from functools import lru_cache
 import numba
 import numpy as np
 
-from hrgl_bench.maps.gridmap import LINE_OF_SIGHT_RULES, GridMap, cell_of
+from hrgl_bench.maps.gridmap import LINE_OF_SIGHT_RULES, GridMap
 
 _EPS = 1e-9
 
@@ -80,21 +80,19 @@ def visibility_table(obstacle: np.ndarray, half_size: int, rule: str = "segment"
         raise ValueError(f"line_of_sight must be one of {', '.join(LINE_OF_SIGHT_RULES)}, got {rule!r}")
     h, w = obstacle.shape
     offsets = footprint_offsets(half_size)
-    rows, cols = cell_of(np.arange(h * w), w)
+    # Padding with obstacles makes an offset that leaves the map read as blocked, so no bounds test is needed,
+    # and each offset's obstacle layer is one shifted (H, W) slice instead of a gather over every cell.
     padded = np.pad(obstacle, half_size, constant_values=True)
 
     def obstacle_at(dr: int, dc: int) -> np.ndarray:
-        return padded[rows + dr + half_size, cols + dc + half_size]
+        return padded[half_size + dr:half_size + dr + h, half_size + dc:half_size + dc + w]
 
-    visible = np.empty((h * w, len(offsets)), dtype=bool)
+    blocked = np.empty((len(offsets), h, w), dtype=bool)
     for k, ((dr, dc), blockers) in enumerate(zip(offsets, blocker_offsets(half_size), strict=True)):
-        tr, tc = rows + dr, cols + dc
-        ok = (tr >= 0) & (tr < h) & (tc >= 0) & (tc < w)
-        ok &= ~obstacle_at(dr, dc)
+        np.copyto(blocked[k], obstacle_at(dr, dc))
         for br, bc in blockers:
-            ok &= ~obstacle_at(br, bc)
-        visible[:, k] = ok
-    return visible
+            blocked[k] |= obstacle_at(br, bc)
+    return np.ascontiguousarray(~blocked.reshape(len(offsets), h * w).T)
 
 
 # A walk's key packs its steps (2 bits each, after a leading 1) into an int64: up to this many steps.
@@ -239,11 +237,16 @@ def seeable_cells(gmap: GridMap, half_size: int = 2, rule: str = "segment") -> n
     """``(H, W)`` bool of the cells that some cell reachable from a landing zone can see."""
     h, w = gmap.shape
     table = cached_visibility(gmap, half_size, rule)
-    offsets = footprint_offsets(half_size)
-    reach = np.flatnonzero(gmap.reachable())
-    rows, cols = gmap.cell_of(reach)
+    reach = gmap.reachable()
     seen = np.zeros((h, w), dtype=bool)
-    for k, (dr, dc) in enumerate(offsets):
-        ok = table[reach, k]
-        seen[rows[ok] + dr, cols[ok] + dc] = True
+    for k, (dr, dc) in enumerate(footprint_offsets(half_size)):
+        # Cell (r, c) sees (r + dr, c + dc): shift its column of the table by the offset as one slice. The
+        # table never marks a cell off the map as seen, so the rows and columns the shift drops hold nothing.
+        sees = table[:, k].reshape(h, w) & reach
+        seen[_shifted(h, dr), _shifted(w, dc)] |= sees[_shifted(h, -dr), _shifted(w, -dc)]
     return seen
+
+
+def _shifted(length: int, delta: int) -> slice:
+    """The positions ``i + delta`` for the ``i`` in ``0 .. length - 1`` that keep it on the axis."""
+    return slice(max(delta, 0), length + min(delta, 0))
