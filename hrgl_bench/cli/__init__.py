@@ -47,7 +47,7 @@ COMMANDS: dict[str, Command] = {
                       "hrgl_bench.transfer.cli:add_render_parser", makes_parser=True),
     "demo": Command("roll out a reference policy on a map, print coverage, write a picture",
                     "hrgl_bench.cli.demo:add_arguments"),
-    "bench": Command("benchmarks: env and training throughput, MuJoCo, rendering, MCAP, map loading, soak",
+    "bench": Command("benchmarks: env and training throughput, MuJoCo, rendering, MCAP, making maps, soak",
                      "hrgl_bench.cli.bench:add_arguments"),
     "inspect": Command("summarise a rollout MCAP file: topics, counts, duration, metrics",
                        "hrgl_bench.cli.inspect:add_arguments"),

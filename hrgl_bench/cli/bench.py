@@ -74,6 +74,15 @@ def _map(city: argparse.ArgumentParser) -> None:
                       help="numbers of envs to build, one fresh process each (default: 1,64,1024)")
 
 
+def _generated(gen: argparse.ArgumentParser) -> None:
+    gen.add_argument("--map-size", type=positive_int, default=512, help="side of the generated map (default: 512)")
+    gen.add_argument("--seed", type=non_negative_int, default=1, help="the generator's seed (default: 1)")
+    gen.add_argument("--envs", type=positive_int, default=64, help="envs in the batched core (default: 64)")
+    gen.add_argument("--steps", type=positive_int, default=300, help="batched steps to time (default: 300)")
+    gen.add_argument("--repeats", type=positive_int, default=3,
+                     help="fresh processes per map, alternating with the reference (default: 3)")
+
+
 def _soak(soak: argparse.ArgumentParser) -> None:
     _maps(soak, SHIPPED_MAPS)
     soak.add_argument("--grid-steps", type=positive_int, default=10_000_000,
@@ -89,6 +98,7 @@ TARGETS = {
     "mcap": (_mcap, "per-step cost and size of an MCAP rollout log"),
     "quadrotor": (_quadrotor, "MuJoCo physics rate and the quadrotor env's real-time factor"),
     "map": (_map, "time and peak memory to load a big city map and build a batched core"),
+    "generated": (_generated, "time to generate a city map, build a batched core and step it, beside a text city"),
     "soak": (_soak, "invariants over millions of random steps (exit 1 on a violation)"),
 }
 """Each target: the function adding its options, and its help line."""

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from hrgl_bench.bench.env import format_rates, run_env_benchmark
+from hrgl_bench.bench.generated import format_generated_benchmark, run_generated_benchmark
 from hrgl_bench.bench.map import format_map_benchmark, run_map_benchmark
 from hrgl_bench.bench.mcap import benchmark_mcap_overhead
 from hrgl_bench.bench.quadrotor import format_quadrotor_rates, run_quadrotor_benchmark
@@ -85,6 +86,12 @@ def run_quadrotor(args: argparse.Namespace) -> int:
 def run_map(args: argparse.Namespace) -> int:
     for n in args.sizes:
         print(format_map_benchmark(run_map_benchmark(args.map_size, n)))
+    return EXIT_OK
+
+
+def run_generated(args: argparse.Namespace) -> int:
+    result = run_generated_benchmark(args.map_size, args.seed, args.envs, args.steps, args.repeats)
+    print(format_generated_benchmark(result))
     return EXIT_OK
 
 
