@@ -68,3 +68,11 @@ def summarise(log: EpisodeLog, milestones: tuple[float, ...], miss_steps: int) -
         out[arrival_key(m)] = float((steps >= 0).mean())
         out[milestone_key(m)] = float(steps_to_milestone(steps, miss_steps).mean())
     return out
+
+
+def read_diagnostics(policy: Policy, core: SteppedTask) -> dict[str, float]:
+    """The policy's mechanism diagnostics for the episodes just played on ``core``
+    (:meth:`~hrgl_bench.agents.hierarchy.agent.HierarchicalAgent.read_diagnostics`); a policy without them has
+    none."""
+    read = getattr(policy, "read_diagnostics", None)
+    return read(core) if read is not None else {}

@@ -23,7 +23,7 @@ from hrgl_bench.compute import resolve_device
 from hrgl_bench.envs.config import RewardConfig, TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.task import milestone_key
-from hrgl_bench.experiment.evaluate import run_episodes, summarise
+from hrgl_bench.experiment.evaluate import read_diagnostics, run_episodes, summarise
 from hrgl_bench.experiment.train import CurvePoint, TrainConfig, pretrain_low_level, train
 from hrgl_bench.maps.gridmap import cell_of
 from hrgl_bench.seeding import stream
@@ -64,6 +64,8 @@ class JobOutcome:
     """Every final-evaluation episode (see :func:`episode_rows`), so anyone can recompute a table."""
     pretrained: dict[str, Any] | None = None
     """The shared pretrained low level this job started from (cache key, its env steps and updates)."""
+    diagnostics: dict[str, float] = field(default_factory=dict)
+    """What the method's mechanisms did in the final episodes (:mod:`hrgl_bench.agents.hierarchy.diagnostics`)."""
 
 
 def run_job(spec: JobSpec, checkpoint_path: Path | None = None,
@@ -87,11 +89,13 @@ def run_job(spec: JobSpec, checkpoint_path: Path | None = None,
     core = GridCore(eval_task, min(10, spec.final_episodes), seed=stream(spec.seed, "final-eval"))
     log = run_episodes(agent, core, spec.final_episodes, record_trajectories=True)
     final = summarise(log, eval_task.milestones, eval_task.max_episode_steps)
+    diagnostics = read_diagnostics(agent, core)
     if not curve:
         # Classical references do not learn: their curve is flat at their final performance.
         curve = [CurvePoint(0, 0.0, final), CurvePoint(spec.train.total_env_steps, 0.0, final)]
     return JobOutcome(final, curve, time.perf_counter() - start, env_steps, updates, log.trajectories[0],
-                      episode_rows(log.records, spec.seed, core.map.shape[1], eval_task.milestones), pretrained)
+                      episode_rows(log.records, spec.seed, core.map.shape[1], eval_task.milestones), pretrained,
+                      diagnostics)
 
 
 def episode_rows(records: list[dict[str, float]], seed: int, width: int,

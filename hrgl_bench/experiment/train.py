@@ -15,7 +15,7 @@ from hrgl_bench.agents.factory import build_agent
 from hrgl_bench.agents.hierarchy.pretrain import PRETRAIN_ENVS, PRETRAIN_SEED
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore, StepResult
-from hrgl_bench.experiment.evaluate import run_episodes, summarise
+from hrgl_bench.experiment.evaluate import read_diagnostics, run_episodes, summarise
 from hrgl_bench.maps.gridmap import GridMap
 from hrgl_bench.rollout import Began, rollout
 from hrgl_bench.seeding import stream
@@ -79,7 +79,7 @@ def evaluate(agent, config: TaskConfig, episodes: int, num_envs: int, seed: int 
              gmap: GridMap | None = None) -> dict[str, float]:
     core = GridCore(config, min(num_envs, episodes), seed=seed, gmap=gmap)
     log = run_episodes(agent, core, episodes, explore=False)
-    return summarise(log, config.milestones, config.max_episode_steps)
+    return {**summarise(log, config.milestones, config.max_episode_steps), **read_diagnostics(agent, core)}
 
 
 def train(agent: LearningAgent, config: TaskConfig, train_config: TrainConfig,

@@ -219,7 +219,7 @@ def write_job_outcome(paths: JobPaths, spec: JobSpec, outcome: JobOutcome,
     atomic_write_json(paths.final, {"final": outcome.final, "wall_time": outcome.wall_time,
                                     "env_steps": outcome.env_steps, "gradient_updates": outcome.gradient_updates,
                                     "episodes": spec.final_episodes, "pretrained_low": outcome.pretrained,
-                                    "machine": machine})
+                                    "diagnostics": outcome.diagnostics, "machine": machine})
     atomic_write_json(paths.trajectory, [list(map(int, rc)) for rc in outcome.trajectory])
     atomic_write_text(paths.episodes, _csv(outcome.episodes, first=()))
     names = ["config.json", "curve.json", "curve.csv", "final.json", "trajectory.json", "episodes.csv"]

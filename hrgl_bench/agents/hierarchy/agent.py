@@ -35,6 +35,7 @@ from hrgl_bench.agents.dqn.networks import ObsSpec, subset
 from hrgl_bench.agents.hierarchy import adjacency as adj
 from hrgl_bench.agents.hierarchy import landmarks as lm
 from hrgl_bench.agents.hierarchy.config import HierarchyConfig
+from hrgl_bench.agents.hierarchy.diagnostics import DIAG_PREFIX, LOSS_KEYS, LossWindow
 from hrgl_bench.agents.hierarchy.guidance import Guidance
 from hrgl_bench.agents.hierarchy.options import OptionHistory, OptionState, OptionStore, live_envs, remaining_budget
 from hrgl_bench.agents.hierarchy.subgoals import SubgoalSpace, build_subgoal_space
@@ -103,6 +104,9 @@ class HierarchicalAgent(Guidance):
         self._target_queue = lm.TargetLandmarkQueue(config.landmarks.queue_size) if config.uses_landmarks else None
         self._landmarks_at = -1
         self.last_metrics: dict[str, float] = {}
+        losses = LOSS_KEYS[:1 + config.uses_adjacency + config.uses_landmarks]
+        self._losses = LossWindow(losses)
+        self._last_losses = {f"{DIAG_PREFIX}{key}": float("nan") for key in losses}
 
     @classmethod
     def for_task(cls, task: TaskConfig, config: HierarchyConfig, core: GridCore,
@@ -154,8 +158,9 @@ class HierarchicalAgent(Guidance):
         # Options also expire here, not only in observe(): evaluation never calls observe(), and without
         # this a greedy high level would pick one subgoal per episode.
         if expire_options:
-            ctx.needs_decision |= ~ctx.returning & ((state.pos == ctx.subgoal)
-                                                    | (ctx.acted >= self.config.subgoal_horizon))
+            expired = ~ctx.needs_decision & ~ctx.returning & ((state.pos == ctx.subgoal)
+                                                              | (ctx.acted >= self.config.subgoal_horizon))
+            self._end_options(ctx, np.flatnonzero(expired & live), state.pos, ctx.acted)
         if returns:
             # An option that reaches the return threshold ends with the flight home (and so does the episode).
             forced = ~ctx.returning & live & self.masker.must_return(state.pos, budget)
@@ -203,6 +208,13 @@ class HierarchicalAgent(Guidance):
         scores = self._prefill_rng.random(mask.shape) * mask
         return np.argmax(scores, axis=1).astype(np.int64)
 
+    def _end_options(self, ctx: OptionState, rows: np.ndarray, pos: np.ndarray, lengths: np.ndarray) -> None:
+        """Subgoal options of ``rows`` ended by arrival or by the horizon: tally them and ask for a decision."""
+        ctx.needs_decision[rows] = True
+        rows = rows[ctx.decided[rows]]
+        if len(rows):
+            ctx.tally.record_options(lengths[rows], pos[rows] == ctx.subgoal[rows], ctx.decision_distance[rows])
+
     def _begin_return(self, ctx: OptionState, rows: np.ndarray, pos: np.ndarray) -> None:
         """Switch ``rows`` to the flight home inside their current option (no new high-level decision)."""
         ctx.returning[rows] = True
@@ -215,6 +227,9 @@ class HierarchicalAgent(Guidance):
         pos = state.pos[rows]
         target = self.subgoals.cells[np.minimum(choice, self.subgoals.num_subgoals - 1)]
         ctx.subgoal[rows] = np.where(land, self.subgoals.nearest_landing[pos], target)
+        distance = self._subgoal_dist[np.minimum(choice, self.subgoals.num_subgoals - 1), pos].astype(np.int64)
+        ctx.decision_distance[rows] = np.where(land, -1, distance)
+        ctx.tally.record_decisions(distance[~land])
         ctx.hl_action[rows] = choice
         ctx.returning[rows] = land
         ctx.option_steps[rows] = 0
@@ -307,8 +322,10 @@ class HierarchicalAgent(Guidance):
         gamma = self.high.config.gamma
         ctx.option_return += (gamma ** ctx.option_steps) * result.reward
         ctx.option_steps += 1
-        ended = result.terminated | result.truncated
-        ended |= ~ctx.returning & (arrived | (ctx.option_steps >= self.config.subgoal_horizon))
+        episode_over = result.terminated | result.truncated
+        expired = ~ctx.returning & ~episode_over & (arrived | (ctx.option_steps >= self.config.subgoal_horizon))
+        self._end_options(ctx, np.flatnonzero(expired), pos, ctx.option_steps)
+        ended = episode_over | expired
         self._record_trajectories(ctx, pos, result)
         if self.rnd is not None:
             self._offer_target_states(pos, state)
@@ -398,9 +415,37 @@ class HierarchicalAgent(Guidance):
         high = self.high.maybe_update(self._high_extra_loss if self.config.uses_adjacency else None)
         if high:
             metrics.update({f"high/{k}": v for k, v in high.items()})
+            self._losses.add(high)
         if metrics:
             self.last_metrics = metrics
         return metrics or None
+
+    # ------------------------------------------------------------------ diagnostics
+
+    def read_diagnostics(self, state: GridState) -> dict[str, float]:
+        """What the mechanisms did in the episodes played on ``state`` (an evaluation core): the keys of
+        :mod:`~hrgl_bench.agents.hierarchy.diagnostics`, the high level's losses since the previous read (the
+        latest window's again when no update came in between), and psi's balanced accuracy now. The same keys
+        at every call, NaN where nothing was measured."""
+        ctx = self.option_state(state)
+        out = ctx.tally.summary()
+        if self.config.uses_landmarks:
+            out.update(ctx.tally.landmark_summary())
+        losses = self._losses.read()
+        if any(np.isfinite(v) for v in losses.values()):
+            self._last_losses = losses
+        out.update(self._last_losses)
+        if self.adjacency is not None:
+            out[f"{DIAG_PREFIX}psi_accuracy"] = self.psi_accuracy()
+        return out
+
+    def psi_accuracy(self) -> float:
+        """psi's balanced accuracy against BFS distance <= k on the true map (NaN before psi first trains), on the
+        same fixed pairs at every call so that a curve compares like with like."""
+        if not self._psi_ready():
+            return float("nan")
+        return adj.adjacency_accuracy(self.adjacency.network, self.map, self.adjacency.config.k_steps, rng=0,
+                                      epsilon=self.adjacency.epsilon)
 
     # ------------------------------------------------------------------ inspection (videos, logs, transfer)
 

@@ -173,6 +173,7 @@ class Guidance:
             if block is None:
                 continue
             goal_cell = int(self.subgoals.cells[block])
+            ctx.tally.record_goal(high_obs["global"][j, 3].reshape(-1)[block], self._subgoal_dist[block, cell])
             nodes = [cell]
             if cfg.use_coverage:
                 nodes += self._coverage_landmarks.tolist()
@@ -181,6 +182,7 @@ class Guidance:
             nodes.append(goal_cell)
             rc = np.stack(cell_of(np.array(nodes), w), axis=1).astype(np.float32)
             path = lm.plan_first_landmark(self._embed_rc(rc).numpy(), 0, len(nodes) - 1, cfg.cut_threshold)
+            ctx.tally.record_plan(len(path) - 1)
             first = path[1] if len(path) > 1 else path[0]
             pseudo = lm.pseudo_landmark(rc[0], rc[first], cfg.pseudo_step * pool)
             out[j] = np.asarray(pseudo, dtype=np.float32) / self._norm

@@ -15,6 +15,7 @@ import numpy as np
 
 from hrgl_bench.agents.base import GridState
 from hrgl_bench.agents.dqn.networks import ObsSpec
+from hrgl_bench.agents.hierarchy.diagnostics import DecisionTally
 
 
 @dataclass
@@ -55,6 +56,8 @@ class OptionState:
         self.last_low_mask: np.ndarray | None = None
         self.sensor: np.ndarray | None = None  # (H*W, F) camera cells per cell, for the flight home
         self.hindsight: OptionHistory | None = None
+        self.decision_distance = np.zeros(n, dtype=np.int64)  # BFS steps to the subgoal when it was chosen
+        self.tally = DecisionTally()  # what this core's decisions and options did (diagnostics)
 
 
 @dataclass
