@@ -319,9 +319,9 @@ def count_decisions(agent) -> list[int]:
     calls: list[int] = []
     original = agent.high.act
 
-    def counting(obs, explore, mask=None):
+    def counting(obs, explore, mask=None, bias=None):
         calls.append(len(obs["position"]))
-        return original(obs, explore, mask)
+        return original(obs, explore, mask, bias=bias)
 
     agent.high.act = counting
     return calls

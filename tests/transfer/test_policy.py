@@ -22,7 +22,7 @@ def test_subgoal_mode_flies_to_a_subgoal_and_lands():
     land = agent.subgoals.land_action
 
     # A high level that picks one subgoal and then returns to land (a trained one decides the same way, by Q).
-    def scripted(obs, explore, mask=None):
+    def scripted(obs, explore, mask=None, bias=None):
         return np.full(len(obs["battery"]), next(choices, land), dtype=np.int64)
 
     agent.high.act = scripted

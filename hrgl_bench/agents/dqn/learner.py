@@ -43,6 +43,9 @@ LOSSES: tuple[str, ...] = ("huber", "mse")
 EXPLORATIONS: tuple[str, ...] = ("boltzmann", "epsilon", "greedy")
 
 ExtraLossFn = Callable[[Batch, torch.Tensor], tuple[torch.Tensor, Mapping[str, Any]]]
+ArgmaxBiasFn = Callable[[Batch], "torch.Tensor | None"]
+"""(B, A) scores added to Q_online(s', .) before the Double-DQN target's argmax (None: no bias): a penalty that
+shapes which action the policy takes in s' without entering the value estimate itself."""
 """``(batch, q_online (B, A) with grad) -> (scalar loss added to L_TD, metrics to report)``."""
 
 
@@ -183,14 +186,16 @@ class DoubleDQN:
         with torch.no_grad():
             return net(flatten_obs(obs, self.spec, self.device))
 
-    def act(self, obs: ObsLike, explore: bool, mask: MaskLike = None) -> np.ndarray:
+    def act(self, obs: ObsLike, explore: bool, mask: MaskLike = None, bias: np.ndarray | None = None) -> np.ndarray:
         """One int64 action per env row from a single forward pass.
 
         ``explore=False`` is greedy (evaluation); otherwise the configured strategy. ``mask`` (N, A)
-        bool marks valid actions.
+        bool marks valid actions. ``bias`` (N, A) is added to Q before the strategy picks (a selection penalty).
         """
         with torch.inference_mode():
             q = self.online(flatten_obs(obs, self.spec, self.device))
+            if bias is not None:
+                q = q + torch.as_tensor(bias, dtype=q.dtype, device=q.device)
             kind = self.config.exploration if explore else "greedy"
             if kind == "boltzmann":
                 actions = boltzmann_actions(q, self.config.temperature, self.explore_generator, mask)
@@ -233,7 +238,8 @@ class DoubleDQN:
         rounds = self.env_steps // self.config.train_every - self._train_rounds
         return max(rounds, 0) * self.config.updates_per_train
 
-    def maybe_update(self, extra_loss_fn: ExtraLossFn | None = None) -> dict[str, float] | None:
+    def maybe_update(self, extra_loss_fn: ExtraLossFn | None = None,
+                     argmax_bias_fn: ArgmaxBiasFn | None = None) -> dict[str, float] | None:
         """Runs the due updates; returns their metrics averaged, or None when nothing was due."""
         due = self.updates_due()
         if self.env_steps >= self.config.learning_starts:
@@ -241,7 +247,7 @@ class DoubleDQN:
         if due == 0:
             return None
         start = time.perf_counter()
-        history = [self.update(self.sample_batch(), extra_loss_fn) for _ in range(due)]
+        history = [self.update(self.sample_batch(), extra_loss_fn, argmax_bias_fn) for _ in range(due)]
         self.update_seconds += time.perf_counter() - start
         # An extra loss may report a metric on some updates only (e.g. when a batch holds no landmark).
         keys = dict.fromkeys(key for m in history for key in m)
@@ -256,12 +262,15 @@ class DoubleDQN:
 
     # ---------------------------------------------------------------- learning
 
-    def td_target(self, batch: Batch) -> torch.Tensor:
+    def td_target(self, batch: Batch, argmax_bias: torch.Tensor | None = None) -> torch.Tensor:
         """r + discount * (1 - done) * Q_target(s', argmax_a Q_online(s', a)), without grad; the argmax
-        runs over the actions allowed in s' (``batch.next_mask``), the ones the policy could take there."""
+        runs over the actions allowed in s' (``batch.next_mask``), the ones the policy could take there, with
+        ``argmax_bias`` (B, A) added to Q_online for the choice only."""
         with torch.no_grad():
             next_x = flatten_obs(batch.next_obs, self.spec, self.device)
             next_q = self.online(next_x)
+            if argmax_bias is not None:
+                next_q = next_q + argmax_bias.to(next_q.device, next_q.dtype)
             if batch.next_mask is not None:
                 next_q = next_q.masked_fill(~batch.next_mask, float("-inf"))
             best = next_q.argmax(dim=1, keepdim=True)
@@ -273,11 +282,12 @@ class DoubleDQN:
             return F.huber_loss(predicted, target, delta=self.config.huber_delta)
         return F.mse_loss(predicted, target)
 
-    def update(self, batch: Batch, extra_loss_fn: ExtraLossFn | None = None) -> dict[str, float]:
+    def update(self, batch: Batch, extra_loss_fn: ExtraLossFn | None = None,
+               argmax_bias_fn: ArgmaxBiasFn | None = None) -> dict[str, float]:
         """One gradient step on L_TD (+ the extra loss), then a soft target update."""
         q_all = self.online(flatten_obs(batch.obs, self.spec, self.device))
         q_taken = q_all.gather(1, batch.action.to(self.device).view(-1, 1)).squeeze(1)
-        target = self.td_target(batch)
+        target = self.td_target(batch, None if argmax_bias_fn is None else argmax_bias_fn(batch))
         td_loss = self._td_loss(q_taken, target)
         total = td_loss
         extra_metrics: Mapping[str, Any] = {}

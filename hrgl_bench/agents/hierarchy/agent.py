@@ -173,11 +173,14 @@ class HierarchicalAgent(Guidance):
             mask = self.decision_mask(state.pos[rows], budget[rows], returns)
             if self._hard_adjacency():
                 mask &= self._hard_mask(high_obs)
+            # HRGL plans before it picks: the selection form's penalty needs the pseudo-landmark.
+            pseudo = (self._pseudo_landmarks(rows, state.pos[rows], high_obs, state, ctx)
+                      if self.config.uses_landmarks else None)
             if explore and self.low.env_steps < self.config.random_subgoal_steps:
                 choice = self._random_choice(mask)
             else:
-                choice = self.high.act(high_obs, explore, mask)
-            self._start_options(ctx, rows, choice, high_obs, state)
+                choice = self.high.act(high_obs, explore, mask, bias=self._selection_bias(high_obs, pseudo))
+            self._start_options(ctx, rows, choice, high_obs, state.pos[rows], pseudo)
         low_obs = self._low_obs(obs, state.pos, ctx)
         low_mask = self._low_mask(state)
         low_choice = self.low.act(low_obs, explore, low_mask)
@@ -222,9 +225,8 @@ class HierarchicalAgent(Guidance):
         ctx.needs_decision[rows] = False
 
     def _start_options(self, ctx: OptionState, rows: np.ndarray, choice: np.ndarray,
-                       high_obs: dict[str, np.ndarray], state: GridState) -> None:
+                       high_obs: dict[str, np.ndarray], pos: np.ndarray, pseudo: np.ndarray | None) -> None:
         land = choice == self.subgoals.land_action
-        pos = state.pos[rows]
         target = self.subgoals.cells[np.minimum(choice, self.subgoals.num_subgoals - 1)]
         ctx.subgoal[rows] = np.where(land, self.subgoals.nearest_landing[pos], target)
         distance = self._subgoal_dist[np.minimum(choice, self.subgoals.num_subgoals - 1), pos].astype(np.int64)
@@ -239,8 +241,8 @@ class HierarchicalAgent(Guidance):
         ctx.decided[rows] = True
         for key, value in high_obs.items():
             ctx.hl_obs[key][rows] = value
-        if self.config.uses_landmarks:
-            ctx.pseudo[rows] = self._pseudo_landmarks(rows, pos, high_obs, state, ctx)
+        if pseudo is not None:
+            ctx.pseudo[rows] = pseudo
 
     def _return_rule(self, state: GridState) -> bool:
         """Whether the task masks by return feasibility: then subgoals must fit the battery and options end
@@ -412,7 +414,12 @@ class HierarchicalAgent(Guidance):
                 metrics.update({f"adjacency/{k}": v for k, v in trained.items()})
         if self.config.uses_landmarks:
             self._refresh_coverage_landmarks()
-        high = self.high.maybe_update(self._high_extra_loss if self.config.uses_adjacency else None)
+        if not self.config.uses_adjacency:
+            high = self.high.maybe_update()
+        elif self.config.selection_penalty:
+            high = self.high.maybe_update(self._reported_losses, self._argmax_bias)
+        else:
+            high = self.high.maybe_update(self._high_extra_loss)
         if high:
             metrics.update({f"high/{k}": v for k, v in high.items()})
             self._losses.add(high)

@@ -106,6 +106,14 @@ class HierarchyConfig:
     """'soft' adds L_adj to the TD loss; 'hard' masks non-adjacent subgoals when acting (ablation)."""
     lambda_lm: float = 1.0
     """Weight of the landmark loss (HRGL)."""
+    loss_form: Literal["q", "selection"] = "q"
+    """Where the soft adjacency and landmark hinges act. 'q': ``L_adj`` and ``L_lm`` under ``pi = softmax(Q/T)``
+    are added to the high level's TD loss, so the hinge's gradient raises the Q of near subgoals and those raised
+    values enter the Double-DQN target. 'selection': Q stays a pure TD estimate, and the penalty
+    ``lambda_adj h_adj + lambda_lm h_lm`` is subtracted from Q where the high level picks a subgoal and in the
+    target's argmax (the adjacency term there: the pseudo-landmark of s' is not known). The policy
+    ``softmax((Q - lambda h) / T)`` is the Boltzmann actor that maximises ``E_pi[Q] - lambda E_pi[h] + T H(pi)``:
+    HRAC's actor objective with an entropy term, solved exactly instead of by gradient steps on an actor."""
     landmarks: LandmarkConfig = field(default_factory=LandmarkConfig)
     seed: int = 0
 
@@ -121,6 +129,14 @@ class HierarchyConfig:
             raise ValueError(f"pretrain_low_steps must be >= 0, got {self.pretrain_low_steps}")
         if self.random_subgoal_steps < 0:
             raise ValueError(f"random_subgoal_steps must be >= 0, got {self.random_subgoal_steps}")
+        if self.loss_form == "selection" and self.landmarks.loss_space != "psi":
+            raise ValueError("loss_form = 'selection' measures the landmark hinge in psi-space: set "
+                             "landmarks.loss_space = 'psi'")
+
+    @property
+    def selection_penalty(self) -> bool:
+        """Whether the soft hinges act on the high level's choice rather than on its Q (``loss_form``)."""
+        return self.loss_form == "selection" and self.adjacency_mode == "soft" and self.uses_adjacency
 
     @property
     def uses_adjacency(self) -> bool:

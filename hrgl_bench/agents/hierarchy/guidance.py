@@ -81,6 +81,49 @@ class Guidance:
                 metrics["loss_lm"] = float(l_lm.detach())
         return total.to(device), metrics
 
+    # ------------------------------------------------------------------ the selection form (loss_form)
+
+    def _hinge_penalty(self, origin_norm: torch.Tensor, weight: float) -> torch.Tensor:
+        """(B, A) ``weight * max(0, ||psi(origin) - psi(g)|| - eps)`` for each subgoal g; 0 for return-and-land."""
+        with torch.no_grad():
+            psi_o = self.adjacency.network(origin_norm.float())
+            hinge = torch.clamp(adj.pairwise_distances(psi_o, self._psi_subgoals()) - self.adjacency.epsilon, min=0.0)
+        penalty = torch.zeros(hinge.shape[0], self.subgoals.num_actions, dtype=hinge.dtype)
+        penalty[:, : self.subgoals.num_subgoals] = weight * hinge
+        return penalty
+
+    def _selection_penalty(self, position: np.ndarray | torch.Tensor, pseudo: np.ndarray | None) -> torch.Tensor:
+        """(B, A) ``lambda_adj h_adj(s, g) + lambda_lm h_lm(pseudo(s), g)``, the landmark term where ``pseudo`` has
+        a pseudo-landmark (not NaN)."""
+        position = torch.as_tensor(np.asarray(position, dtype=np.float32))
+        penalty = self._hinge_penalty(position, self.config.lambda_adj)
+        if pseudo is not None and self.config.uses_landmarks and self.config.lambda_lm > 0:
+            has = ~np.isnan(pseudo[:, 0])
+            if has.any():
+                penalty[torch.from_numpy(has)] += self._hinge_penalty(torch.from_numpy(pseudo[has]),
+                                                                      self.config.lambda_lm)
+        return penalty
+
+    def _selection_bias(self, high_obs: dict[str, np.ndarray], pseudo: np.ndarray | None) -> np.ndarray | None:
+        """The score offset the high level picks with under ``loss_form = 'selection'`` (None otherwise, and before
+        psi first trains)."""
+        if not self.config.selection_penalty or not self._psi_ready():
+            return None
+        return (-self._selection_penalty(high_obs["position"], pseudo)).numpy()
+
+    def _argmax_bias(self, batch) -> torch.Tensor | None:
+        """The Double-DQN target's argmax offset in s' under the selection form: the adjacency term."""
+        if not self._psi_ready():
+            return None
+        return -self._hinge_penalty(batch.next_obs["position"].cpu(), self.config.lambda_adj)
+
+    def _reported_losses(self, batch, q_all: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
+        """The selection form adds nothing to the TD loss; L_adj and L_lm under softmax(Q/T) are still computed,
+        without gradient, so its diagnostics read like the 'q' form's."""
+        with torch.no_grad():
+            _, metrics = self._high_extra_loss(batch, q_all.detach())
+        return q_all.sum() * 0.0, metrics
+
     def _landmark_loss(self, q, pseudo_norm, psi_g, temperature, eps, valid) -> torch.Tensor:
         if self.config.landmarks.loss_space == "cell":
             # Squared cell distance: the margin is the pseudo-landmark step itself, squared.
