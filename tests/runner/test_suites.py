@@ -97,7 +97,8 @@ def expect_error(tmp_path: Path, text: str, key: str, fragment: str, message: st
 # --- the shipped suites ---------------------------------------------------------------------------------------
 
 
-EXPECTED_SUITES = {"urban", "industrial", "mahan", "metropolis", "generalisation", "urban-lambda", "mahan-landmarks"}
+EXPECTED_SUITES = {"urban", "industrial", "mahan", "metropolis", "generalisation", "urban-lambda", "mahan-landmarks",
+                   "urban-lossform", "mahan-lossform"}
 
 
 def test_every_expected_suite_is_shipped():
@@ -139,6 +140,17 @@ def test_ablation_suites_share_their_parents_settings(ablation, parent):
     assert (a.task, a.subgoal_horizon, a.learner, a.hierarchy) == (p.task, p.subgoal_horizon, p.learner, p.hierarchy)
     assert a.profiles == p.profiles
     assert a.header.seeds == p.header.seeds and a.ablation is not None
+
+
+@pytest.mark.parametrize("name,parent", [("urban-lossform", "urban"), ("mahan-lossform", "mahan")])
+def test_loss_form_suites_differ_from_their_parent_only_in_loss_form(name, parent):
+    a, p = load_suite(SUITES / f"{name}.toml"), load_suite(SUITES / f"{parent}.toml")
+    assert (a.task, a.subgoal_horizon, a.learner, a.hierarchy) == (p.task, p.subgoal_horizon, p.learner, p.hierarchy)
+    assert a.profiles == p.profiles and a.header.seeds == p.header.seeds
+    forms = {m.name: (m.base, m.params) for m in a.methods.values()}
+    assert forms == {"hrl": ("hrl", {}), "achmp": ("achmp", {}), "hrgl": ("hrgl", {}),
+                     "achmp-selection": ("achmp", {"loss_form": "selection"}),
+                     "hrgl-selection": ("hrgl", {"loss_form": "selection"})}
 
 
 def test_lambda_sweep_differs_only_in_lambda():
