@@ -22,7 +22,7 @@ from hrgl_bench.agents.registry import COLOURS as METHOD_COLOURS  # noqa: E402
 from hrgl_bench.agents.registry import REFERENCE_POLICIES  # noqa: E402
 from hrgl_bench.analysis.runs import JobRecord, SuiteResults  # noqa: E402
 from hrgl_bench.analysis.stats import curve_band, iqm  # noqa: E402
-from hrgl_bench.analysis.tables import build_table, suite_metrics  # noqa: E402
+from hrgl_bench.analysis.tables import DIAGNOSTICS, build_table, suite_metrics  # noqa: E402
 from hrgl_bench.envs.grid.render import render_map_rgb, save_png  # noqa: E402
 from hrgl_bench.maps.loader import load_map  # noqa: E402
 from hrgl_bench.maps.validation import MapChecks  # noqa: E402
@@ -84,8 +84,8 @@ def plot_learning_curves(suite: SuiteResults, metric_key: str, title: str, path:
     return _save(fig, path)
 
 
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
+def _save(fig, path: Path, rect: tuple[float, float, float, float] | None = None) -> Path:
+    fig.tight_layout(rect=rect)
     try:
         return atomic_write(path, lambda handle: fig.savefig(handle, dpi=DPI, format="png"))
     finally:
@@ -164,6 +164,52 @@ def plot_trajectories(suite: SuiteResults, out_dir: Path) -> list[Path]:
     return paths
 
 
+DIAGNOSTIC_PANELS = ("diag_psi_accuracy", "diag_loss_adj", "diag_loss_lm", "diag_subgoal_distance",
+                     "diag_arrival", "diag_option_length")
+"""The diagnostics drawn over training, one panel each, where some job has them."""
+
+
+def _nan_iqm(values: np.ndarray) -> np.ndarray:
+    """Per column, the IQM of its finite values (NaN where it has none)."""
+    return np.array([float(iqm(col[np.isfinite(col)])) if np.isfinite(col).any() else np.nan for col in values.T])
+
+
+def plot_diagnostics(suite: SuiteResults, path: Path) -> Path | None:
+    """The hierarchical methods' mechanism diagnostics over training (IQM over seeds at each curve point), one
+    panel per diagnostic; None when no job has any."""
+    methods = [m for m in _method_meta(suite) if any(k.startswith("diag_") for k in
+                                                     _jobs_of(suite, m["name"])[0].curve[0])]
+    panels = [m for m in DIAGNOSTICS if m.key in DIAGNOSTIC_PANELS
+              and any(m.key in _jobs_of(suite, meta["name"])[0].curve[0] for meta in methods)]
+    if not methods or not panels:
+        return None
+    cols = 3
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(11.0, 3.2 * rows), squeeze=False)
+    for ax, metric in zip(axes.flat, panels, strict=False):
+        for index, meta in enumerate(methods):
+            jobs = _jobs_of(suite, meta["name"])
+            if metric.key not in jobs[0].curve[0]:
+                continue
+            x, ys = aligned_curves(jobs, metric.key)
+            ax.plot(x, _nan_iqm(ys), color=_colour(meta, index), linewidth=1.6, label=meta["label"])
+        ax.set_title(metric.curve_title, fontsize=9)
+        ax.set_xlabel("environment steps", fontsize=8)
+        ax.grid(alpha=0.3)
+        if metric.percent:
+            ax.set_ylim(-0.02, 1.02)
+            ax.yaxis.set_major_formatter(matplotlib.ticker.PercentFormatter(1.0))
+    for ax in list(axes.flat)[len(panels):]:
+        ax.set_visible(False)
+    labelled = {}
+    for ax in axes.flat:
+        for line in ax.get_lines():
+            labelled.setdefault(line.get_label(), line)
+    fig.legend(list(labelled.values()), list(labelled), fontsize=8, loc="lower center", ncol=len(labelled))
+    fig.suptitle(f"{suite.name}: mechanism diagnostics at each curve point (IQM over seeds)", fontsize=10)
+    return _save(fig, path, rect=(0, 0.05, 1, 0.97))
+
+
 def plot_suite(suite: SuiteResults, out_dir: Path) -> list[Path]:
     """Every figure of one suite under ``out_dir``."""
     if not suite.jobs:
@@ -174,5 +220,8 @@ def plot_suite(suite: SuiteResults, out_dir: Path) -> list[Path]:
                                           out_dir / f"curve-{metric.key}.png", metric.percent))
     if suite.meta.get("ablation"):
         paths.append(plot_ablation(suite, out_dir / "ablation.png"))
+    diagnostics = plot_diagnostics(suite, out_dir / "diagnostics.png")
+    if diagnostics is not None:
+        paths.append(diagnostics)
     paths.extend(plot_trajectories(suite, out_dir))
     return paths

@@ -23,6 +23,7 @@ from typing import Any
 from hrgl_bench.analysis.runs import load_run
 from hrgl_bench.analysis.tables import (
     MIN_TRIMMED_RUNS,
+    DiagnosticsTable,
     MethodRow,
     Metric,
     MetricSummary,
@@ -140,7 +141,33 @@ def table_markdown(table: SuiteTable) -> str:
     if table.incomplete:
         lines.append(f"Not in the table ({len(table.incomplete)} incomplete or failed jobs): "
                      + ", ".join(table.incomplete))
+    if table.diagnostics is not None:
+        lines += ["", *diagnostics_markdown(table.diagnostics)]
     return "\n".join(lines) + "\n"
+
+
+def _diagnostic_cell(metric: Metric, summary: MetricSummary) -> str:
+    """A diagnostic's cell: "–" where no seed measured it; losses and distances to three significant digits."""
+    i = summary.interval
+    if not summary.values:
+        return "–"
+    if metric.percent or math.isnan(i.point):
+        return _cell(metric, summary)
+    return f"{i.point:.3g} [{i.low:.3g}, {i.high:.3g}]"
+
+
+def diagnostics_markdown(diagnostics: DiagnosticsTable) -> list[str]:
+    """The mechanism diagnostics as a Markdown table with the sentence that says how to read it."""
+    header = ["Method", "Seeds", *(m.title for m in diagnostics.metrics)]
+    rows = [[_row_label(row), str(len(row.seeds)), *(_diagnostic_cell(m, row.metrics[m.key])
+                                                      for m in diagnostics.metrics)] for row in diagnostics.rows]
+    return ["Mechanism diagnostics in the final episodes (IQM over the seeds that measured each [95% CI]): ψ's "
+            "balanced accuracy against BFS ≤ k on the true map; the high level's losses over its last training "
+            "window (L_adj and L_lm under softmax(Q/T), also where they are not trained on); the chosen subgoals' "
+            "BFS distance; option length; the low level's arrival rate, overall and by the subgoal's distance band "
+            "(an option lasts at most k steps), and the share of subgoals in the far bands; HRGL's dynamic goal "
+            "(its block's uncovered-target density, its BFS distance) and its landmark path's hops.", "",
+            *markdown_table(header, rows)]
 
 
 # --- CSV and JSON ---------------------------------------------------------------------------------------------
@@ -175,6 +202,10 @@ def table_json(table: SuiteTable) -> dict[str, Any]:
                   "reference_ceiling": r.ceiling, "metrics": {k: s.as_dict() for k, s in r.metrics.items()}}
                  for r in table.rows],
         "paper": table.meta.get("paper"), "paper_line": paper_line(table.meta), "incomplete": table.incomplete,
+        "diagnostics": None if table.diagnostics is None else {
+            "metrics": [{"key": m.key, "title": m.title} for m in table.diagnostics.metrics],
+            "rows": [{"method": r.name, "label": r.label, "seeds": r.seeds,
+                      "metrics": {k: s.as_dict() for k, s in r.metrics.items()}} for r in table.diagnostics.rows]},
     }
 
 

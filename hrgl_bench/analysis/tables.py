@@ -40,6 +40,28 @@ def suite_metrics(milestone: float) -> list[Metric]:
             Metric(milestone_key(milestone), f"Steps to {milestone:.0%}", f"steps to {milestone:.0%}", False)]
 
 
+DIAGNOSTICS: tuple[Metric, ...] = (
+    Metric("diag_psi_accuracy", "ψ acc.", "ψ balanced accuracy against BFS ≤ k", True),
+    Metric("diag_loss_td", "L_TD", "high-level TD loss", False),
+    Metric("diag_loss_adj", "L_adj", "adjacency loss under softmax(Q/T)", False),
+    Metric("diag_loss_lm", "L_lm", "landmark loss under softmax(Q/T)", False),
+    Metric("diag_subgoal_distance", "Subgoal dist.", "chosen subgoal's BFS distance (steps)", False),
+    Metric("diag_option_length", "Option len.", "option length (low-level steps)", False),
+    Metric("diag_arrival", "Arrival", "low level's arrival rate at its subgoal", True),
+    Metric("diag_arrival_d1_5", "Arr. 1–5", "arrival rate, subgoals 1–5 steps away", True),
+    Metric("diag_arrival_d6_10", "Arr. 6–10", "arrival rate, subgoals 6–10 steps away", True),
+    Metric("diag_arrival_d11_20", "Arr. 11–20", "arrival rate, subgoals 11–20 steps away", True),
+    Metric("diag_share_d11_20", "Share 11–20", "share of subgoals 11–20 steps away", True),
+    Metric("diag_share_d21_plus", "Share > 20", "share of subgoals more than 20 steps away", True),
+    Metric("diag_goal_density", "Goal density", "dynamic goal block's uncovered-target density", True),
+    Metric("diag_goal_distance", "Goal dist.", "dynamic goal's BFS distance (steps)", False),
+    Metric("diag_landmark_hops", "Hops", "landmark path hops to the dynamic goal", False),
+)
+"""The mechanism diagnostics of the hierarchical jobs (:mod:`hrgl_bench.agents.hierarchy.diagnostics`) that the
+report tabulates and plots, in the order a reader checks them: psi, the losses, the subgoals and the low level's
+arrival, HRGL's goal and plan."""
+
+
 @dataclass
 class MetricSummary:
     interval: Interval
@@ -74,10 +96,45 @@ class SuiteTable:
     setups: list[str] = field(default_factory=list)
     """One line per distinct set-up the jobs ran on (:meth:`MachineRecord.setup_key`): more than one means the
     table mixes numbers that may differ by set-up alone."""
+    diagnostics: DiagnosticsTable | None = None
+    """The hierarchical methods' mechanism diagnostics in the final episodes (None: no job has any)."""
 
     @property
     def milestone(self) -> float:
         return float(self.meta["milestone"])
+
+
+@dataclass
+class DiagnosticsTable:
+    """Per hierarchical method, each diagnostic of :data:`DIAGNOSTICS` that some job measured: the IQM over the
+    seeds that measured it (a seed whose psi never trained has no psi accuracy) with its 95% interval."""
+
+    metrics: list[Metric]
+    rows: list[MethodRow]
+
+
+def build_diagnostics(suite: SuiteResults) -> DiagnosticsTable | None:
+    """The suite's diagnostics table from its jobs' ``final.json`` ``diagnostics``, or None when no job has any."""
+    by_method: dict[str, list[JobRecord]] = {}
+    for job in suite.jobs:
+        if job.final.get("diagnostics"):
+            by_method.setdefault(job.method, []).append(job)
+    if not by_method:
+        return None
+
+    def measured(jobs: list[JobRecord], key: str) -> list[float]:
+        values = (j.final["diagnostics"].get(key, math.nan) for j in jobs)
+        return [float(v) for v in values if v is not None and math.isfinite(v)]
+
+    metrics = [m for m in DIAGNOSTICS if any(measured(jobs, m.key) for jobs in by_method.values())]
+    rows = []
+    for meta in suite.meta["methods"]:
+        jobs = sorted(by_method.get(meta["name"], []), key=lambda j: j.seed)
+        if jobs:
+            summaries = {m.key: _summary(measured(jobs, m.key), seed=index) for index, m in enumerate(metrics)}
+            rows.append(MethodRow(meta["name"], meta["label"], meta["base"], meta["role"], [j.seed for j in jobs],
+                                  summaries))
+    return DiagnosticsTable(metrics, rows)
 
 
 def _summary(values: list[float], seed: int) -> MetricSummary:
@@ -108,7 +165,7 @@ def build_table(suite: SuiteResults, profile: str) -> SuiteTable:
     if pretrained:
         budget["pretrained_low_steps"] = max(pretrained)
     return SuiteTable(suite.name, suite.meta, profile, metrics, rows, suite.incomplete, budget,
-                      job_setups(suite.jobs))
+                      job_setups(suite.jobs), build_diagnostics(suite))
 
 
 def job_setups(jobs: list[JobRecord]) -> list[str]:

@@ -107,3 +107,28 @@ def test_one_set_up_is_stated_and_mixed_set_ups_are_flagged(table):
     native = {k: {**v, "kernels": "native"} for k, v in {("hrl", 3): intel}.items()}
     base_native = {(m, s): {**MACHINE, "kernels": "native"} for m in COVERAGE for s in range(7)}
     assert len(tables.build_table(_suite({**base_native, **native}), "quick").setups) == 2
+
+
+def test_diagnostics_table_takes_the_iqm_over_the_seeds_that_measured_each_key():
+    suite = _suite()
+    accuracy = [0.9, 0.8, float("nan"), 0.95, 0.7, 0.85, 0.6]  # seed 2's psi never trained
+    for job in suite.jobs:
+        if job.method == "achmp":
+            job.final["diagnostics"] = {"diag_psi_accuracy": accuracy[job.seed], "diag_option_length": 4.0 + job.seed,
+                                        "diag_loss_adj": 0.1 * job.seed}
+        elif job.method == "hrl":
+            job.final["diagnostics"] = {"diag_option_length": 5.0}
+    diag = tables.build_diagnostics(suite)
+    assert [m.key for m in diag.metrics] == ["diag_psi_accuracy", "diag_loss_adj", "diag_option_length"]
+    rows = {r.name: r for r in diag.rows}
+    assert set(rows) == {"hrl", "achmp"}  # the planner has no diagnostics, so no row
+    finite = [a for a in accuracy if a == a]
+    assert rows["achmp"].metrics["diag_psi_accuracy"].values == finite
+    assert rows["achmp"].metrics["diag_psi_accuracy"].interval.point == pytest.approx(sps.trim_mean(finite, 0.25))
+    assert rows["achmp"].metrics["diag_option_length"].interval.point == pytest.approx(
+        sps.trim_mean(np.arange(7) + 4.0, 0.25))
+    assert rows["hrl"].metrics["diag_psi_accuracy"].values == []
+    markdown = "\n".join(report.diagnostics_markdown(diag))
+    hrl_line = next(line for line in markdown.splitlines() if line.startswith("| HRL"))
+    assert hrl_line.split("|")[3].strip() == "–" and "5 [5, 5]" in hrl_line
+    assert tables.build_diagnostics(_suite()) is None
