@@ -6,9 +6,12 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
+from hrgl_bench.agents.dqn.networks import flatten_obs
 from hrgl_bench.agents.hierarchy import adjacency as adj
 from hrgl_bench.agents.hierarchy.diagnostics import DecisionTally, LossWindow
+from hrgl_bench.agents.hierarchy.landmarks import plan_first_landmark
 from hrgl_bench.envs.config import Action
 from hrgl_bench.experiment.train import TrainConfig, train
 from hrgl_bench.maps.graph import bfs_distances
@@ -109,3 +112,75 @@ def test_the_dynamic_goal_diagnostics_are_read_off_the_goal_block():
     goal_cell = int(agent.subgoals.cells[block])
     assert ctx.tally.goal_distance == bfs_distances(core.map.graph(), goal_cell)[cell]
     assert ctx.tally.plans == 1 and ctx.tally.landmark_hops >= 1
+
+
+# --- the mechanisms themselves, against hand computations ---------------------------------------------------
+
+def test_the_pseudo_landmark_steps_delta_blocks_from_the_uav_toward_the_plans_first_landmark():
+    agent = make_agent("hrgl", adjacency=dict(FAST_PSI))
+    train(agent, TINY_TASK, TrainConfig(total_env_steps=1200, num_envs=4, eval_every=10_000, eval_episodes=1),
+          gmap=parse_map_text(TINY))
+    core = tiny_core(1, seed=3)
+    obs = core.reset()
+    agent.begin_episodes(core, np.arange(1))
+    ctx = agent.option_state(core)
+    high_obs = {k: obs[k][:1] for k in agent.high_spec.names}
+    cell = int(core.pos[0])
+    pseudo = agent._pseudo_landmarks(np.array([0]), core.pos[:1], high_obs, core, ctx)[0] * agent._norm
+    here = np.array(divmod(cell, core.map.shape[1]), dtype=np.float64)
+    # The plan, rebuilt here from its parts: the UAV, the coverage and target landmarks, the dynamic goal.
+    block = agent.dynamic_goal_block(high_obs["global"][0, 3], cell)
+    nodes = [cell, *agent._coverage_landmarks.tolist(),
+             *agent._target_queue.top_where(core.coverage.uncovered_blocks(0), 10).tolist(),
+             int(agent.subgoals.cells[block])]
+    rc = np.array([divmod(n, core.map.shape[1]) for n in nodes], dtype=np.float64)
+    with torch.no_grad():
+        embedded = agent.adjacency.network.embed_positions(rc.astype(np.float32), agent.shape).numpy()
+    path = plan_first_landmark(embedded, 0, len(nodes) - 1, agent.config.landmarks.cut_threshold)
+    first = rc[path[1]]
+    delta = agent.config.landmarks.pseudo_step * agent.subgoals.pool
+    gap = np.linalg.norm(first - here)
+    assert gap > 0
+    np.testing.assert_allclose(np.linalg.norm(pseudo - here), min(delta, gap), rtol=1e-5)
+    # On the segment from the UAV to the first landmark: the same direction.
+    np.testing.assert_allclose((pseudo - here) / np.linalg.norm(pseudo - here), (first - here) / gap, atol=1e-5)
+
+
+def test_the_adjacency_loss_equals_the_policy_weighted_hinge_by_hand():
+    agent = make_agent("achmp", lambda_adj=1.0)
+    train(agent, TINY_TASK, TrainConfig(total_env_steps=800, num_envs=4, eval_every=10_000, eval_episodes=1),
+          gmap=parse_map_text(TINY))
+    batch = agent.high.sample_batch(32)
+    q_all = agent.high.online(flatten_obs(batch.obs, agent.high.spec, agent.high.device))
+    total, metrics = agent._high_extra_loss(batch, q_all)
+    with torch.no_grad():
+        psi_s = agent.adjacency.network(batch.obs["position"].float()).numpy()
+        psi_g = agent.adjacency.network(torch.from_numpy(agent._subgoal_rc / agent._norm)).numpy()
+    valid = agent._loss_mask(batch.obs["position"], batch.obs["battery"]).numpy()
+    logits = np.where(valid, q_all.detach().numpy() / agent.high.config.temperature, -np.inf)
+    pi = np.exp(logits - logits.max(1, keepdims=True))
+    pi /= pi.sum(1, keepdims=True)
+    distance = np.sqrt(((psi_s[:, None, :] - psi_g[None, :, :]) ** 2).sum(-1))
+    hinge = np.maximum(distance - agent.adjacency.epsilon, 0.0)
+    expected = float((pi[:, :-1] * hinge).sum(1).mean())
+    assert expected > 0.01  # psi spreads the tiny map: some chosen subgoals are penalised
+    assert metrics["loss_adj"] == pytest.approx(expected, rel=1e-4)
+    assert float(total) == pytest.approx(expected, rel=1e-4)  # lambda_adj = 1
+
+
+def test_the_prefill_picks_uniformly_among_the_allowed_subgoals_then_stops():
+    agent = make_agent("hrl", random_subgoal_steps=400)
+    mask = np.zeros((20_000, agent.subgoals.num_actions), dtype=bool)
+    allowed = np.array([0, 3, 4, 7])
+    mask[:, allowed] = True
+    picks = agent._random_choice(mask)
+    assert set(np.unique(picks)) == set(allowed.tolist())
+    counts = np.bincount(picks, minlength=agent.subgoals.num_actions)[allowed]
+    assert np.abs(counts / len(picks) - 0.25).max() < 0.015  # 20k draws: sd of a share is 0.003
+    calls = []
+    original = agent.high.act
+    agent.high.act = lambda *a, **k: calls.append(1) or original(*a, **k)
+    train(agent, TINY_TASK, TrainConfig(total_env_steps=800, num_envs=4, eval_every=10_000, eval_episodes=1),
+          gmap=parse_map_text(TINY))
+    # The learned high level decides only once the prefill's 400 steps are spent (and in the evaluations).
+    assert calls and agent.low.env_steps >= 400
