@@ -27,11 +27,24 @@ def methods_of(suite: str) -> dict[str, str]:
     return {m.name: m.label for m in load_suite(ROOT / "suites" / f"{suite}.toml").methods.values()}
 
 
-def markdown_table(text: str, suite: str) -> str:
+def suite_section(text: str, suite: str) -> str:
     """The section of printed Markdown for one suite."""
     start = text.index(f"### {suite}:")
     end = text.find("\n### ", start + 1)
     return text[start:] if end < 0 else text[start:end + 1]
+
+
+def markdown_table(text: str, suite: str) -> str:
+    """The suite's section up to its mechanism diagnostics: the results table and its notes."""
+    section = suite_section(text, suite)
+    return section.split("\nMechanism diagnostics", 1)[0]
+
+
+def diagnostics_rows(text: str, suite: str) -> list[str]:
+    """The rows of the suite's mechanism diagnostics table."""
+    section = suite_section(text, suite).split("\nMechanism diagnostics", 1)[1]
+    return [line for line in section.splitlines()
+            if line.startswith("| ") and not line.startswith(("| Method", "|---"))]
 
 
 def test_run_succeeds(smoke_run):
@@ -63,6 +76,17 @@ def test_printed_table(smoke_run, suite, milestone, max_steps):
     if suite == "mahan":
         assert "ACHMP 100.0% arrival at 55%, 191 steps to 55%" in table
         assert "HRGL 100.0% arrival at 55%, 99 steps to 55%" in table
+
+
+@pytest.mark.parametrize("suite", SUITES)
+def test_printed_diagnostics_cover_the_hierarchical_methods(smoke_run, suite):
+    rows = diagnostics_rows(smoke_run.proc.stdout, suite)
+    assert [r.split(" |")[0][2:] for r in rows] == ["HRL", "ACHMP", "HRGL"]
+    section = suite_section(smoke_run.proc.stdout, suite).split("\nMechanism diagnostics", 1)[1]
+    header = next(line for line in section.splitlines() if line.startswith("| Method | Seeds |"))
+    assert "L_TD" in header and "Subgoal dist." in header and "Option len." in header and "Arrival" in header
+    if suite == "urban":  # Mahan's smoke budget ends before an episode does, so psi never trains there
+        assert "ψ acc." in header and "L_adj" in header and "Hops" in header
 
 
 @pytest.mark.parametrize("suite", SUITES)
@@ -127,7 +151,7 @@ def test_report_files(smoke_run):
         rows = list(csv.DictReader(io.StringIO((report / f"{suite}.csv").read_text())))
         assert [r["method"] for r in rows] == [r["method"] for r in data["rows"]]
         assert sum(r["reference_ceiling"] == "True" for r in rows) == 1
-        assert (report / f"{suite}.md").read_text().strip() == markdown_table(smoke_run.proc.stdout, suite).strip()
+        assert (report / f"{suite}.md").read_text().strip() == suite_section(smoke_run.proc.stdout, suite).strip()
     assert (report / "tables.md").exists()
     manifest = json.loads((smoke_run.out / "run.json").read_text())
     assert manifest["profile"] == "smoke" and manifest["suites"] == ["mahan", "urban"]
