@@ -11,6 +11,13 @@ Adding a method: its module, and one entry below. This module is plain data and 
 package, so anything may read it cheaply (the command line builds its parser from it) and the hierarchy's
 config can read its own variants here (model: BenchMARL's algorithm registry, where one entry names the
 algorithm and its capabilities).
+
+A method written outside the package (a researcher's own class) is an *external* entry of this same table,
+kept in :data:`EXTERNAL` beside the built-in :data:`METHODS`: :func:`method_spec` finds either. Its ``base``
+names where the class lives, ``"path/to/file.py:Class"``, ``"package.module:Class"`` or the name of a
+``hrgl_bench.methods`` entry point, so every process that meets the name (a worker, a resumed run) can load
+it again; :mod:`hrgl_bench.agents.external` loads, checks and registers it, and documents what the class must
+implement.
 """
 
 from __future__ import annotations
@@ -18,9 +25,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-Kind = Literal["hierarchical", "learned", "reference"]
+Kind = Literal["hierarchical", "learned", "reference", "external"]
 """'hierarchical': a variant of :class:`~hrgl_bench.agents.hierarchy.agent.HierarchicalAgent` (HierarchyConfig);
-'learned': the flat Double DQN (DQNConfig); 'reference': a policy that needs no training (no config)."""
+'learned': the flat Double DQN (DQNConfig); 'reference': a policy that needs no training (no config);
+'external': a class from outside the package (:mod:`hrgl_bench.agents.external`), learning or not."""
 
 
 @dataclass(frozen=True)
@@ -40,10 +48,14 @@ class MethodSpec:
     """Hierarchical: trains the adjacency network psi and adds its loss (ACHMP's addition)."""
     landmarks: bool = False
     """Hierarchical: coverage and target landmarks and the landmark loss (HRGL's addition)."""
+    target: str | None = None
+    """External: where the class lives, ``"path/to/file.py:Class"`` (an absolute path) or ``"module:Class"``."""
+    trains: bool = False
+    """External: the class learns (it has ``observe`` and ``update``), so its jobs train it before scoring it."""
 
     @property
     def learns(self) -> bool:
-        return self.kind != "reference"
+        return self.kind in ("hierarchical", "learned") or self.trains
 
 
 METHODS: dict[str, MethodSpec] = {m.name: m for m in (
@@ -70,3 +82,37 @@ LABELS: dict[str, str] = {n: m.label for n, m in METHODS.items()}
 COLOURS: dict[str, str] = {n: m.colour for n, m in METHODS.items()}
 DESCRIPTIONS: dict[str, str] = {n: m.description for n, m in METHODS.items()}
 
+
+EXTERNAL: dict[str, MethodSpec] = {}
+"""The external methods this process has loaded, by ``base`` (:func:`register_method` adds them)."""
+
+
+class UnknownMethodError(ValueError):
+    """A method name that is neither built in nor loadable; the message says why and lists the built-in ones."""
+
+
+def register_method(spec: MethodSpec) -> MethodSpec:
+    """Add an external method to the registry (again: a no-op). A built-in name cannot be taken."""
+    if spec.name in METHODS:
+        raise UnknownMethodError(f"'{spec.name}' is a built-in method; an external method needs another name")
+    if spec.kind != "external" or not spec.target:
+        raise ValueError(f"register_method takes external methods with a target, got {spec}")
+    EXTERNAL[spec.name] = spec
+    return spec
+
+
+def registered_spec(base: str) -> MethodSpec | None:
+    """The entry of ``base`` if it is built in or already loaded in this process; never imports anything (a
+    checkpoint's ``base`` goes through here, and a data file must not decide which code runs)."""
+    return METHODS.get(base) or EXTERNAL.get(base)
+
+
+def method_spec(base: str) -> MethodSpec:
+    """The entry of ``base``: built in, loaded before, or an external method loaded now (a worker process meets
+    the jobs' external bases here first). Raises :class:`UnknownMethodError` with a one-line reason."""
+    spec = registered_spec(base)
+    if spec is not None:
+        return spec
+    from hrgl_bench.agents.external import load_external  # lazy: imports the method's own module
+
+    return load_external(base)
