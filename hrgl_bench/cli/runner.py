@@ -22,11 +22,17 @@ def add_run(run: argparse.ArgumentParser) -> None:
         "stratified-bootstrap CIs) and write them with learning curves and plots. Exit status: 0 all jobs "
         "complete, 1 a job failed, 2 bad input or incompatible output directory, 3 output not writable, 130 "
         "interrupted.")
-    run.epilog = "example: hrgl-bench run --suite urban,mahan --profile quick --workers 2"
+    run.epilog = ("examples: hrgl-bench run --suite urban,mahan --profile quick --workers 2; "
+                  "hrgl-bench run --suite urban --profile smoke --method examples/nearest_target.py:NearestTarget")
     run.add_argument("--suite", required=True, type=names, metavar="NAMES",
                      help="comma-separated suite names from suites/ (see `hrgl-bench list`) or .toml paths")
     run.add_argument("--methods", type=names, default=None, metavar="NAMES",
                      help="run only these methods of the suites (default: all of each suite)")
+    run.add_argument("--method", action="append", default=None, metavar="[NAME=]CLASS", dest="extra_methods",
+                     help="also run your own method, a class outside the package, in every suite, beside the suite's "
+                          "methods and scored like them: FILE.py:CLASS, MODULE:CLASS or a hrgl_bench.methods entry "
+                          "point; NAME (its row) defaults to the class's name attribute. Repeatable. What the class "
+                          "implements: README 'Your own method', hrgl_bench/agents/external.py")
     run.add_argument("--seeds", type=positive_int, default=None, metavar="N",
                      help="the first N seeds of each suite, continued with the next integers past its list "
                           "(default: the suite's seeds)")
@@ -77,8 +83,15 @@ def add_list(listing: argparse.ArgumentParser) -> None:
 def add_eval(ev: argparse.ArgumentParser) -> None:
     ev.description = ("Play greedy episodes of a saved agent on a suite's evaluation task(s) and print coverage, "
                       "landing and the milestone metrics. The checkpoint must fit the task's map size and "
-                      "observation layout.")
-    ev.add_argument("checkpoint", type=Path, metavar="CHECKPOINT", help="a checkpoint.pt from a job directory")
+                      "observation layout. With --method, your own class: one that does not learn needs no "
+                      "checkpoint; a learner's checkpoint (from its job directory) loads only with --method naming "
+                      "its class, since a checkpoint never imports code by itself.")
+    ev.epilog = ("examples: hrgl-bench eval runs/urban-quick/urban/hrgl/seed0/checkpoint.pt --suite urban; "
+                 "hrgl-bench eval --method examples/nearest_target.py:NearestTarget --suite urban")
+    ev.add_argument("checkpoint", type=Path, nargs="?", default=None, metavar="CHECKPOINT",
+                    help="a checkpoint.pt from a job directory (not needed for a --method that does not learn)")
+    ev.add_argument("--method", default=None, metavar="CLASS",
+                    help="your own method: FILE.py:CLASS, MODULE:CLASS or a hrgl_bench.methods entry point")
     ev.add_argument("--suite", required=True, metavar="NAME", help="suite whose task to evaluate on")
     ev.add_argument("--episodes", type=positive_int, default=50, metavar="N", help="episodes (default: %(default)s)")
     ev.add_argument("--seed", type=int, default=EVAL_SEED_BASE, metavar="S",

@@ -18,7 +18,8 @@ from hrgl_bench.transfer.cli import run_after_benchmark
 def run(args: argparse.Namespace) -> int:
     options = RunOptions(suites=args.suite, methods=args.methods, seeds=args.seeds, profile=args.profile,
                          workers=args.workers, out=args.out, resume=args.resume, executor=args.executor,
-                         quiet=args.quiet, threads=args.threads, device=args.device, plots=args.plots)
+                         quiet=args.quiet, threads=args.threads, device=args.device, plots=args.plots,
+                         extra_methods=tuple(args.extra_methods or ()))
     code = run_benchmark(options)
     if code != EXIT_OK or not (args.transfer or args.video):
         return code
@@ -55,7 +56,7 @@ def listing(args: argparse.Namespace) -> int:
 def evaluate(args: argparse.Namespace) -> int:
     try:
         suite = load_suite(find_suite(args.suite))
-        evaluate_checkpoint(args.checkpoint, suite, args.episodes, args.seed, sys.stdout, args.json)
+        evaluate_checkpoint(args.checkpoint, suite, args.episodes, args.seed, sys.stdout, args.json, args.method)
     except (SuiteError, UnknownNameError, CheckpointLayoutError, FileNotFoundError, ValueError) as exc:
         print(f"hrgl-bench eval: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -18,7 +18,7 @@ import torch
 
 from hrgl_bench.agents.factory import build_agent, method_config
 from hrgl_bench.agents.hierarchy.pretrain import pretrained_low_level
-from hrgl_bench.agents.registry import HIERARCHICAL, LEARNED, METHOD_BASES
+from hrgl_bench.agents.registry import HIERARCHICAL, method_spec, registered_spec
 from hrgl_bench.compute import resolve_device
 from hrgl_bench.envs.config import RewardConfig, TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
@@ -38,7 +38,8 @@ class JobSpec:
     method: str
     """The method's name in the suite (e.g. 'hrgl-no-target')."""
     base: str
-    """The method family it instantiates (hrl, achmp, hrgl, flat, greedy, boustrophedon, random)."""
+    """The method family it instantiates (hrl, achmp, hrgl, flat, greedy, boustrophedon, random, or an external
+    class: :mod:`hrgl_bench.agents.external`)."""
     seed: int
     task: TaskConfig
     params: dict[str, Any] = field(default_factory=dict)
@@ -79,7 +80,7 @@ def run_job(spec: JobSpec, checkpoint_path: Path | None = None,
     pretrained = _start_from_pretrained(agent, spec, config, checkpoint_path)
     curve: list[CurvePoint] = []
     env_steps = updates = 0
-    if spec.base in LEARNED:
+    if method_spec(spec.base).learns:
         result = train(agent, spec.task, dataclasses.replace(spec.train, seed=spec.seed), on_point=on_point)
         curve, env_steps, updates = result.curve, result.env_steps, result.gradient_updates
         if checkpoint_path is not None:
@@ -154,8 +155,9 @@ def _checked_payload(path: Path, payload: dict[str, Any]) -> dict[str, Any]:
     for key, kind in expected.items():
         if not isinstance(payload.get(key), kind) or isinstance(payload.get(key), bool):
             raise CheckpointError(f"{path}: corrupt checkpoint ({key!r} is missing or not a {kind.__name__})")
-    if payload["base"] not in METHOD_BASES:
-        raise CheckpointError(f"{path}: corrupt checkpoint (unknown method family {payload['base']!r})")
+    if registered_spec(payload["base"]) is None:  # never imported from here: a data file does not pick the code
+        raise CheckpointError(f"{path}: unknown method family {payload['base']!r} (an external method's checkpoint "
+                              "loads once --method names its class)")
     layout = payload["layout"]
     if not isinstance(layout.get("observation"), dict) or "map_shape" not in layout or "num_actions" not in layout:
         raise CheckpointError(f"{path}: corrupt checkpoint (layout)")

@@ -5,13 +5,22 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TextIO
 
-from hrgl_bench.agents.registry import DESCRIPTIONS, METHOD_BASES
+from hrgl_bench.agents.external import ENTRY_POINT_GROUP, entry_points
+from hrgl_bench.agents.factory import build_agent, method_config
+from hrgl_bench.agents.registry import DESCRIPTIONS, METHOD_BASES, method_spec
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.experiment.evaluate import arrival_key, run_episodes, summarise
 from hrgl_bench.experiment.job import load_agent
 from hrgl_bench.runner.profiles import PROFILES
-from hrgl_bench.runner.suites import Suite, SuiteError, available_suites, load_suite
+from hrgl_bench.runner.suites import (
+    Suite,
+    SuiteError,
+    available_suites,
+    external_entry,
+    load_suite,
+    probe_external,
+)
 from hrgl_bench.storage import atomic_write_json
 
 METHOD_DESCRIPTIONS = DESCRIPTIONS  # the registry's
@@ -43,6 +52,11 @@ def list_everything(stream: TextIO) -> int:
     print("\nMethods (a suite's [methods.<name>] has one of these bases):", file=stream)
     for base in METHOD_BASES:
         print(f"  {base:<14} {METHOD_DESCRIPTIONS.get(base, '')}", file=stream)
+    points = entry_points()
+    print(f"  {'(your own)':<14} a class outside the package: `run --method FILE.py:CLASS` (or MODULE:CLASS, or an "
+          f"entry point of group {ENTRY_POINT_GROUP}; README 'Your own method')", file=stream)
+    for name, target in sorted(points.items()):
+        print(f"  {name:<14} entry point: {target}", file=stream)
     print("\nProfiles (--profile):", file=stream)
     for info in PROFILES.values():
         print(f"  {info.name:<8} {info.length}: {info.purpose}", file=stream)
@@ -55,18 +69,35 @@ def _eval_tasks(suite: Suite):
     return [suite.task.with_overrides(map=m) for m in suite.generalisation.eval_maps]
 
 
-def evaluate_checkpoint(checkpoint: Path, suite: Suite, episodes: int, seed: int, stream: TextIO,
-                        json_out: Path | None = None) -> dict:
-    """Play ``episodes`` greedy episodes of the saved agent on each of the suite's evaluation tasks."""
+def evaluate_checkpoint(checkpoint: Path | None, suite: Suite, episodes: int, seed: int, stream: TextIO,
+                        json_out: Path | None = None, method: str | None = None) -> dict:
+    """Play ``episodes`` greedy episodes of the saved agent on each of the suite's evaluation tasks.
+
+    ``method``, a ``--method`` value, names an external class: scored as it is when it does not learn (no
+    checkpoint), or the class whose ``checkpoint`` this is (a checkpoint never imports code by itself)."""
+    entry = None if method is None else external_entry(method)
+    if entry is not None and checkpoint is None and method_spec(entry.base).learns:
+        raise ValueError(f"--method {method}: the class learns; give the checkpoint.pt of one of its jobs to score "
+                         "what it learned")
+    if entry is None and checkpoint is None:
+        raise ValueError("give a CHECKPOINT, or --method for a method of your own")
     results = {}
     for task in _eval_tasks(suite):
-        agent, payload = load_agent(checkpoint, task)
+        if checkpoint is None:
+            probe_external(method, entry, task)
+            agent, who = build_agent(entry.base, method_config(entry.base, {}, 0), task, seed=0), entry.label
+        else:
+            agent, payload = load_agent(checkpoint, task)
+            if entry is not None and payload["base"] != entry.base:
+                raise ValueError(f"{checkpoint}: a checkpoint of {payload['base']} ('{payload['method']}'), not of "
+                                 f"--method {method}")
+            who = f"{payload['method']} (seed {payload['seed']})"
         core = GridCore(task, min(10, episodes), seed=seed)
         log = run_episodes(agent, core, episodes)
         metrics = summarise(log, task.milestones, task.max_episode_steps)
         results[task.map] = metrics
         m = suite.milestone
-        print(f"{payload['method']} (seed {payload['seed']}) on {task.map}, {episodes} episodes: coverage "
+        print(f"{who} on {task.map}, {episodes} episodes: coverage "
               f"{metrics['coverage']:.1%}, landed {metrics['landed']:.0%}, cral {metrics['cral']:.1%}, arrival at "
               f"{m:.0%} {metrics[arrival_key(m)]:.0%}, steps to {m:.0%} {metrics[milestone_key(m)]:.1f} "
               f"(misses count as {task.max_episode_steps})", file=stream)

@@ -17,7 +17,7 @@ from rich.live import Live
 from rich.markup import escape
 from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
 
-from hrgl_bench.agents.registry import LEARNED
+from hrgl_bench.agents.registry import method_spec
 from hrgl_bench.runner.executor import Event, JobFinished, JobProgress, JobStarted, JobTask
 
 
@@ -26,7 +26,7 @@ def job_work(task: JobTask) -> float:
     spec = task.spec
     episode_steps = spec.task.max_episode_steps
     final = spec.final_episodes * episode_steps
-    return float(spec.train.total_env_steps + final if spec.base in LEARNED else final)
+    return float(spec.train.total_env_steps + final if method_spec(spec.base).learns else final)
 
 
 def format_duration(seconds: float) -> str:

@@ -8,6 +8,7 @@ moment its marker is written, and a rerun with ``--resume`` runs only what is mi
 
 from __future__ import annotations
 
+import dataclasses
 import signal
 import sys
 from collections.abc import Iterator
@@ -16,14 +17,21 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
-from hrgl_bench.agents.registry import LEARNED
+from hrgl_bench.agents.registry import method_spec
 from hrgl_bench.compute import resolve_device
 from hrgl_bench.exit_codes import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_OUTPUT, EXIT_USAGE
 from hrgl_bench.runner import results as res
 from hrgl_bench.runner.executor import DEFAULT_JOB_FUNCTION, Executor, JobFinished, JobTask, make_executor
 from hrgl_bench.runner.profiles import DEFAULT_PROFILE, check_profile
 from hrgl_bench.runner.progress import RunTracker, make_display
-from hrgl_bench.runner.suites import Suite, SuiteError, UnknownNameError, load_suites, select_methods
+from hrgl_bench.runner.suites import (
+    Suite,
+    SuiteError,
+    UnknownNameError,
+    load_suites,
+    select_methods,
+    with_external_methods,
+)
 
 
 @dataclass(frozen=True)
@@ -41,6 +49,8 @@ class RunOptions:
     device: str = "auto"
     """torch device of the learners: auto (a CUDA GPU where torch sees one), cpu or cuda."""
     plots: bool = True
+    extra_methods: tuple[str, ...] = ()
+    """``--method [NAME=]TARGET`` values: classes from outside the package added to every suite of the run."""
     job_function: str = DEFAULT_JOB_FUNCTION
     suite_dirs: tuple[Path, ...] | None = None
 
@@ -52,7 +62,7 @@ def default_out(suites: list[Suite], profile: str) -> Path:
 
 def _cost(task: JobTask) -> float:
     spec = task.spec
-    learned = spec.base in LEARNED
+    learned = method_spec(spec.base).learns
     return (spec.train.total_env_steps if learned else 0) + spec.final_episodes
 
 
@@ -116,6 +126,9 @@ def run_benchmark(options: RunOptions, out_stream: TextIO | None = None, err_str
     try:
         check_profile(options.profile)
         suites = load_suites(list(options.suites), list(options.suite_dirs) if options.suite_dirs else None)
+        suites, added = with_external_methods(suites, options.extra_methods)
+        if options.methods and added:  # --methods picks among the suites' own; a --method is always run
+            options = dataclasses.replace(options, methods=(*options.methods, *added))
         if options.workers < 0:
             raise ValueError(f"--workers must be >= 0, got {options.workers}")
         resolve_device(options.device)  # a bad or unavailable device fails before any job starts

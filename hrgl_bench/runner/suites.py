@@ -29,10 +29,12 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from hrgl_bench.agents import external
 from hrgl_bench.agents.dqn.learner import DQNConfig
+from hrgl_bench.agents.external import ExternalMethodError, canonical_target, is_target
 from hrgl_bench.agents.factory import method_config
 from hrgl_bench.agents.hierarchy.config import LEVEL_DEFAULTS, HierarchyConfig
-from hrgl_bench.agents.registry import HIERARCHICAL, LABELS, LEARNED, METHOD_BASES
+from hrgl_bench.agents.registry import HIERARCHICAL, LABELS, LEARNED, UnknownMethodError, method_spec
 from hrgl_bench.envs.config import TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.experiment.job import JobSpec
@@ -157,7 +159,9 @@ class MethodEntry:
     name: str
     """The table's ``<name>``: letters, digits, '-' and '_'."""
     base: str
-    """The method family it instantiates (default: the name)."""
+    """The method family it instantiates (default: the name): a built-in one, or a class from outside the package
+    (``FILE.py:Class``, relative to the suite file; ``module:Class``; an entry point's name: see
+    :mod:`hrgl_bench.agents.external`)."""
     label: str
     """Its name in tables and plots (default: the family's label, or the name of a variant)."""
     params: dict[str, Any] = field(default_factory=dict)
@@ -165,8 +169,11 @@ class MethodEntry:
 
     @property
     def role(self) -> str:
-        """'method' for the hierarchical methods, 'reference' for the rows beside them."""
-        return "method" if self.base in HIERARCHICAL else "reference"
+        """'method' for the hierarchical methods, 'external' for a class from outside the package, 'reference' for
+        the other rows beside them."""
+        if self.base in HIERARCHICAL:
+            return "method"
+        return "external" if method_spec(self.base).kind == "external" else "reference"
 
 
 @dataclass(frozen=True)
@@ -244,8 +251,10 @@ class Suite:
             "generalisation": None if self.generalisation is None else {
                 "train_maps": list(self.generalisation.train_maps),
                 "eval_maps": list(self.generalisation.eval_maps)},
-            "methods": [{"name": m.name, "base": m.base, "label": m.label, "role": m.role, "params": m.params}
-                        for m in self.methods.values()],
+            # The colour too: a report or comparison made later, in a process that never loaded an external
+            # method, draws it in the colour of the run.
+            "methods": [{"name": m.name, "base": m.base, "label": m.label, "role": m.role, "params": m.params,
+                         "colour": method_spec(m.base).colour} for m in self.methods.values()],
             "ablation": None if self.ablation is None else {
                 "figure": self.ablation.figure, "title": self.ablation.title,
                 "parameter": self.ablation.parameter},
@@ -635,11 +644,9 @@ def _methods(check: _Checker, data: dict[str, Any], learner: dict[str, Any], hie
         if not isinstance(raw, dict):
             raise check.error(prefix, f"expected a table, got {raw!r}")
         check.only_keys(raw, METHOD_KEYS, prefix)
-        base = raw.get("base", name)
-        if base not in METHOD_BASES:
-            raise check.error(f"{prefix}.base" if "base" in raw else prefix,
-                              f"unknown method '{base}' (valid: {', '.join(METHOD_BASES)})")
-        label = raw.get("label", METHOD_LABELS[base] if base == name else name)
+        base, spec = _method_base(check, raw.get("base", name), f"{prefix}.base" if "base" in raw else prefix)
+        default_label = spec.label if base == name or spec.kind == "external" else name
+        label = raw.get("label", default_label)
         if not isinstance(label, str):
             raise check.error(f"{prefix}.label", f"expected a string, got {label!r}")
         params = raw.get("params", {})
@@ -654,6 +661,22 @@ def _methods(check: _Checker, data: dict[str, Any], learner: dict[str, Any], hie
                              f"{prefix}.params")
         methods[name] = MethodEntry(name, base, label, params)
     return methods
+
+
+def _method_base(check: _Checker, base: Any, key: str):
+    """A method's base, canonical (an external file's path absolute, relative to the suite file), and its entry
+    in the registry (an external class is loaded and checked here, so a bad one fails at its key)."""
+    if not isinstance(base, str):
+        raise check.error(key, f"expected a method name or FILE.py:CLASS, got {base!r}")
+    written = base
+    try:
+        if is_target(base):
+            base = canonical_target(base, check.layer_of(key).path.parent)
+        return base, method_spec(base)
+    except ExternalMethodError as exc:
+        raise check.error(key, f"'{written}': {exc.reason}") from None
+    except UnknownMethodError as exc:
+        raise check.error(key, str(exc)) from None
 
 
 def _ablation(check: _Checker, data: dict[str, Any], methods: dict[str, MethodEntry]) -> AblationSpec | None:
@@ -713,3 +736,54 @@ def select_methods(suites: list[Suite], names: list[str] | None) -> dict[str, li
             raise UnknownNameError(f"suite '{s.name}' has none of the methods {', '.join(names)} "
                                    f"(it has: {', '.join(s.methods)})")
     return chosen
+
+
+def with_external_methods(suites: list[Suite], values: list[str] | tuple[str, ...]) -> tuple[list[Suite], list[str]]:
+    """The suites with the ``--method [NAME=]TARGET`` methods added to each, and the added methods' names.
+
+    Each class is loaded, checked against the protocol and tried for one step on every suite's task here, in the
+    driver, so a broken one fails before any job starts, in one line naming the value (:class:`ValueError`)."""
+    added = [(text, external_entry(text)) for text in values]
+    names = [entry.name for _, entry in added]
+    for name in names:
+        if names.count(name) > 1:
+            raise ValueError(f"--method: two values are named '{name}'; name one of them as NAME=TARGET")
+    out = []
+    for suite in suites:
+        for text, entry in added:
+            if entry.name in suite.methods:
+                raise ValueError(f"--method {text}: suite '{suite.name}' already has a method named '{entry.name}'; "
+                                 "give yours another name as NAME=TARGET")
+            probe_external(text, entry, suite.task)
+        out.append(dataclasses.replace(suite, methods={**suite.methods, **{e.name: e for _, e in added}}))
+    return out, names
+
+
+def external_entry(text: str) -> MethodEntry:
+    """The suite entry of a ``--method [NAME=]TARGET`` value, its class loaded and checked (ValueError, one line)."""
+    try:
+        option = external.parse_method_option(text)
+        base = external.canonical_target(option.target) if is_target(option.target) else option.target
+        spec = method_spec(base)
+        if spec.kind != "external":
+            raise ValueError(f"--method {text}: '{base}' is a built-in method; choose it with --methods")
+        name = option.name or external.suggested_name(base)
+    except ExternalMethodError as exc:
+        raise ValueError(f"--method {text}: {exc.reason}") from None
+    except UnknownMethodError as exc:
+        raise ValueError(f"--method {text}: {exc}") from None
+    if not METHOD_NAME.match(name):
+        raise ValueError(f"--method {text}: method name '{name}' may use letters, digits, '-' and '_' only; give one "
+                         "as NAME=TARGET")
+    return MethodEntry(name, base, spec.label)
+
+
+def probe_external(text: str, entry: MethodEntry, task: TaskConfig) -> None:
+    """One step of the method on ``task`` (:func:`hrgl_bench.agents.external.probe`), its failure one line."""
+    try:
+        external.probe(entry.base, external.external_config(entry.base, {}, "params"), task)
+    except ExternalMethodError as exc:
+        raise ValueError(f"--method {text}: {exc.reason}") from None
+    except ConfigError as exc:  # a Config field without a default: --method gives no parameters
+        raise ValueError(f"--method {text}: {exc}; a method with required parameters is named in a suite's "
+                         "[methods.<name>] with its params") from None
