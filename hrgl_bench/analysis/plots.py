@@ -55,7 +55,8 @@ def aligned_curves(jobs: list[JobRecord], metric: str) -> tuple[np.ndarray, np.n
 
 
 def _colour(meta: dict[str, Any], index: int) -> str:
-    return COLOURS.get(meta["name"], COLOURS.get(meta["base"], f"C{index % 10}"))
+    # suite.json records each method's colour (an external method's is known only to the run that loaded it).
+    return meta.get("colour") or COLOURS.get(meta["name"], COLOURS.get(meta["base"], f"C{index % 10}"))
 
 
 def plot_learning_curves(suite: SuiteResults, metric_key: str, title: str, path: Path,
@@ -64,9 +65,12 @@ def plot_learning_curves(suite: SuiteResults, metric_key: str, title: str, path:
     for index, meta in enumerate(_method_meta(suite)):
         jobs = _jobs_of(suite, meta["name"])
         colour = _colour(meta, index)
-        if meta["base"] in REFERENCE_POLICIES:
+        # A method that never trained (a reference, or an external class that does not learn) is a level, not a curve.
+        reference = meta["base"] in REFERENCE_POLICIES
+        if reference or all(j.final.get("env_steps") == 0 for j in jobs):
             level = float(iqm(np.array([j.final["final"][metric_key] for j in jobs])))
-            ax.axhline(level, color=colour, linestyle="--", linewidth=1.2, label=f"{meta['label']} (reference)")
+            ax.axhline(level, color=colour, linestyle="--", linewidth=1.2,
+                       label=f"{meta['label']} ({'reference' if reference else 'no training'})")
             continue
         x, ys = aligned_curves(jobs, metric_key)
         centre, low, high = curve_band(ys)
