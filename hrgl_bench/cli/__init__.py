@@ -38,6 +38,8 @@ COMMANDS: dict[str, Command] = {
     "run": Command("train and evaluate every method of some suites over seeds, then print the tables",
                    "hrgl_bench.cli.runner:add_run"),
     "report": Command("rebuild and print the tables and plots of a run directory", "hrgl_bench.cli.runner:add_report"),
+    "compare": Command("put several runs' rows of the same suite in one table and one plot (same statistics)",
+                       "hrgl_bench.cli.compare:add_arguments"),
     "list": Command("list the suites, methods and profiles", "hrgl_bench.cli.runner:add_list"),
     "eval": Command("evaluate a saved agent (a job's checkpoint.pt) on a suite's task",
                     "hrgl_bench.cli.runner:add_eval"),
