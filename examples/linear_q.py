@@ -32,6 +32,10 @@ class LinearQConfig:
     gamma: float = 0.95
     epsilon: float = 0.1
     """Share of random (allowed) actions while training."""
+    optimism: float = 2.0
+    """Every Q-value starts here (the bias weight), above any return a step can earn: actions not yet tried look
+    better than tried ones, so it explores. From zero, LAND (reward 0, the episode over) beats every move (-0.2
+    each) at once, and the agent learns to land where it starts."""
 
 
 class LinearQ:
@@ -46,6 +50,7 @@ class LinearQ:
         self.keys = list(context.observation_space.spaces)
         features = sum(int(np.prod(space.shape)) for space in context.observation_space.spaces.values())
         self.weights = np.zeros((context.num_actions, features + 1))  # + 1: a bias per action
+        self.weights[:, -1] = self.config.optimism
         self.rng = np.random.default_rng(context.seed)
         self._batch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._env_steps = 0

@@ -85,7 +85,8 @@ def test_the_example_classes_load_check_register_and_act_through_the_factory():
 def test_a_config_dataclass_takes_the_params_key_by_key():
     config = method_config(LINEAR, {"lr": 0.5}, 0)
     assert config.lr == 0.5 and config.gamma == 0.95
-    with pytest.raises(ConfigError, match=r"methods\.mine\.nosuch: unknown key \(valid keys: epsilon, gamma, lr\)"):
+    valid = r"\(valid keys: epsilon, gamma, lr, optimism\)"
+    with pytest.raises(ConfigError, match=r"methods\.mine\.nosuch: unknown key " + valid):
         method_config(LINEAR, {"nosuch": 1}, 0, prefix="methods.mine")
     with pytest.raises(ConfigError, match="takes no parameters"):
         method_config(WALKER, {"lr": 1}, 0)
