@@ -1,4 +1,8 @@
-"""What every policy implements, learned or classical, so the runner can evaluate any of them."""
+"""What every policy implements, learned or classical, so the runner can evaluate any of them.
+
+A method written outside the package implements the same protocols; :mod:`hrgl_bench.agents.external` documents
+them for it, with what its constructor is given and how a run loads it.
+"""
 
 from __future__ import annotations
 
@@ -27,8 +31,12 @@ class GridState(Protocol):
     num_envs: int
     num_actions: int
     pos: np.ndarray
+    """(N,) int64: each env's flat cell, ``row * width + col``."""
     battery: np.ndarray
     coverage: CoverageTracker
+
+    def action_masks(self) -> np.ndarray:
+        """(N, A) bool: the actions the task's ``action_mask`` rule allows now (:mod:`hrgl_bench.envs.masks`)."""
 
 
 @runtime_checkable
