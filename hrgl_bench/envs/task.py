@@ -21,7 +21,7 @@ import numpy as np
 
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker
-from hrgl_bench.envs.episodes import EpisodeStarts
+from hrgl_bench.envs.episodes import EpisodeStarts, SeedArg
 from hrgl_bench.envs.masks import ActionMasker, home_distances, move_tables
 from hrgl_bench.envs.observation import ObservationBuilder, layout_for
 from hrgl_bench.envs.task_map import load_task_map, task_map_checks
@@ -122,10 +122,10 @@ class CoverageTask:
         self.start_battery = np.zeros(num_envs, dtype=np.int32)
         self._milestone_keys = [milestone_key(m) for m in config.milestones]
 
-    def seed(self, seed: int | np.random.SeedSequence | None) -> None:
+    def seed(self, seed: SeedArg) -> None:
         """Env i draws from its own generator: seeded ``seed + i`` for an int, as gymnasium vector envs do,
-        or the i-th child of a ``SeedSequence`` (see :meth:`EpisodeStarts.seed`); one seed gives the grid core's
-        env 0 and the MuJoCo task the same episodes."""
+        ``seed[i]`` for a list (None keeps env i's generator), or the i-th child of a ``SeedSequence`` (see
+        :meth:`EpisodeStarts.seed`); one seed gives the grid core's env 0 and the MuJoCo task the same episodes."""
         self.starts.seed(seed)
 
     def _begin_episodes(self, envs: np.ndarray) -> None:

@@ -16,6 +16,7 @@ from gymnasium.vector.utils import batch_space
 
 from hrgl_bench.envs.actions import check_discrete_action
 from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.envs.episodes import SeedArg
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.grid.render import render_map_rgb
 from hrgl_bench.envs.task import check_render_mode, make_task_config
@@ -124,10 +125,13 @@ class GridCoverageVectorEnv(VectorEnv):
         self._needs_reset = np.zeros(num_envs, dtype=bool)
         self._zeros = np.zeros(num_envs, dtype=bool)
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(self, *, seed: SeedArg = None, options: dict | None = None):
+        """``seed``: an int (env i gets ``seed + i``), a list of one int or None per env (None keeps that env's
+        generator, as in gymnasium's ``SyncVectorEnv``), or None."""
         if seed is not None:
             self.core.seed(seed)
-            self.action_space.seed(seed)
+            if not isinstance(seed, list | tuple | np.ndarray):
+                self.action_space.seed(seed)
         self.core.reset(observe=False)
         self._needs_reset[:] = False
         return self._out(self.core.observe()), self._info()
