@@ -260,3 +260,13 @@ def task_config_for_map(name: str, **overrides) -> TaskConfig:
     if key in MAP_PRESETS:
         return TaskConfig(map=key, **MAP_PRESETS[key]).with_overrides(**overrides)
     return TaskConfig(map=str(name)).with_overrides(**overrides)
+
+
+def grid_task_for_map(name: str, **overrides) -> TaskConfig:
+    """The task of a registered grid id (``hrgl_bench/GridCoverage-<Map>-v0``) and of the grid envs' direct
+    constructors: :func:`task_config_for_map`, with ``max_steps`` the largest battery where not given. On the grid
+    every action costs one battery unit, so no episode outlasts its battery: the cap changes no episode, and makes
+    the limit real where gymnasium reads one (``spec.max_episode_steps``, a ``TimeLimit``), as every suite sets it.
+    (Not for the quadrotor, whose hovers cost less than a unit.)"""
+    config = task_config_for_map(name, **overrides)
+    return config if config.max_steps is not None else replace(config, max_steps=config.battery_range[1])

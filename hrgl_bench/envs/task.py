@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from hrgl_bench.envs.config import Action, TaskConfig
+from hrgl_bench.envs.config import Action, TaskConfig, task_config_for_map
 from hrgl_bench.envs.coverage import CoverageTracker
 from hrgl_bench.envs.episodes import EpisodeStarts, SeedArg
 from hrgl_bench.envs.masks import ActionMasker, home_distances, move_tables
@@ -63,12 +63,19 @@ def milestone_key(milestone: float) -> str:
     return f"steps_to_{milestone:.2f}"
 
 
-def make_task_config(config: TaskConfig | None, overrides: dict[str, Any]) -> TaskConfig:
-    """``config`` (default: ``TaskConfig()``) with an env's keyword overrides (a list ``battery_range`` from a
-    config file becomes a tuple)."""
-    config = config or TaskConfig()
+def make_task_config(config: TaskConfig | None, overrides: dict[str, Any],
+                     preset: Callable[..., TaskConfig] = task_config_for_map) -> TaskConfig:
+    """An env constructor's task: ``config`` with the keyword overrides, or without a config the task its
+    registered id makes, ``preset(map, **overrides)`` (so ``GridCoverageEnv(map="mahan")`` gets Mahan's pooling
+    and battery range, as ``gym.make`` does). A list ``battery_range`` from a config file becomes a tuple."""
     if isinstance(overrides.get("battery_range"), list):
         overrides["battery_range"] = tuple(overrides["battery_range"])
+    if config is None:
+        overrides = dict(overrides)
+        name = overrides.pop("map", TaskConfig.map)
+        if not isinstance(name, str):
+            return TaskConfig(map=name)  # raises the field's own error, naming the value
+        return preset(name, **overrides)
     return config.with_overrides(**overrides) if overrides else config
 
 

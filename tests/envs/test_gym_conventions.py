@@ -1,13 +1,20 @@
-"""gymnasium 1.x's conventions on the grid envs: list seeds on vector reset."""
+"""gymnasium 1.x's conventions on the grid envs: list seeds on vector reset, a real ``max_episode_steps``,
+direct constructors that take the map's preset, and making an id without importing hrgl_bench first."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
+import gymnasium as gym
 import numpy as np
 import pytest
 
 import hrgl_bench  # noqa: F401  (registers the environments)
-from hrgl_bench.envs.config import task_config_for_map
+from hrgl_bench.envs.config import TaskConfig, TaskConfigError, task_config_for_map
 from hrgl_bench.envs.grid.env import GridCoverageEnv, GridCoverageVectorEnv
+from hrgl_bench.envs.registration import grid_env_id
+from hrgl_bench.maps.shipped import MAP_PRESETS, SHIPPED_MAPS
 
 # Short batteries, so that a few hundred steps end many episodes (by landing, crash and truncation).
 SHORT = task_config_for_map("urban", battery_range=(5, 12), max_steps=9)
@@ -54,3 +61,77 @@ def test_bad_seeds_are_refused_by_value(seed, error, words):
     with pytest.raises(error) as caught:
         GridCoverageVectorEnv(4, SHORT).reset(seed=seed)
     assert words in str(caught.value)
+
+
+# --- the episode limit ----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", SHIPPED_MAPS)
+def test_every_grid_id_states_its_episode_limit(name):
+    longest = MAP_PRESETS[name]["battery_range"][1]
+    assert gym.spec(grid_env_id(name)).max_episode_steps == longest
+    env = gym.make(grid_env_id(name))
+    assert env.spec.max_episode_steps == longest and env.unwrapped.config.max_steps == longest
+    assert gym.make_vec(grid_env_id(name), num_envs=2).config.max_steps == longest
+
+
+def test_the_limit_ends_no_episode_before_its_battery():
+    """Every action costs a unit, so the longest battery's episode ends by the battery on the limit's step."""
+    env = gym.make(grid_env_id("urban"), battery_range=(100, 100))
+    env.reset(seed=0)
+    hover = env.unwrapped.config.actions.index(4)
+    steps = 0
+    terminated = truncated = False
+    while not (terminated or truncated):
+        _, _, terminated, truncated, info = env.step(hover)
+        steps += 1
+    assert steps == 100 and terminated and info["crashed"]
+
+
+def test_make_vec_truncates_at_max_episode_steps_like_gym_makes_time_limit():
+    vec = gym.make_vec(grid_env_id("urban"), num_envs=2, max_episode_steps=3)
+    assert vec.config.max_steps == 3
+    with pytest.warns(UserWarning, match="max_episode_steps=100 truncates them sooner"):
+        cut = gym.make_vec(grid_env_id("urban"), num_envs=2, battery_range=(200, 300))
+    assert cut.config.max_steps == 100
+    whole = gym.make_vec(grid_env_id("urban"), num_envs=2, battery_range=(200, 300), max_episode_steps=300)
+    assert whole.config.max_steps == 300
+
+
+# --- constructors take the map's preset ------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", SHIPPED_MAPS)
+def test_grid_constructors_take_the_maps_preset_like_the_ids(name):
+    registered = gym.make(grid_env_id(name)).unwrapped.config
+    assert GridCoverageEnv(map=name).config == registered
+    assert GridCoverageVectorEnv(2, map=name).config == registered
+    assert registered.battery_range == MAP_PRESETS[name]["battery_range"]
+    assert registered.global_pool == MAP_PRESETS[name]["global_pool"]
+
+
+def test_a_config_given_is_kept_and_a_bad_map_is_named():
+    assert GridCoverageEnv(TaskConfig(map="mahan")).config.battery_range == TaskConfig().battery_range
+    assert GridCoverageEnv(map="mahan", battery_range=(10, 20)).config.battery_range == (10, 20)
+    with pytest.raises(TaskConfigError, match=r"^map must be a map name.*got 5 \(int\)"):
+        GridCoverageEnv(map=5)
+
+
+def test_the_quadrotor_dm_env_takes_the_maps_preset():
+    from hrgl_bench.envs.quadrotor.dm_env_adapter import QuadrotorCoverageDmEnv
+    from hrgl_bench.envs.quadrotor.registration import quadrotor_env_id
+
+    config = QuadrotorCoverageDmEnv(map="urban").task.config
+    assert config.battery_range == MAP_PRESETS["urban"]["battery_range"]
+    assert config == gym.make(quadrotor_env_id("urban")).unwrapped.config
+
+
+# --- making an id without importing hrgl_bench -----------------------------------------------------------
+
+def test_an_id_is_made_in_a_fresh_interpreter_with_the_module_prefix():
+    """gymnasium 1.x loads no ``gymnasium.envs`` entry points (its plugin system went in 1.0), so the way to make
+    an id without ``import hrgl_bench`` is gymnasium's ``"module:id"`` form, which imports the module first."""
+    script = ("import sys, gymnasium as gym\n"
+              f"env = gym.make('hrgl_bench:{grid_env_id('urban')}')\n"
+              f"vec = gym.make_vec('hrgl_bench:{grid_env_id('urban')}', num_envs=2)\n"
+              "print(type(env.unwrapped).__name__, type(vec).__name__)\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.split() == ["GridCoverageEnv", "GridCoverageVectorEnv"]

@@ -15,7 +15,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from hrgl_bench.envs.actions import check_discrete_action
-from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.envs.config import TaskConfig, grid_task_for_map
 from hrgl_bench.envs.episodes import SeedArg
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.grid.render import render_map_rgb
@@ -45,7 +45,7 @@ class GridCoverageEnv(gym.Env):
 
     def __init__(self, config: TaskConfig | None = None, render_mode: str | None = None,
                  gmap: GridMap | None = None, **overrides: Any):
-        self.config = make_task_config(config, overrides)
+        self.config = make_task_config(config, overrides, preset=grid_task_for_map)
         check_render_mode(render_mode, self.metadata)
         self.render_mode = render_mode
         self.core = GridCore(self.config, 1, gmap=gmap)
@@ -109,7 +109,7 @@ class GridCoverageVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int, config: TaskConfig | None = None, copy: bool = True,
                  render_mode: str | None = None, gmap: GridMap | None = None, **overrides: Any):
-        self.config = make_task_config(config, overrides)
+        self.config = make_task_config(config, overrides, preset=grid_task_for_map)
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if not isinstance(copy, bool | np.bool_):
