@@ -150,6 +150,31 @@ class ObservationBuilder:
         np.take(self._position, pos, axis=0, out=out["position"])
         return out
 
+    def build_rows(self, out: dict[str, np.ndarray], envs: np.ndarray, pos: np.ndarray, coverage: CoverageTracker,
+                   battery: np.ndarray) -> None:
+        """Rebuild only the rows ``envs`` (int64 env indices) of ``out``, with :meth:`build`'s values: after a
+        same-step reset only the restarted envs' observations change, and rebuilding every row would double the
+        step's observation cost. ``pos`` and ``battery`` are the whole batch's (N,) arrays."""
+        cells = pos[envs]
+        rows, cols = self._crop_row[cells], self._crop_col[cells]
+        local = out["local"]
+        static = self._static_local
+        local[envs, :3] = static[cells] if static is not None else self._static_windows[rows, cols]
+        local[envs, 3] = coverage.windows(self.local_size)[envs, rows, cols]
+        gh, gw = self.shape.global_[1:]
+        # The same unsafe-cast multiplies as build, into temporaries, so both round identically.
+        target = np.empty((len(envs), gh, gw), dtype=np.float32)
+        np.multiply(coverage.block_uncovered[envs, :-1].reshape(-1, gh, gw), self._inv_block_area, out=target,
+                    casting="unsafe")
+        glob = out["global"]
+        glob[envs, 3] = target
+        glob[envs, 4] = 0.0
+        glob[envs, 4, self._uav_row[cells], self._uav_col[cells]] = 1.0
+        charge = np.empty(len(envs), dtype=np.float32)
+        np.multiply(battery[envs], self.battery_scale, out=charge, casting="unsafe")
+        out["battery"][envs, 0] = charge
+        out["position"][envs] = self._position[cells]
+
     def build_one(self, pos: int, coverage: CoverageTracker, env: int, battery: float) -> dict[str, np.ndarray]:
         """One env's observation as fresh arrays, with Python-scalar indexing: the values of :meth:`build`'s row
         ``env`` (the same operations per element), without its per-call batch overhead (the single env's path).

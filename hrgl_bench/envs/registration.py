@@ -34,8 +34,9 @@ def _make_grid_env(map_name: str, **kwargs):
 
 
 def _make_grid_vector_env(map_name: str, num_envs: int = 1, copy: bool = True, **kwargs):
-    """``gym.make_vec``'s entry point: ``copy`` (default True) as in gymnasium's vector envs; the rest are
-    TaskConfig fields. gymnasium refuses ``vector_kwargs`` for a vector entry point, so ``copy`` is a keyword.
+    """``gym.make_vec``'s entry point: ``copy`` (default True) and ``autoreset_mode`` as in gymnasium's vector
+    envs; the rest are TaskConfig fields. gymnasium refuses ``vector_kwargs`` for a vector entry point, so both
+    are keywords.
     ``max_episode_steps`` (make_vec passes the spec's, or the caller's) truncates as gym.make's TimeLimit does the
     single env: episodes end at the smaller of it and the task's ``max_steps``."""
     from hrgl_bench.envs.grid.env import GridCoverageVectorEnv  # costly: loaded at the first make_vec
@@ -43,6 +44,7 @@ def _make_grid_vector_env(map_name: str, num_envs: int = 1, copy: bool = True, *
     kwargs.pop("vectorization_mode", None)
     kwargs.pop("vector_kwargs", None)
     render_mode = kwargs.pop("render_mode", None)
+    autoreset = {"autoreset_mode": kwargs.pop("autoreset_mode")} if "autoreset_mode" in kwargs else {}
     limit = kwargs.pop("max_episode_steps", None)
     config = grid_task_for_map(map_name, **kwargs)
     if limit is not None and limit != -1:  # -1: no limit, as gym.make reads it
@@ -52,7 +54,7 @@ def _make_grid_vector_env(map_name: str, num_envs: int = 1, copy: bool = True, *
                             f"but max_episode_steps={limit} truncates them sooner; pass "
                             f"max_episode_steps={config.max_steps} to make_vec to keep them whole")
         config = config.with_overrides(max_steps=min(config.max_steps, limit))
-    return GridCoverageVectorEnv(num_envs, config, copy=copy, render_mode=render_mode)
+    return GridCoverageVectorEnv(num_envs, config, copy=copy, render_mode=render_mode, **autoreset)
 
 
 def register_envs() -> None:

@@ -1,5 +1,6 @@
-"""gymnasium 1.x's conventions on the grid envs: list seeds on vector reset, a real ``max_episode_steps``,
-direct constructors that take the map's preset, and making an id without importing hrgl_bench first."""
+"""gymnasium 1.x's conventions on the grid envs: list seeds on vector reset, a real ``max_episode_steps``, the
+same-step autoreset mode against gymnasium's own ``SyncVectorEnv``, direct constructors that take the map's
+preset, and making an id without importing hrgl_bench first."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import hrgl_bench  # noqa: F401  (registers the environments)
 from hrgl_bench.envs.config import TaskConfig, TaskConfigError, task_config_for_map
@@ -95,6 +97,48 @@ def test_make_vec_truncates_at_max_episode_steps_like_gym_makes_time_limit():
     assert cut.config.max_steps == 100
     whole = gym.make_vec(grid_env_id("urban"), num_envs=2, battery_range=(200, 300), max_episode_steps=300)
     assert whole.config.max_steps == 300
+
+
+# --- same-step autoreset ----------------------------------------------------------------------------------
+
+def test_same_step_autoreset_matches_gymnasiums_sync_vector_env():
+    n = 6
+    ours = GridCoverageVectorEnv(n, SHORT, autoreset_mode=AutoresetMode.SAME_STEP)
+    theirs = SyncVectorEnv([lambda: GridCoverageEnv(SHORT) for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
+    assert ours.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
+    obs, _ = ours.reset(seed=3)
+    expected, _ = theirs.reset(seed=3)
+    assert _same_obs(obs, expected)
+    rng = np.random.default_rng(0)
+    endings = 0
+    for _ in range(300):
+        actions = rng.integers(0, ours.single_action_space.n, size=n)
+        obs, reward, terminated, truncated, info = ours.step(actions)
+        e_obs, e_reward, e_terminated, e_truncated, e_info = theirs.step(actions)
+        assert _same_obs(obs, e_obs)
+        assert np.allclose(reward, e_reward) and np.array_equal(terminated, e_terminated)
+        assert np.array_equal(truncated, e_truncated)
+        assert ("final_obs" in info) == ("final_obs" in e_info)
+        if "final_obs" in info:
+            endings += int(info["_final_obs"].sum())
+            assert np.array_equal(info["_final_obs"], e_info["_final_obs"])
+            assert np.array_equal(info["_final_info"], e_info["_final_info"])
+            for i in np.flatnonzero(info["_final_obs"]):
+                assert _same_obs(info["final_obs"][i], e_info["final_obs"][i])
+            for key, value in e_info["final_info"].items():
+                # The return sums its terms in another order in the single env's scalar path.
+                same = np.allclose if key == "return" else np.array_equal
+                assert same(info["final_info"][key], value), key
+        for key in ("coverage", "steps", "battery", "action_mask"):
+            assert np.array_equal(info[key], e_info[key]), key
+    assert endings > 50
+
+
+def test_same_step_autoreset_by_name_through_make_vec():
+    vec = gym.make_vec(grid_env_id("urban"), num_envs=2, autoreset_mode="SameStep")
+    assert vec.autoreset_mode is AutoresetMode.SAME_STEP
+    with pytest.raises(ValueError, match="autoreset_mode must be one of NextStep, SameStep .* got 'Disabled'"):
+        GridCoverageVectorEnv(2, SHORT, autoreset_mode="Disabled")
 
 
 # --- constructors take the map's preset ------------------------------------------------------------------

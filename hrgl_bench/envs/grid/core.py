@@ -16,6 +16,8 @@ Step semantics (paper 2.2, uavSim where the paper is silent):
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from hrgl_bench.envs.actions import check_discrete_actions
@@ -34,6 +36,24 @@ def sensor_cells(gmap: GridMap, config: TaskConfig, coverage: CoverageTracker) -
     rows, cols = gmap.cell_of(np.arange(h * w))
     cells = coverage.layout.to_padded(rows[:, None] + offsets[None, :, 0], cols[:, None] + offsets[None, :, 1])
     return np.where(table, cells, coverage.layout.padding_cell)
+
+
+@dataclass
+class AutoresetStep:
+    """One step of :meth:`GridCore.step_autoreset`: the step, and what the envs that finished on it left."""
+
+    result: StepResult
+    obs: dict[str, np.ndarray]
+    """The core's observation buffers (overwritten by the next step): each finished env's row is already the
+    first observation of its next episode."""
+    finished: np.ndarray
+    """int64 indices of the envs whose episode ended on this step (terminated or truncated)."""
+    final_obs: dict[str, np.ndarray]
+    """The finished envs' last observations, ``(len(finished), ...)`` arrays of their own."""
+    final_metrics: dict[str, np.ndarray]
+    """The finished episodes' metrics (:meth:`CoverageTask.read_metrics`), ``(len(finished),)`` arrays."""
+    final_masks: np.ndarray | None
+    """The finished envs' action masks in their last state (only when asked for)."""
 
 
 class GridCore(CoverageTask):
@@ -129,6 +149,24 @@ class GridCore(CoverageTask):
         self.return_reward += reward
         self.done |= terminated | truncated
         return StepResult(reward, terminated, truncated, newly, refused)
+
+    def step_autoreset(self, actions, *, checked: bool = False, final_masks: bool = False) -> AutoresetStep:
+        """Step every env and restart, in the same call, those whose episode ended (same-step autoreset, what
+        SB3's ``VecEnv`` and gymnasium's ``AutoresetMode.SAME_STEP`` do): the observation holds the new
+        episodes' first views, the finished episodes' last views and metrics are returned beside it. Every env
+        must be running (the previous call left none finished)."""
+        result = self.step(actions, checked=checked)
+        obs = self.observe()
+        finished = np.flatnonzero(result.terminated | result.truncated)
+        if not len(finished):
+            return AutoresetStep(result, obs, finished, {}, {}, None)
+        # Fancy indexing copies: the finished rows outlive the rebuild below.
+        final_obs = {key: value[finished] for key, value in obs.items()}
+        metrics = self.read_metrics(lambda column: column[finished])
+        masks = self.masker(self.pos[finished], self.budget()[finished]) if final_masks else None
+        self.reset(finished, observe=False)
+        self.observer.build_rows(obs, finished, self.pos, self.coverage, self.battery)
+        return AutoresetStep(result, obs, finished, final_obs, metrics, masks)
 
     def step_one(self, action: int, env: int = 0) -> tuple[float, bool, bool]:
         """Step one env with Python scalars: the same rules and tables as :meth:`step`, minus the

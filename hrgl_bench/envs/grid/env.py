@@ -17,7 +17,7 @@ from gymnasium.vector.utils import batch_space
 from hrgl_bench.envs.actions import check_discrete_action
 from hrgl_bench.envs.config import TaskConfig, grid_task_for_map
 from hrgl_bench.envs.episodes import SeedArg
-from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.envs.grid.core import AutoresetStep, GridCore
 from hrgl_bench.envs.grid.render import render_map_rgb
 from hrgl_bench.envs.task import check_render_mode, make_task_config
 from hrgl_bench.maps.gridmap import GridMap
@@ -92,28 +92,53 @@ class GridCoverageEnv(gym.Env):
                               footprint_half_size=self.config.sensor_half_size)
 
 
-class GridCoverageVectorEnv(VectorEnv):
-    """N grid coverage environments in one batched numpy core, with next-step autoreset.
+AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
 
-    On the step after an env terminates or truncates, that env is reset instead of stepped: its action is
-    ignored (but still checked), its reward is 0 and its observation is the new episode's first.
+
+def check_autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
+    """An :class:`~gymnasium.vector.AutoresetMode` or its value (``"NextStep"``, ``"SameStep"``)."""
+    if isinstance(mode, AutoresetMode) and mode in AUTORESET_MODES:
+        return mode
+    for known in AUTORESET_MODES:
+        if isinstance(mode, str) and mode == known.value:
+            return known
+    raise ValueError(f"autoreset_mode must be one of {', '.join(m.value for m in AUTORESET_MODES)} (or the "
+                     f"AutoresetMode), got {mode!r}")
+
+
+class GridCoverageVectorEnv(VectorEnv):
+    """N grid coverage environments in one batched numpy core, with autoreset in either of gymnasium's modes.
+
+    ``autoreset_mode=AutoresetMode.NEXT_STEP`` (the default): on the step after an env terminates or
+    truncates, that env is reset instead of stepped: its action is ignored (but still checked), its reward is 0
+    and its observation is the new episode's first.
+
+    ``autoreset_mode=AutoresetMode.SAME_STEP``: an env that terminates or truncates is reset in the same step,
+    as gymnasium 1.x defines the mode: the step returns the new episode's first observation with the finished
+    step's reward and flags, ``info["final_obs"]`` (an object array holding the finished envs' last
+    observations, None elsewhere) and ``info["final_info"]`` (their last step's info, batched), each with its
+    ``_final_obs`` / ``_final_info`` mask; the rest of ``info`` describes the new episodes.
 
     ``copy=True`` (the default, as gymnasium's own vector envs) returns fresh observation arrays on every call,
     so code that keeps ``obs`` across steps (replay buffers, CleanRL's ``obs = next_obs``) sees what it stored.
     ``copy=False`` is the fast path: the arrays are the core's buffers, overwritten by the next ``step`` or
-    ``reset``; copy what you keep. With ``gym.make_vec`` pass it as a keyword: ``gym.make_vec(id, num_envs=N,
-    copy=False)``.
+    ``reset``; copy what you keep. With ``gym.make_vec`` pass both as keywords: ``gym.make_vec(id, num_envs=N,
+    copy=False, autoreset_mode="SameStep")``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 8, "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int, config: TaskConfig | None = None, copy: bool = True,
-                 render_mode: str | None = None, gmap: GridMap | None = None, **overrides: Any):
+                 render_mode: str | None = None, gmap: GridMap | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **overrides: Any):
         self.config = make_task_config(config, overrides, preset=grid_task_for_map)
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if not isinstance(copy, bool | np.bool_):
             raise ValueError(f"copy must be True or False, got {copy!r}")
+        self.autoreset_mode = check_autoreset_mode(autoreset_mode)
+        # An instance's own metadata, so wrappers and gymnasium's checks read the mode this env runs in.
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
         self.num_envs = int(num_envs)
         self.core = GridCore(self.config, self.num_envs, gmap=gmap)
         self.copy = bool(copy)
@@ -139,6 +164,8 @@ class GridCoverageVectorEnv(VectorEnv):
     def step(self, actions):
         # Checked before the autoreset branch, so a bad batch is refused on every step alike.
         actions = self.core.check_actions(actions)
+        if self.autoreset_mode is AutoresetMode.SAME_STEP:
+            return self._step_same_step(actions)
         resetting = self._needs_reset
         if resetting.any():
             self.core.reset(np.flatnonzero(resetting), observe=False)
@@ -149,6 +176,31 @@ class GridCoverageVectorEnv(VectorEnv):
         self._needs_reset = result.terminated | result.truncated
         obs = self.core.observe()
         return self._out(obs), result.reward, result.terminated, result.truncated, self._info()
+
+    def _step_same_step(self, actions: np.ndarray):
+        step = self.core.step_autoreset(actions, checked=True, final_masks=True)
+        info = self._info()
+        if len(step.finished):
+            info.update(self._final_info(step))
+        result = step.result
+        return self._out(step.obs), result.reward, result.terminated, result.truncated, info
+
+    def _final_info(self, step: AutoresetStep) -> dict[str, Any]:
+        """``final_obs`` and ``final_info`` laid out as gymnasium's ``SyncVectorEnv`` lays them out: an object
+        array of single-env observations, and each info key batched with zeros where no episode ended."""
+        finished = np.zeros(self.num_envs, dtype=bool)
+        finished[step.finished] = True
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for j, env in enumerate(step.finished.tolist()):
+            final_obs[env] = {key: value[j] for key, value in step.final_obs.items()}
+        final_info: dict[str, Any] = {}
+        for key, values in {**step.final_metrics, "action_mask": step.final_masks}.items():
+            column = np.zeros((self.num_envs, *values.shape[1:]), dtype=values.dtype)
+            column[step.finished] = values
+            final_info[key] = column
+            final_info[f"_{key}"] = finished.copy()
+        return {"final_obs": final_obs, "_final_obs": finished, "final_info": final_info,
+                "_final_info": finished.copy()}
 
     def _out(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         # Copying the built buffers is about twice as fast as building into fresh arrays (measured at N = 1024:
