@@ -40,6 +40,8 @@ OBS_KEYS = ("local", "global", "battery", "position")
 # Up to this size the static local crops are a per-position table (a gather of contiguous rows is the
 # fastest copy); beyond it they are cut from the padded layers at every build.
 STATIC_TABLE_BYTES = 64 * 2**20
+# Up to this size the first observations from every start cell are a table (:class:`StartViews`).
+START_TABLE_BYTES = 16 * 2**20
 
 
 def static_local_table_bytes(height: int, width: int, local_size: int) -> int:
@@ -162,17 +164,13 @@ class ObservationBuilder:
         local[envs, :3] = static[cells] if static is not None else self._static_windows[rows, cols]
         local[envs, 3] = coverage.windows(self.local_size)[envs, rows, cols]
         gh, gw = self.shape.global_[1:]
-        # The same unsafe-cast multiplies as build, into temporaries, so both round identically.
-        target = np.empty((len(envs), gh, gw), dtype=np.float32)
-        np.multiply(coverage.block_uncovered[envs, :-1].reshape(-1, gh, gw), self._inv_block_area, out=target,
-                    casting="unsafe")
         glob = out["global"]
-        glob[envs, 3] = target
+        # build's unsafe-cast multiplies compute in float64 (an int32 array times a float32 scalar) and round once
+        # to float32, as these assignments do: the same values.
+        glob[envs, 3] = coverage.block_uncovered[envs, :-1].reshape(-1, gh, gw) * self._inv_block_area
         glob[envs, 4] = 0.0
         glob[envs, 4, self._uav_row[cells], self._uav_col[cells]] = 1.0
-        charge = np.empty(len(envs), dtype=np.float32)
-        np.multiply(battery[envs], self.battery_scale, out=charge, casting="unsafe")
-        out["battery"][envs, 0] = charge
+        out["battery"][envs, 0] = battery[envs] * self.battery_scale
         out["position"][envs] = self._position[cells]
 
     def build_one(self, pos: int, coverage: CoverageTracker, env: int, battery: float) -> dict[str, np.ndarray]:
@@ -192,3 +190,34 @@ class ObservationBuilder:
         # float64 product rounded to float32, as build's unsafe-cast multiply does.
         battery_obs = np.array([battery * self._battery_scale_one], dtype=np.float32)
         return {"local": local, "global": glob, "battery": battery_obs, "position": self._position[pos].copy()}
+
+
+class StartViews:
+    """The first observation of an episode from each of its possible start cells, for a task whose targets are the
+    map's own: then it depends only on the start cell and the battery, so restarting envs in a same-step autoreset
+    is three gathers and a multiply instead of a rebuild of their rows. The table is built once by
+    :meth:`ObservationBuilder.build` itself (one fresh episode per start cell), so its values are build's."""
+
+    def __init__(self, builder: ObservationBuilder, coverage: CoverageTracker, cells: np.ndarray, targets: np.ndarray):
+        fresh = CoverageTracker(coverage.layout, len(cells), builder.pool, tuple(coverage.milestones.tolist()))
+        fresh.reset(np.arange(len(cells)), targets)
+        table = builder.build(builder.allocate(len(cells)), cells, fresh, np.zeros(len(cells), dtype=np.int32))
+        self.local, self.global_, self.position = table["local"], table["global"], table["position"]
+        self.battery_scale = builder.battery_scale
+        # Flat map cell -> row of the table (-1: not a start cell).
+        self.row_of = np.full(coverage.layout.height * coverage.layout.width, -1, dtype=np.int64)
+        self.row_of[cells] = np.arange(len(cells))
+
+    @staticmethod
+    def table_bytes(builder: ObservationBuilder, num_cells: int) -> int:
+        local = int(np.prod(builder.shape.local))
+        return num_cells * (local + 4 * int(np.prod(builder.shape.global_)) + 8)
+
+    def write(self, out: dict[str, np.ndarray], envs: np.ndarray, pos: np.ndarray, battery: np.ndarray) -> None:
+        """Set rows ``envs`` of ``out`` to the first observations of episodes just begun at ``pos[envs]``."""
+        rows = self.row_of[pos[envs]]
+        out["local"][envs] = self.local[rows]
+        out["global"][envs] = self.global_[rows]
+        out["position"][envs] = self.position[rows]
+        # build's unsafe-cast multiply: float64 (int32 times a float32 scalar), rounded once to float32, as here.
+        out["battery"][envs, 0] = battery[envs] * self.battery_scale

@@ -23,6 +23,7 @@ import numpy as np
 from hrgl_bench.envs.actions import check_discrete_actions
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.coverage import CoverageTracker
+from hrgl_bench.envs.observation import START_TABLE_BYTES, StartViews
 from hrgl_bench.envs.task import CoverageTask, StepResult
 from hrgl_bench.maps.gridmap import GridMap
 from hrgl_bench.maps.visibility import cached_visibility, footprint_offsets
@@ -43,17 +44,23 @@ class AutoresetStep:
     """One step of :meth:`GridCore.step_autoreset`: the step, and what the envs that finished on it left."""
 
     result: StepResult
+    done: np.ndarray
+    """(N,) bool: terminated or truncated on this step."""
     obs: dict[str, np.ndarray]
     """The core's observation buffers (overwritten by the next step): each finished env's row is already the
     first observation of its next episode."""
     finished: np.ndarray
-    """int64 indices of the envs whose episode ended on this step (terminated or truncated)."""
+    """int64 indices of the envs whose episode ended on this step."""
     final_obs: dict[str, np.ndarray]
     """The finished envs' last observations, ``(len(finished), ...)`` arrays of their own."""
-    final_metrics: dict[str, np.ndarray]
-    """The finished episodes' metrics (:meth:`CoverageTask.read_metrics`), ``(len(finished),)`` arrays."""
-    final_masks: np.ndarray | None
-    """The finished envs' action masks in their last state (only when asked for)."""
+    final_return: np.ndarray
+    """The finished episodes' returns (float64) ..."""
+    final_steps: np.ndarray
+    """... and lengths (int32), ``(len(finished),)``."""
+    final_metrics: dict[str, np.ndarray] | None = None
+    """With ``final_info``: the finished episodes' metrics (:meth:`CoverageTask.read_metrics`)."""
+    final_masks: np.ndarray | None = None
+    """With ``final_info``: the finished envs' action masks in their last state."""
 
 
 class GridCore(CoverageTask):
@@ -68,6 +75,7 @@ class GridCore(CoverageTask):
         self._action_reward = (config.reward.step * ~self.moves.lands
                                + config.reward.blocked * self.moves.refused).astype(np.float64)
         self.seed(seed)
+        self._start_views: StartViews | bool | None = None  # None: not built yet (see _make_start_views)
 
     @property
     def observation_shape(self):
@@ -150,23 +158,42 @@ class GridCore(CoverageTask):
         self.done |= terminated | truncated
         return StepResult(reward, terminated, truncated, newly, refused)
 
-    def step_autoreset(self, actions, *, checked: bool = False, final_masks: bool = False) -> AutoresetStep:
+    def step_autoreset(self, actions, *, checked: bool = False, final_info: bool = False) -> AutoresetStep:
         """Step every env and restart, in the same call, those whose episode ended (same-step autoreset, what
         SB3's ``VecEnv`` and gymnasium's ``AutoresetMode.SAME_STEP`` do): the observation holds the new
-        episodes' first views, the finished episodes' last views and metrics are returned beside it. Every env
-        must be running (the previous call left none finished)."""
+        episodes' first views, the finished episodes' last views, returns and lengths are returned beside it
+        (with ``final_info`` their metrics and last masks too: a dozen gathers more per step). Every env must be
+        running (the previous call left none finished)."""
         result = self.step(actions, checked=checked)
         obs = self.observe()
-        finished = np.flatnonzero(result.terminated | result.truncated)
+        done = result.terminated | result.truncated
+        finished = np.flatnonzero(done)
         if not len(finished):
-            return AutoresetStep(result, obs, finished, {}, {}, None)
-        # Fancy indexing copies: the finished rows outlive the rebuild below.
-        final_obs = {key: value[finished] for key, value in obs.items()}
-        metrics = self.read_metrics(lambda column: column[finished])
-        masks = self.masker(self.pos[finished], self.budget()[finished]) if final_masks else None
+            return AutoresetStep(result, done, obs, finished, {}, self.return_reward[finished],
+                                 self.steps[finished])
+        # Fancy indexing copies: the finished rows outlive the rewrite below.
+        final = AutoresetStep(result, done, obs, finished, {key: value[finished] for key, value in obs.items()},
+                              self.return_reward[finished], self.steps[finished])
+        if final_info:
+            final.final_metrics = self.read_metrics(lambda column: column[finished])
+            final.final_masks = self.masker(self.pos[finished], self.budget()[finished])
         self.reset(finished, observe=False)
-        self.observer.build_rows(obs, finished, self.pos, self.coverage, self.battery)
-        return AutoresetStep(result, obs, finished, final_obs, metrics, masks)
+        if self._start_views is None:
+            self._start_views = self._make_start_views()
+        if self._start_views:
+            self._start_views.write(obs, finished, self.pos, self.battery)
+        else:
+            self.observer.build_rows(obs, finished, self.pos, self.coverage, self.battery)
+        return final
+
+    def _make_start_views(self) -> StartViews | bool:
+        """The first-observation table of :class:`StartViews`, built at the first autoreset; False where targets
+        change per episode or the table would be too big (then restarted rows are rebuilt)."""
+        cells = self.starts.landing_cells
+        fits = StartViews.table_bytes(self.observer, len(cells)) <= START_TABLE_BYTES
+        if self.config.random_targets or not fits:
+            return False
+        return StartViews(self.observer, self.coverage, cells, self.map.target)
 
     def step_one(self, action: int, env: int = 0) -> tuple[float, bool, bool]:
         """Step one env with Python scalars: the same rules and tables as :meth:`step`, minus the

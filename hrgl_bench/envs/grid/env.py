@@ -178,7 +178,7 @@ class GridCoverageVectorEnv(VectorEnv):
         return self._out(obs), result.reward, result.terminated, result.truncated, self._info()
 
     def _step_same_step(self, actions: np.ndarray):
-        step = self.core.step_autoreset(actions, checked=True, final_masks=True)
+        step = self.core.step_autoreset(actions, checked=True, final_info=True)
         info = self._info()
         if len(step.finished):
             info.update(self._final_info(step))
