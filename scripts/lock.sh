@@ -9,7 +9,7 @@ trap 'rm -rf "$tmp"' EXIT
 "${PYTHON:-python3}" -m venv "$tmp/venv"
 export PIP_DISABLE_PIP_VERSION_CHECK=1
 "$tmp/venv/bin/pip" install -q "torch==2.13.0"
-"$tmp/venv/bin/pip" install -q "$root[dev,bench,video,ray]"
+"$tmp/venv/bin/pip" install -q "$root[dev,bench,video,ray,sb3]"
 {
   sed -n '/^#/p' "$root/requirements.lock"
   "$tmp/venv/bin/pip" freeze | grep -vi '^hrgl[-_]bench' | sed -E 's/^torch==([0-9.]+)\+cpu$/torch==\1/' | sort -f

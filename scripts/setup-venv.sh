@@ -24,5 +24,5 @@ if ! "$venv/bin/python" -c "import torch" >/dev/null 2>&1; then
   "$venv/bin/pip" install -q "torch==2.13.0" "${lock[@]}"
 fi
 echo "[setup] installing hrgl-bench and its dependencies" >&2
-"$venv/bin/pip" install -q -e "$root[dev,bench,video,ray]" "${lock[@]}"
+"$venv/bin/pip" install -q -e "$root[dev,bench,video,ray,sb3]" "${lock[@]}"
 echo "$want" > "$stamp"

@@ -1,0 +1,219 @@
+"""Stable-Baselines3 on the batched grid core: :class:`GridCoverageSB3VecEnv`, an SB3 ``VecEnv`` that steps its N
+envs in one :class:`~hrgl_bench.envs.grid.core.GridCore` call (needs the ``sb3`` extra).
+
+SB3's algorithms take a ``VecEnv`` as they find it, so no other wrapper is needed::
+
+    from sb3_contrib import MaskablePPO
+    from hrgl_bench.integrations.sb3 import GridCoverageSB3VecEnv
+
+    env = GridCoverageSB3VecEnv.from_suite("urban", num_envs=64, seed=0)   # exactly the suite's task
+    MaskablePPO("MultiInputPolicy", env, seed=0).learn(10_000)
+
+The ``VecEnv`` contract, as SB3's own ``DummyVecEnv`` keeps it:
+
+* ``step`` resets a finished env in the same call: the observation is its new episode's first, and its
+  ``info`` holds ``"terminal_observation"`` (the finished episode's last observation) and ``"TimeLimit.truncated"``
+  (truncated, not terminated; SB3 bootstraps those).
+* Observations are arrays of their own on every call (SB3 keeps the last one across a step); rewards float32.
+* ``seed(s)`` seeds env i with ``s + i`` at the next ``reset``, the single env's rule, so env i of this adapter
+  replays a ``GridCoverageEnv`` seeded ``s + i``.
+
+A finished env's ``info`` also holds ``"episode"`` (``{"r", "l", "t"}`` as SB3's ``Monitor`` writes it, so SB3 logs
+``ep_rew_mean`` and ``ep_len_mean`` with no wrapper), and with ``episode_metrics=True`` the episode's metrics
+(``coverage``, ``landed``, ``cral``, ... of :meth:`~hrgl_bench.envs.task.CoverageTask.read_metrics`; off by default:
+their dozen gathers a step cost about a tenth of the adapter's rate at N = 64). The running envs' ``info`` is one
+empty dict, shared among them (a new one each step; SB3 and its wrappers write only to finished envs' infos): copy
+it before writing to it.
+
+Action masks: :meth:`~GridCoverageSB3VecEnv.action_masks` is the (N, A) batch, and ``env_method("action_masks")``
+its rows, the path sb3-contrib's ``MaskablePPO`` takes. Which actions they allow is the task's ``action_mask``
+rule: every suite uses ``"return"`` (no action after which the UAV cannot get home), while ``TaskConfig``'s
+default is ``"refused"``; :meth:`~GridCoverageSB3VecEnv.from_suite` takes the suite's own task.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+try:
+    from stable_baselines3.common.vec_env import VecEnv
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
+except ImportError as exc:  # the optional extra
+    raise ImportError("hrgl_bench.integrations.sb3 needs Stable-Baselines3: pip install 'hrgl-bench[sb3]' "
+                      f"({exc})") from exc
+
+from hrgl_bench.envs.config import TaskConfig, grid_task_for_map
+from hrgl_bench.envs.grid.core import AutoresetStep, GridCore
+from hrgl_bench.envs.grid.render import render_map_rgb
+from hrgl_bench.envs.task import check_render_mode, make_task_config
+from hrgl_bench.maps.gridmap import GridMap
+
+MASK_METHOD = "action_masks"
+"""The one per-env method: sb3-contrib's name for the mask (``sb3_contrib.common.maskable.utils``)."""
+
+
+def suite_task(suite: str, seed_index: int = 0) -> TaskConfig:
+    """The training task of a suite (its name, or a path to its ``.toml``): the map's preset under the suite's
+    ``[env]``, exactly what the runner trains its methods on. ``seed_index`` matters only on a generalisation
+    suite, whose i-th seed trains on its i-th training map."""
+    from hrgl_bench.runner.suites import load_suites  # the runner imports torch and the agents: only when asked
+
+    if isinstance(seed_index, bool) or not isinstance(seed_index, int) or seed_index < 0:
+        raise ValueError(f"seed_index must be an integer >= 0, got {seed_index!r}")
+    train_task, _ = load_suites([suite])[0].tasks_for(seed_index)
+    return train_task
+
+
+def profile_num_envs(suite: str, profile: str) -> int:
+    """The number of training envs a suite's profile runs (its ``[profiles.<name>]`` ``num_envs``)."""
+    from hrgl_bench.runner.profiles import check_profile
+    from hrgl_bench.runner.suites import load_suites
+
+    return load_suites([suite])[0].profiles[check_profile(profile)].train.num_envs
+
+
+class GridCoverageSB3VecEnv(VecEnv):
+    """N grid coverage envs as one Stable-Baselines3 ``VecEnv`` (see the module's docstring for the contract).
+
+    ``config`` is the task (default: the registered task of ``map``, as ``GridCoverageEnv``); keyword arguments
+    override its :class:`~hrgl_bench.envs.config.TaskConfig` fields. ``seed`` seeds the envs now (SB3's
+    ``seed()``, which algorithms call with their own seed, reseeds them at the next ``reset``).
+    ``episode_metrics=True`` adds each finished episode's metrics to its ``info``."""
+
+    def __init__(self, num_envs: int, config: TaskConfig | None = None, *, seed: int | Sequence[int] | None = None,
+                 episode_metrics: bool = False, render_mode: str | None = None, gmap: GridMap | None = None,
+                 **overrides: Any):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        check_render_mode(render_mode, {"render_modes": ["rgb_array"]})
+        if not isinstance(episode_metrics, bool | np.bool_):
+            raise ValueError(f"episode_metrics must be True or False, got {episode_metrics!r}")
+        self.episode_metrics = bool(episode_metrics)
+        self.config = make_task_config(config, overrides, preset=grid_task_for_map)
+        self.core = GridCore(self.config, int(num_envs), seed=seed, gmap=gmap)
+        self.render_mode = render_mode  # read through get_attr by VecEnv.__init__
+        super().__init__(int(num_envs), self.core.observation_shape.space(),
+                         gym.spaces.Discrete(self.core.num_actions))
+        self._actions: np.ndarray | None = None
+        self._started = time.perf_counter()  # the origin of "episode"["t"], as Monitor's
+
+    @classmethod
+    def from_suite(cls, suite: str, num_envs: int | None = None, *, profile: str = "quick", seed_index: int = 0,
+                   seed: int | Sequence[int] | None = None, episode_metrics: bool = False,
+                   render_mode: str | None = None) -> GridCoverageSB3VecEnv:
+        """The suite's training task (:func:`suite_task`), with ``num_envs`` envs (default: what the suite's
+        ``profile`` trains with). The profile sets budgets, never the task."""
+        if num_envs is None:
+            num_envs = profile_num_envs(suite, profile)
+        return cls(num_envs, suite_task(suite, seed_index), seed=seed, episode_metrics=episode_metrics,
+                   render_mode=render_mode)
+
+    # --- the VecEnv interface -----------------------------------------------------------------------------
+
+    def reset(self) -> VecEnvObs:
+        options = [o for o in self._options if o]
+        if options:
+            raise ValueError(f"the grid envs take no reset options, got {options[0]!r}")
+        if any(s is not None for s in self._seeds):
+            self.core.seed(self._seeds)
+        self._reset_seeds()
+        self._reset_options()
+        self.core.reset(observe=False)
+        self._actions = None
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return _copied(self.core.observe())
+
+    def step_async(self, actions: np.ndarray) -> None:
+        # Checked here, so a bad batch fails at the call that passed it (one line naming the value).
+        self._actions = self.core.check_actions(actions)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise RuntimeError("step_wait() called without step_async(actions) first")
+        step = self.core.step_autoreset(self._actions, checked=True, final_info=self.episode_metrics)
+        self._actions = None
+        # The running envs share one empty dict (a new one each step): N fresh dicts a step cost, with the garbage
+        # collections they trigger, a fifth of the step at N = 1024, and SB3 writes only to finished envs' infos.
+        infos: list[dict[str, Any]] = [{}] * self.num_envs
+        if len(step.finished):
+            self._final_infos(step, infos)
+        return _copied(step.obs), step.result.reward.astype(np.float32), step.done, infos
+
+    def _final_infos(self, step: AutoresetStep, infos: list[dict[str, Any]]) -> None:
+        """Fill the finished envs' infos: one loop over the few envs that ended, never over all N, over columns
+        turned into Python lists at once (``tolist`` runs in C; reading numpy scalars one by one would not)."""
+        obs = step.final_obs
+        truncated = step.result.truncated[step.finished].tolist()  # the core's truncation excludes termination
+        returns, lengths = step.final_return.tolist(), step.final_steps.tolist()
+        elapsed = round(time.perf_counter() - self._started, 6)
+        for j, env in enumerate(step.finished.tolist()):
+            infos[env] = {"terminal_observation": {key: value[j] for key, value in obs.items()},
+                          "TimeLimit.truncated": truncated[j],
+                          "episode": {"r": round(returns[j], 6), "l": lengths[j], "t": elapsed}}
+        if step.final_metrics is not None:
+            keys = list(step.final_metrics)
+            rows = zip(*(column.tolist() for column in step.final_metrics.values()), strict=True)
+            for env, row in zip(step.finished.tolist(), rows, strict=True):
+                infos[env].update(zip(keys, row, strict=True))
+
+    def close(self) -> None:
+        """Nothing to release: the core is numpy arrays."""
+
+    def action_masks(self) -> np.ndarray:
+        """(N, A) bool: the actions each env allows now, under the task's ``action_mask`` rule."""
+        return self.core.action_masks()
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        """Only ``"action_masks"``: each env's (A,) mask, the rows of :meth:`action_masks` (one batched call)."""
+        if method_name != MASK_METHOD:
+            raise AttributeError(f"the grid envs have no per-env method {method_name!r} (this adapter's: "
+                                 f"{MASK_METHOD})")
+        if method_args or method_kwargs:
+            raise TypeError(f"{MASK_METHOD}() takes no arguments, got {method_args!r} {method_kwargs!r}")
+        return list(self.action_masks()[self._index_array(indices)])
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """The adapter's attribute, once per env: all N envs share one task, so they share its attributes."""
+        value = getattr(self, attr_name)
+        return [value] * len(self._index_array(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set an attribute of all envs at once (they share one core: one env's cannot differ)."""
+        if len(self._index_array(indices)) != self.num_envs:
+            raise ValueError(f"the grid envs share one task, so {attr_name!r} is set for all of them or none "
+                             f"(indices=None), got indices {indices!r}")
+        setattr(self, attr_name, value)
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        """No env is wrapped: there are no per-env gymnasium envs to wrap."""
+        return [False] * len(self._index_array(indices))
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        if self.render_mode != "rgb_array":
+            warnings.warn(f"the render mode is {self.render_mode!r}; images need render_mode='rgb_array'",
+                          stacklevel=2)
+            return [None] * self.num_envs
+        core = self.core
+        return [render_map_rgb(core.map, uncovered=core.coverage.uncovered_map(i),
+                               targets=core.coverage.target_map(i), position=core.cell_of(i),
+                               footprint_half_size=self.config.sensor_half_size) for i in range(self.num_envs)]
+
+    def _index_array(self, indices: VecEnvIndices) -> np.ndarray:
+        """``indices`` (None, an int or several) as int64 env indices, each checked to be one of the envs."""
+        chosen = np.arange(self.num_envs) if indices is None else np.asarray(list(self._get_indices(indices)))
+        if chosen.dtype.kind not in "iu" and len(chosen):
+            raise ValueError(f"env indices must be integers, got {indices!r}")
+        if len(chosen) and (chosen.min() < 0 or chosen.max() >= self.num_envs):
+            raise ValueError(f"env indices must lie in [0, {self.num_envs}), got {indices!r}")
+        return chosen.astype(np.int64)
+
+
+def _copied(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Arrays of their own: SB3 keeps the last observation while the next step overwrites the core's buffers."""
+    return {key: value.copy() for key, value in obs.items()}
