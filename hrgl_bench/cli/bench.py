@@ -26,14 +26,20 @@ def _maps(parser: argparse.ArgumentParser, default: tuple[str, ...], what: str =
                         help=f"comma-separated {what} (default: {','.join(default)})")
 
 
-def _seconds(parser: argparse.ArgumentParser, what: str = "seconds per measurement") -> None:
-    parser.add_argument("--seconds", type=positive_float, default=2.0, help=f"{what} (default: 2)")
+def _seconds(parser: argparse.ArgumentParser, what: str = "seconds per measurement", default: float = 2.0) -> None:
+    parser.add_argument("--seconds", type=positive_float, default=default, help=f"{what} (default: {default:g})")
 
 
 def _env(env: argparse.ArgumentParser) -> None:
     _maps(env, ("urban", "mahan"))
     env.add_argument("--sizes", type=sizes, default=(1, 64, 1024), help="batched core sizes N (default: 1,64,1024)")
     _seconds(env)
+
+
+def _sb3(sb3: argparse.ArgumentParser) -> None:
+    _maps(sb3, ("urban",))
+    sb3.add_argument("--sizes", type=sizes, default=(64, 1024), help="numbers of envs N (default: 64,1024)")
+    _seconds(sb3, "seconds per size, split between the core and the adapter in alternating rounds", 4.0)
 
 
 def _train(train: argparse.ArgumentParser) -> None:
@@ -93,6 +99,7 @@ def _soak(soak: argparse.ArgumentParser) -> None:
 
 TARGETS = {
     "env": (_env, "env-steps/s of the single env and the batched core, beside MiniGrid"),
+    "sb3": (_sb3, "env-steps/s through the SB3 VecEnv adapter, as a ratio of the batched core's in the same run"),
     "train": (_train, "training throughput of each method, against a bare-torch update floor"),
     "render": (_render, "MuJoCo rendering and H.264 encoding fps of a video's views"),
     "mcap": (_mcap, "per-step cost and size of an MCAP rollout log"),

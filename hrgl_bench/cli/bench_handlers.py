@@ -11,6 +11,7 @@ from hrgl_bench.bench.map import format_map_benchmark, run_map_benchmark
 from hrgl_bench.bench.mcap import benchmark_mcap_overhead
 from hrgl_bench.bench.quadrotor import format_quadrotor_rates, run_quadrotor_benchmark
 from hrgl_bench.bench.render import benchmark_render_fps
+from hrgl_bench.bench.sb3 import format_adapter_rates, run_adapter_benchmark
 from hrgl_bench.bench.soak import format_soak, soak_grid, soak_mujoco
 from hrgl_bench.bench.train import format_training_rates, profile_training, training_rates
 from hrgl_bench.envs.quadrotor.config import QuadrotorConfig
@@ -28,6 +29,17 @@ def _check_maps(names: tuple[str, ...]) -> None:
 def run_env(args: argparse.Namespace) -> int:
     _check_maps(args.maps)
     print(format_rates(run_env_benchmark(args.maps, args.sizes, args.seconds)))
+    return EXIT_OK
+
+
+def run_sb3(args: argparse.Namespace) -> int:
+    _check_maps(args.maps)
+    try:
+        import stable_baselines3  # noqa: F401  (the optional extra the adapter needs)
+    except ImportError:
+        print("error: bench sb3 needs Stable-Baselines3: pip install 'hrgl-bench[sb3]'", file=sys.stderr)
+        return EXIT_FAILED
+    print(format_adapter_rates(run_adapter_benchmark(args.maps, args.sizes, args.seconds)))
     return EXIT_OK
 
 
