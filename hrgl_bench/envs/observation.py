@@ -126,8 +126,12 @@ class ObservationBuilder:
             "battery": np.empty((num_envs, 1), dtype=np.float32),
             "position": np.empty((num_envs, 2), dtype=np.float32),
         }
-        buffers["global"][:, :3] = self._static_global
+        self.refill_static(buffers)
         return buffers
+
+    def refill_static(self, buffers: dict[str, np.ndarray]) -> None:
+        """Write the static pooled channels, the only part of the buffers :meth:`build` does not write."""
+        buffers["global"][:, :3] = self._static_global
 
     def build(self, out: dict[str, np.ndarray], pos: np.ndarray, coverage: CoverageTracker,
               battery: np.ndarray) -> dict[str, np.ndarray]:
@@ -215,9 +219,10 @@ class StartViews:
 
     def write(self, out: dict[str, np.ndarray], envs: np.ndarray, pos: np.ndarray, battery: np.ndarray) -> None:
         """Set rows ``envs`` of ``out`` to the first observations of episodes just begun at ``pos[envs]``."""
-        rows = self.row_of[pos[envs]]
-        out["local"][envs] = self.local[rows]
-        out["global"][envs] = self.global_[rows]
-        out["position"][envs] = self.position[rows]
+        # take(): a third of fancy indexing's cost for these few rows.
+        rows = self.row_of.take(pos.take(envs))
+        out["local"][envs] = self.local.take(rows, axis=0)
+        out["global"][envs] = self.global_.take(rows, axis=0)
+        out["position"][envs] = self.position.take(rows, axis=0)
         # build's unsafe-cast multiply: float64 (int32 times a float32 scalar), rounded once to float32, as here.
-        out["battery"][envs, 0] = battery[envs] * self.battery_scale
+        out["battery"][envs, 0] = battery.take(envs) * self.battery_scale

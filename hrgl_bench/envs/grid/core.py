@@ -39,7 +39,7 @@ def sensor_cells(gmap: GridMap, config: TaskConfig, coverage: CoverageTracker) -
     return np.where(table, cells, coverage.layout.padding_cell)
 
 
-@dataclass
+@dataclass(slots=True)
 class AutoresetStep:
     """One step of :meth:`GridCore.step_autoreset`: the step, and what the envs that finished on it left."""
 
@@ -158,24 +158,27 @@ class GridCore(CoverageTask):
         self.done |= terminated | truncated
         return StepResult(reward, terminated, truncated, newly, refused)
 
-    def step_autoreset(self, actions, *, checked: bool = False, final_info: bool = False) -> AutoresetStep:
+    def step_autoreset(self, actions, *, checked: bool = False, final_info: bool = False,
+                       out: dict[str, np.ndarray] | None = None) -> AutoresetStep:
         """Step every env and restart, in the same call, those whose episode ended (same-step autoreset, what
         SB3's ``VecEnv`` and gymnasium's ``AutoresetMode.SAME_STEP`` do): the observation holds the new
         episodes' first views, the finished episodes' last views, returns and lengths are returned beside it
         (with ``final_info`` their metrics and last masks too: a dozen gathers more per step). Every env must be
-        running (the previous call left none finished)."""
+        running (the previous call left none finished). The observation is built into ``out`` (buffers of
+        :meth:`ObservationBuilder.allocate`), by default the core's own."""
         result = self.step(actions, checked=checked)
-        obs = self.observe()
+        obs = self.observe() if out is None else self.observer.build(out, self.pos, self.coverage, self.battery)
         done = result.terminated | result.truncated
         finished = np.flatnonzero(done)
         if not len(finished):
             return AutoresetStep(result, done, obs, finished, {}, self.return_reward[finished],
                                  self.steps[finished])
-        # Fancy indexing copies: the finished rows outlive the rewrite below.
-        final = AutoresetStep(result, done, obs, finished, {key: value[finished] for key, value in obs.items()},
-                              self.return_reward[finished], self.steps[finished])
+        # take() copies (the finished rows outlive the rewrite below), at a third of fancy indexing's cost.
+        final = AutoresetStep(result, done, obs, finished,
+                              {key: value.take(finished, axis=0) for key, value in obs.items()},
+                              self.return_reward.take(finished), self.steps.take(finished))
         if final_info:
-            final.final_metrics = self.read_metrics(lambda column: column[finished])
+            final.final_metrics = self.read_metrics(lambda column: column.take(finished, axis=0))
             final.final_masks = self.masker(self.pos[finished], self.budget()[finished])
         self.reset(finished, observe=False)
         if self._start_views is None:
