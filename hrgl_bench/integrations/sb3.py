@@ -14,7 +14,9 @@ The ``VecEnv`` contract, as SB3's own ``DummyVecEnv`` keeps it:
 * ``step`` resets a finished env in the same call: the observation is its new episode's first, and its
   ``info`` holds ``"terminal_observation"`` (the finished episode's last observation) and ``"TimeLimit.truncated"``
   (truncated, not terminated; SB3 bootstraps those).
-* Observations are arrays of their own on every call (SB3 keeps the last one across a step); rewards float32.
+* Observations are arrays no one else holds on every call (SB3 keeps the last one across a step): sets of
+  buffers are reused only once nothing outside the adapter holds them (:class:`ObservationSets`); rewards
+  float32.
 * ``seed(s)`` seeds env i with ``s + i`` at the next ``reset``, the single env's rule, so env i of this adapter
   replays a ``GridCoverageEnv`` seeded ``s + i``.
 
@@ -33,6 +35,7 @@ default is ``"refused"``; :meth:`~GridCoverageSB3VecEnv.from_suite` takes the su
 
 from __future__ import annotations
 
+import sys
 import time
 import warnings
 from collections.abc import Sequence
@@ -51,6 +54,7 @@ except ImportError as exc:  # the optional extra
 from hrgl_bench.envs.config import TaskConfig, grid_task_for_map
 from hrgl_bench.envs.grid.core import AutoresetStep, GridCore
 from hrgl_bench.envs.grid.render import render_map_rgb
+from hrgl_bench.envs.observation import OBS_KEYS, ObservationBuilder
 from hrgl_bench.envs.task import check_render_mode, make_task_config
 from hrgl_bench.maps.gridmap import GridMap
 
@@ -78,6 +82,44 @@ def profile_num_envs(suite: str, profile: str) -> int:
     return load_suites([suite])[0].profiles[check_profile(profile)].train.num_envs
 
 
+# Without the GIL (a free-threaded build) reference counts may be deferred, so no set is reused there.
+REFCOUNTS_EXACT = getattr(sys, "_is_gil_enabled", lambda: True)()
+
+
+class ObservationSets:
+    """The observation buffers the adapter hands out, each set reused once nothing but this pool holds any of its
+    arrays (their reference counts say so, as numpy's own elision of temporaries reads them).
+
+    SB3 keeps each observation for a step or two and copies what it stores, so a few sets serve a whole run and
+    no step pays for a copy of the batch (at N = 1024 the copy cost a fifth of the step). Whoever still holds an
+    array keeps its set out of reuse; when every kept set is held, a fresh one is made and not kept, so a caller
+    that stores every observation costs what a copy would, and the pool stays :data:`KEEP` sets small."""
+
+    KEEP = 4
+
+    def __init__(self, builder: ObservationBuilder, num_envs: int):
+        self._builder, self._num_envs = builder, num_envs
+        self._sets: list[dict[str, np.ndarray]] = []
+        # The count of an array that only its set's dict holds, read as take() reads it (the generator's
+        # variable and getrefcount's argument are two of the references).
+        probe = builder.allocate(1)
+        self._free = max(sys.getrefcount(value) for value in probe.values())
+
+    def take(self) -> dict[str, np.ndarray]:
+        """A set of buffers no one else holds (its static channels rewritten: a holder may have written to them)."""
+        if not REFCOUNTS_EXACT:
+            return self._builder.allocate(self._num_envs)
+        free = self._free
+        for buffers in self._sets:
+            if all(sys.getrefcount(value) <= free for value in buffers.values()):
+                self._builder.refill_static(buffers)
+                return buffers
+        fresh = self._builder.allocate(self._num_envs)
+        if len(self._sets) < self.KEEP:
+            self._sets.append(fresh)
+        return fresh
+
+
 class GridCoverageSB3VecEnv(VecEnv):
     """N grid coverage envs as one Stable-Baselines3 ``VecEnv`` (see the module's docstring for the contract).
 
@@ -102,6 +144,7 @@ class GridCoverageSB3VecEnv(VecEnv):
                          gym.spaces.Discrete(self.core.num_actions))
         self._actions: np.ndarray | None = None
         self._started = time.perf_counter()  # the origin of "episode"["t"], as Monitor's
+        self._buffers = ObservationSets(self.core.observer, self.num_envs)
 
     @classmethod
     def from_suite(cls, suite: str, num_envs: int | None = None, *, profile: str = "quick", seed_index: int = 0,
@@ -127,7 +170,8 @@ class GridCoverageSB3VecEnv(VecEnv):
         self.core.reset(observe=False)
         self._actions = None
         self.reset_infos = [{} for _ in range(self.num_envs)]
-        return _copied(self.core.observe())
+        core = self.core
+        return _handed_out(core.observer.build(self._buffers.take(), core.pos, core.coverage, core.battery))
 
     def step_async(self, actions: np.ndarray) -> None:
         # Checked here, so a bad batch fails at the call that passed it (one line naming the value).
@@ -136,26 +180,28 @@ class GridCoverageSB3VecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("step_wait() called without step_async(actions) first")
-        step = self.core.step_autoreset(self._actions, checked=True, final_info=self.episode_metrics)
+        step = self.core.step_autoreset(self._actions, checked=True, final_info=self.episode_metrics,
+                                        out=self._buffers.take())
         self._actions = None
         # The running envs share one empty dict (a new one each step): N fresh dicts a step cost, with the garbage
         # collections they trigger, a fifth of the step at N = 1024, and SB3 writes only to finished envs' infos.
         infos: list[dict[str, Any]] = [{}] * self.num_envs
         if len(step.finished):
             self._final_infos(step, infos)
-        return _copied(step.obs), step.result.reward.astype(np.float32), step.done, infos
+        return _handed_out(step.obs), step.result.reward.astype(np.float32), step.done, infos
 
     def _final_infos(self, step: AutoresetStep, infos: list[dict[str, Any]]) -> None:
         """Fill the finished envs' infos: one loop over the few envs that ended, never over all N, over columns
         turned into Python lists at once (``tolist`` runs in C; reading numpy scalars one by one would not)."""
-        obs = step.final_obs
-        truncated = step.result.truncated[step.finished].tolist()  # the core's truncation excludes termination
+        local_key, global_key, battery_key, position_key = OBS_KEYS  # named once: a dict display is fastest
+        local, glob, battery, position = (step.final_obs[key] for key in OBS_KEYS)
+        truncated = step.result.truncated.take(step.finished).tolist()  # the core's truncation excludes termination
         returns, lengths = step.final_return.tolist(), step.final_steps.tolist()
         elapsed = round(time.perf_counter() - self._started, 6)
         for j, env in enumerate(step.finished.tolist()):
-            infos[env] = {"terminal_observation": {key: value[j] for key, value in obs.items()},
-                          "TimeLimit.truncated": truncated[j],
-                          "episode": {"r": round(returns[j], 6), "l": lengths[j], "t": elapsed}}
+            last = {local_key: local[j], global_key: glob[j], battery_key: battery[j], position_key: position[j]}
+            infos[env] = {"terminal_observation": last, "TimeLimit.truncated": truncated[j],
+                          "episode": {"r": round(returns[j], 6), "l": lengths[j], "t": elapsed}}  # Monitor's
         if step.final_metrics is not None:
             keys = list(step.final_metrics)
             rows = zip(*(column.tolist() for column in step.final_metrics.values()), strict=True)
@@ -214,6 +260,6 @@ class GridCoverageSB3VecEnv(VecEnv):
         return chosen.astype(np.int64)
 
 
-def _copied(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Arrays of their own: SB3 keeps the last observation while the next step overwrites the core's buffers."""
-    return {key: value.copy() for key, value in obs.items()}
+def _handed_out(buffers: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A dict of its own over the arrays: whoever holds it holds the arrays, so :class:`ObservationSets` sees it."""
+    return dict(buffers)

@@ -248,3 +248,30 @@ def test_the_readmes_snippet_runs_as_printed(capsys):
     exec(compile(snippet, "README.md (Stable-Baselines3)", "exec"), {})
     printed = capsys.readouterr().out
     assert printed.startswith("{'r': ") and "'l': " in printed
+
+
+def test_observation_buffers_are_reused_only_once_no_one_holds_them():
+    env, core = GridCoverageSB3VecEnv(4, SHORT, seed=0), GridCore(SHORT, 4, seed=0)
+    held = [env.reset()]
+    core.reset()
+    rng = np.random.default_rng(3)
+    pooled = 0
+    for step in range(40):
+        actions = rng.integers(0, env.action_space.n, size=4)
+        obs, _, done, _ = env.step(actions)
+        pooled += any(obs["global"] is kept["global"] for kept in env._buffers._sets)
+        result = core.step(actions)
+        core.reset(np.flatnonzero(result.terminated | result.truncated), observe=False)
+        expected = core.observe()
+        assert _same(obs, expected)
+        # No array handed out is one still held, even by a view of one row.
+        assert not any(np.shares_memory(obs[k], h[k]) for h in held for k in obs)
+        obs["global"][:] = -1.0  # a holder scribbles over its arrays, then lets them go
+        if step % 5 == 0:
+            held.append({"local": obs["local"][0], "global": obs["global"], "battery": obs["battery"],
+                         "position": obs["position"]})
+        elif len(held) > 3:
+            held.pop(0)
+    assert len(env._buffers._sets) <= env._buffers.KEEP
+    # Most steps reused a kept set let go of; while all were held, fresh sets were made (and not kept).
+    assert 20 < pooled < 40
