@@ -3,8 +3,9 @@
 Both step the same task with the same pool of random actions (uniform over the action space, so every one is
 valid) at the same N. The core runs as :func:`hrgl_bench.bench.env.batched_rate` does (restart finished envs, step,
 build every observation into its buffers); the adapter does what SB3 gets from it (a same-step restart, the
-finished envs' last observations and infos, fresh observation arrays). The two alternate in short rounds within
-one run, so a shared machine's load falls on both alike; the ratio is the figure to compare.
+finished envs' last observations and infos, observation arrays no one else holds). Beside them, the core with a
+same-step restart: how much of the gap SB3's contract costs the core itself. The three alternate in short rounds
+within one run, so a shared machine's load falls on all alike; the ratio is the figure to compare.
 """
 
 from __future__ import annotations
@@ -27,6 +28,9 @@ class AdapterRate:
     map_name: str
     num_envs: int
     core_steps_per_s: float
+    same_step_steps_per_s: float
+    """The core with a same-step restart (:meth:`GridCore.step_autoreset`): what SB3's contract costs the core
+    itself (the finished rows' last views kept, the new episodes' first views written), before any adapter."""
     adapter_steps_per_s: float
 
     @property
@@ -56,6 +60,21 @@ def core_stepper(map_name: str, num_envs: int) -> Callable[[], int]:
     return step
 
 
+def same_step_stepper(map_name: str, num_envs: int) -> Callable[[], int]:
+    """One same-step-autoreset step of the core, building into its own buffers."""
+    core = GridCore(grid_task_for_map(map_name), num_envs, seed=0)
+    core.reset()
+    pool = _action_pool(core.num_actions, num_envs)
+    state = {"i": 0}
+
+    def step() -> int:
+        state["i"] = (state["i"] + 1) % ACTION_POOL
+        core.step_autoreset(pool[state["i"]])
+        return num_envs
+
+    return step
+
+
 def adapter_stepper(map_name: str, num_envs: int) -> Callable[[], int]:
     """One ``step`` of the SB3 adapter on the same task, as an SB3 algorithm calls it."""
     from hrgl_bench.integrations.sb3 import GridCoverageSB3VecEnv  # the optional extra: only when measured
@@ -74,26 +93,29 @@ def adapter_stepper(map_name: str, num_envs: int) -> Callable[[], int]:
 
 
 def adapter_rate(map_name: str, num_envs: int, seconds: float, rounds: int = 6) -> AdapterRate:
-    """Both rates over ``rounds`` alternating rounds of ``seconds / (2 * rounds)`` each."""
-    steppers = {"core": core_stepper(map_name, num_envs), "adapter": adapter_stepper(map_name, num_envs)}
+    """The three rates over ``rounds`` alternating rounds of ``seconds / (3 * rounds)`` each."""
+    steppers = {"core": core_stepper(map_name, num_envs), "same_step": same_step_stepper(map_name, num_envs),
+                "adapter": adapter_stepper(map_name, num_envs)}
     done = dict.fromkeys(steppers, 0)
     elapsed = dict.fromkeys(steppers, 0.0)
     for _ in range(rounds):
         for name, step in steppers.items():
-            units, spent = timed_loop(step, seconds / (2 * rounds))
+            units, spent = timed_loop(step, seconds / (len(steppers) * rounds))
             done[name] += units
             elapsed[name] += spent
-    return AdapterRate(map_name, num_envs, done["core"] / elapsed["core"], done["adapter"] / elapsed["adapter"])
+    rate = {name: done[name] / elapsed[name] for name in steppers}
+    return AdapterRate(map_name, num_envs, rate["core"], rate["same_step"], rate["adapter"])
 
 
 def run_adapter_benchmark(maps: tuple[str, ...] = ("urban",), sizes: tuple[int, ...] = (64, 1024),
-                          seconds: float = 4.0) -> list[AdapterRate]:
+                          seconds: float = 6.0) -> list[AdapterRate]:
     return [adapter_rate(name, n, seconds) for name in maps for n in sizes]
 
 
 def format_adapter_rates(rates: list[AdapterRate]) -> str:
-    lines = ["| map | N | batched core env-steps/s | SB3 adapter env-steps/s | adapter / core |",
-             "|---|---:|---:|---:|---:|"]
-    lines += [f"| {r.map_name} | {r.num_envs} | {r.core_steps_per_s:,.0f} | {r.adapter_steps_per_s:,.0f} | "
-              f"{r.ratio:.2f} |" for r in rates]
+    lines = ["| map | N | batched core env-steps/s | core, same-step restart | SB3 adapter | adapter / core |",
+             "|---|---:|---:|---:|---:|---:|"]
+    lines += [f"| {r.map_name} | {r.num_envs} | {r.core_steps_per_s:,.0f} | {r.same_step_steps_per_s:,.0f} "
+              f"({r.same_step_steps_per_s / r.core_steps_per_s:.2f}) | {r.adapter_steps_per_s:,.0f} | {r.ratio:.2f} |"
+              for r in rates]
     return "\n".join(lines)

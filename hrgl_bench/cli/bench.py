@@ -39,7 +39,7 @@ def _env(env: argparse.ArgumentParser) -> None:
 def _sb3(sb3: argparse.ArgumentParser) -> None:
     _maps(sb3, ("urban",))
     sb3.add_argument("--sizes", type=sizes, default=(64, 1024), help="numbers of envs N (default: 64,1024)")
-    _seconds(sb3, "seconds per size, split between the core and the adapter in alternating rounds", 4.0)
+    _seconds(sb3, "seconds per size, split among the three measurements in alternating rounds", 6.0)
 
 
 def _train(train: argparse.ArgumentParser) -> None:
