@@ -7,7 +7,7 @@ SB3's algorithms take a ``VecEnv`` as they find it, so no other wrapper is neede
     from hrgl_bench.integrations.sb3 import GridCoverageSB3VecEnv
 
     env = GridCoverageSB3VecEnv.from_suite("urban", num_envs=64, seed=0)   # exactly the suite's task
-    MaskablePPO("MultiInputPolicy", env, seed=0).learn(10_000)
+    MaskablePPO("MultiInputPolicy", env, n_steps=64, batch_size=1024, seed=0).learn(40_960)
 
 The ``VecEnv`` contract, as SB3's own ``DummyVecEnv`` keeps it:
 
@@ -23,7 +23,7 @@ The ``VecEnv`` contract, as SB3's own ``DummyVecEnv`` keeps it:
 A finished env's ``info`` also holds ``"episode"`` (``{"r", "l", "t"}`` as SB3's ``Monitor`` writes it, so SB3 logs
 ``ep_rew_mean`` and ``ep_len_mean`` with no wrapper), and with ``episode_metrics=True`` the episode's metrics
 (``coverage``, ``landed``, ``cral``, ... of :meth:`~hrgl_bench.envs.task.CoverageTask.read_metrics`; off by default:
-their dozen gathers a step cost about a tenth of the adapter's rate at N = 64). The running envs' ``info`` is one
+a dozen gathers more on every step that ends an episode). The running envs' ``info`` is one
 empty dict, shared among them (a new one each step; SB3 and its wrappers write only to finished envs' infos): copy
 it before writing to it.
 
@@ -91,9 +91,10 @@ class ObservationSets:
     arrays (their reference counts say so, as numpy's own elision of temporaries reads them).
 
     SB3 keeps each observation for a step or two and copies what it stores, so a few sets serve a whole run and
-    no step pays for a copy of the batch (at N = 1024 the copy cost a fifth of the step). Whoever still holds an
-    array keeps its set out of reuse; when every kept set is held, a fresh one is made and not kept, so a caller
-    that stores every observation costs what a copy would, and the pool stays :data:`KEEP` sets small."""
+    no step pays for a copy of the batch (at N = 1024 the copy cost a tenth to a fifth of the step). Whoever
+    still holds an array keeps its set out of reuse; when every kept set is held, a fresh one is made and not
+    kept, so a caller that stores every observation costs what a copy would, and the pool stays :data:`KEEP`
+    sets small."""
 
     KEEP = 4
 
