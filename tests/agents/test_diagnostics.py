@@ -165,7 +165,7 @@ def test_the_adjacency_loss_equals_the_policy_weighted_hinge_by_hand():
     expected = float((pi[:, :-1] * hinge).sum(1).mean())
     assert expected > 0.01  # psi spreads the tiny map: some chosen subgoals are penalised
     assert metrics["loss_adj"] == pytest.approx(expected, rel=1e-4)
-    assert float(total) == pytest.approx(expected, rel=1e-4)  # lambda_adj = 1
+    assert float(total.detach()) == pytest.approx(expected, rel=1e-4)  # lambda_adj = 1
 
 
 def test_the_prefill_picks_uniformly_among_the_allowed_subgoals_then_stops():

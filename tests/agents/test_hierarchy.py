@@ -375,3 +375,42 @@ def test_target_landmarks_outlive_the_episode_and_serve_every_core():
         open_blocks = core.coverage.uncovered_blocks(env)
         expected = queued[open_blocks[queued]][: agent.config.landmarks.target_landmarks]
         assert len(expected) > 0 and targets.tolist() == expected.tolist(), env
+
+
+def test_intra_option_transitions_start_at_every_intermediate_state_by_hand():
+    agent = make_agent("hrl", subgoal_horizon=3, intra_option=True)
+    core = tiny_core()
+    obs = core.reset()
+    agent.begin_episodes(core, np.arange(1))
+    ctx = agent.option_state(core)
+    far = core.map.shape[1] * 7 + 9  # far away: the option times out at k = 3
+    agent.act(obs, core, explore=True)
+    ctx.subgoal[0], ctx.returning[0] = far, False
+    gamma = agent.high.config.gamma
+    rewards, positions = [], []
+    for step in range(3):
+        allowed = core.action_masks()[0]
+        move = next(int(a) for a in (Action.NORTH, Action.EAST, Action.SOUTH, Action.WEST) if allowed[int(a)])
+        actions = np.array([move])  # moves: s_1, s_2, s_3 are different cells
+        ctx.scripted[0] = False
+        before = {k: v.copy() for k, v in obs.items()}
+        result = core.step(actions)
+        rewards.append(float(result.reward[0]))
+        obs = core.observe()
+        positions.append(obs["position"][0].copy())
+        agent.observe(before, actions, result, obs, core)
+        if step < 2:
+            agent.act(obs, core, explore=True)
+            ctx.subgoal[0] = far
+    replay = agent.high.replay
+    assert replay.size == 3  # the option's own transition, then one from each of its 2 intermediate states
+    r0, r1, r2 = rewards
+    np.testing.assert_allclose(replay.reward[:3], [r0 + gamma * r1 + gamma ** 2 * r2, r1 + gamma * r2, r2])
+    np.testing.assert_allclose(replay.discount[:3], [gamma ** 3, gamma ** 2, gamma])
+    # s_1 and s_2 are the states after the first and second step; every transition ends in s_3, same subgoal.
+    np.testing.assert_allclose(replay.obs["position"][1:3], positions[:2])
+    np.testing.assert_allclose(replay.next_obs["position"][:3], [positions[2]] * 3)
+    assert not np.allclose(positions[0], positions[1])
+    assert len(set(replay.action[:3].tolist())) == 1
+    assert agent.high.env_steps == 1  # the extra transitions are not counted as new experience
+    assert np.isnan(agent._pseudo_side[1:3]).all()

@@ -37,7 +37,14 @@ from hrgl_bench.agents.hierarchy import landmarks as lm
 from hrgl_bench.agents.hierarchy.config import HierarchyConfig
 from hrgl_bench.agents.hierarchy.diagnostics import DIAG_PREFIX, LOSS_KEYS, LossWindow
 from hrgl_bench.agents.hierarchy.guidance import Guidance
-from hrgl_bench.agents.hierarchy.options import OptionHistory, OptionState, OptionStore, live_envs, remaining_budget
+from hrgl_bench.agents.hierarchy.options import (
+    InnerSteps,
+    OptionHistory,
+    OptionState,
+    OptionStore,
+    live_envs,
+    remaining_budget,
+)
 from hrgl_bench.agents.hierarchy.subgoals import SubgoalSpace, build_subgoal_space
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.grid.core import GridCore, StepResult, sensor_cells
@@ -323,6 +330,8 @@ class HierarchicalAgent(Guidance):
                                           ctx.last_low_action[rows], recorded)
         gamma = self.high.config.gamma
         ctx.option_return += (gamma ** ctx.option_steps) * result.reward
+        if self.config.intra_option:
+            self._inner(ctx).record(ctx.option_steps, result.reward, next_obs)
         ctx.option_steps += 1
         episode_over = result.terminated | result.truncated
         expired = ~ctx.returning & ~episode_over & (arrived | (ctx.option_steps >= self.config.subgoal_horizon))
@@ -336,6 +345,11 @@ class HierarchicalAgent(Guidance):
             if self.config.hindsight:
                 self._relabel(ctx, finished, pos, result)
             self._finish_options(ctx, finished, next_obs, result, state)
+
+    def _inner(self, ctx: OptionState) -> InnerSteps:
+        if ctx.inner is None:
+            ctx.inner = InnerSteps.allocate(ctx.n, self.config.subgoal_horizon, self.high_spec)
+        return ctx.inner
 
     def _history(self, ctx: OptionState) -> OptionHistory:
         if ctx.hindsight is None:
@@ -389,6 +403,24 @@ class HierarchicalAgent(Guidance):
                           ctx.option_return[rows], subset(next_obs, self.high_spec.names, rows),
                           result.terminated[rows], discount=gamma ** ctx.option_steps[rows].astype(np.float64),
                           next_mask=next_mask)
+        if self.config.intra_option:
+            self._store_intra_option(ctx, rows, next_obs, result, next_mask)
+
+    def _store_intra_option(self, ctx: OptionState, rows: np.ndarray, next_obs: dict[str, np.ndarray],
+                            result: StepResult, next_mask: np.ndarray) -> None:
+        """The finished subgoal options' intermediate SMDP transitions (``intra_option``)."""
+        keep = ~ctx.returning[rows] & (ctx.option_steps[rows] <= self.config.subgoal_horizon)
+        picked = np.flatnonzero(keep)
+        if not len(picked):
+            return
+        lengths = ctx.option_steps[rows[picked]].astype(np.int64)
+        env, _, obs, returns, discount = self._inner(ctx).transitions(rows[picked], lengths, self.high.config.gamma)
+        if not len(env):
+            return
+        index = np.repeat(picked, np.maximum(lengths - 1, 0))  # each transition's row among ``rows``
+        self._pseudo_side[self.high.replay.next_rows(len(env))] = np.nan  # no pseudo-landmark was planned there
+        self.high.observe(obs, ctx.hl_action[env], returns, subset(next_obs, self.high_spec.names, env),
+                          result.terminated[env], discount=discount, next_mask=next_mask[index], env_steps=0)
 
     def _record_trajectories(self, ctx: OptionState, pos: np.ndarray, result: StepResult) -> None:
         if self.adjacency is None:

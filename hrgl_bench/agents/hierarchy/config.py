@@ -96,6 +96,12 @@ class HierarchyConfig:
     """Start the low level from a goal-reaching low level pretrained for this many env steps on random
     subgoals, shared by every hierarchical method and seed of a suite run (:mod:`hrgl_bench.agents.hierarchy.pretrain`);
     0 trains it from scratch in every job."""
+    intra_option: bool = False
+    """Also store, when a subgoal option ends by arrival or at k, an SMDP transition from every intermediate state
+    of it: (s_t, g, sum_i gamma^(i-t) r_i, gamma^(L-t), s_L), each a valid start of the same option (issue 21,
+    finding 7: one transition per option gave about 12-15k high-level transitions in 150k env steps). They are not
+    new experience, so the high level's update schedule does not count them; return-and-land options, which run
+    to the episode's end, add none."""
     scripted_return: bool = True
     """Fly return-and-land down the map's home-distance field (the shortest path, as the planners do)
     instead of by the learned low level."""

@@ -57,6 +57,7 @@ class OptionState:
         self.sensor: np.ndarray | None = None  # (H*W, F) camera cells per cell, for the flight home
         self.hindsight: OptionHistory | None = None
         self.decision_distance = np.zeros(n, dtype=np.int64)  # BFS steps to the subgoal when it was chosen
+        self.inner: InnerSteps | None = None  # the option's intermediate high-level states (intra_option)
         self.tally = DecisionTally()  # what this core's decisions and options did (diagnostics)
 
 
@@ -95,6 +96,45 @@ class OptionHistory:
         self.action[rows, slot] = action[keep]
         self.next_mask[rows, slot] = next_mask[keep]
         self.count[rows] += 1
+
+
+@dataclass
+class InnerSteps:
+    """Per env, the high-level observation after each of the current option's first ``horizon - 1`` steps and the
+    reward of each of its steps, for the intra-option SMDP transitions."""
+
+    obs: dict[str, np.ndarray]
+    reward: np.ndarray
+
+    @classmethod
+    def allocate(cls, n: int, horizon: int, spec: ObsSpec) -> InnerSteps:
+        return cls({k.name: np.zeros((n, horizon, *k.shape), dtype=k.dtype) for k in spec.keys},
+                   np.zeros((n, horizon), dtype=np.float64))
+
+    def record(self, steps: np.ndarray, reward: np.ndarray, next_obs: dict[str, np.ndarray]) -> None:
+        """Step ``steps[i]`` (0-based, before counting it) of env i's option earned ``reward[i]`` and led to
+        ``next_obs`` row i; steps past the buffer (return options) are not kept."""
+        rows = np.flatnonzero(steps < self.reward.shape[1])
+        slot = steps[rows]
+        self.reward[rows, slot] = reward[rows]
+        for key, buffer in self.obs.items():
+            buffer[rows, slot] = next_obs[key][rows]
+
+    def transitions(self, rows: np.ndarray, lengths: np.ndarray, gamma: float
+                    ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray], np.ndarray, np.ndarray]:
+        """For options of ``lengths`` L in ``rows``: (env row, t, s_t, return from t, discount gamma^(L-t)) for
+        every intermediate t = 1..L-1, flattened."""
+        env = np.repeat(rows, np.maximum(lengths - 1, 0))
+        start = np.concatenate([np.arange(1, int(n)) for n in lengths]) if len(lengths) else np.zeros(0, np.int64)
+        length = np.repeat(lengths, np.maximum(lengths - 1, 0))
+        obs = {key: buffer[env, start - 1] for key, buffer in self.obs.items()}  # obs after step t - 1 = s_t
+        horizon = self.reward.shape[1]
+        offsets = np.arange(horizon)
+        # sum over i in [t, L) of gamma^(i - t) r_i, by a masked weighted sum over the buffer's steps.
+        weights = np.where((offsets[None, :] >= start[:, None]) & (offsets[None, :] < length[:, None]),
+                           gamma ** np.maximum(offsets[None, :] - start[:, None], 0), 0.0)
+        returns = (weights * self.reward[env]).sum(axis=1)
+        return env, start, obs, returns, gamma ** (length - start).astype(np.float64)
 
 
 def live_envs(state: GridState) -> np.ndarray:
