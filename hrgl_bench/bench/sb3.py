@@ -10,6 +10,7 @@ within one run, so a shared machine's load falls on all alike; the ratio is the 
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -42,18 +43,22 @@ def _action_pool(num_actions: int, num_envs: int) -> np.ndarray:
     return np.random.default_rng(0).integers(0, num_actions, size=(ACTION_POOL, num_envs))
 
 
-def core_stepper(map_name: str, num_envs: int) -> Callable[[], int]:
-    """One step of the batched core as ``bench env`` times it; returns the env-steps it did."""
+def _core_and_actions(map_name: str, num_envs: int) -> tuple[GridCore, Callable[[], np.ndarray]]:
+    """A reset core of the map's registered task, and the next row of the shared random-action pool per call."""
     core = GridCore(grid_task_for_map(map_name), num_envs, seed=0)
     core.reset()
-    pool = _action_pool(core.num_actions, num_envs)
-    state = {"i": 0}
+    rows = itertools.cycle(_action_pool(core.num_actions, num_envs))
+    return core, lambda: next(rows)
+
+
+def core_stepper(map_name: str, num_envs: int) -> Callable[[], int]:
+    """One step of the batched core as ``bench env`` times it; returns the env-steps it did."""
+    core, actions = _core_and_actions(map_name, num_envs)
 
     def step() -> int:
-        state["i"] = (state["i"] + 1) % ACTION_POOL
         if core.done.any():
             core.reset(np.flatnonzero(core.done), observe=False)
-        core.step(pool[state["i"]])
+        core.step(actions())
         core.observe()
         return num_envs
 
@@ -62,14 +67,10 @@ def core_stepper(map_name: str, num_envs: int) -> Callable[[], int]:
 
 def same_step_stepper(map_name: str, num_envs: int) -> Callable[[], int]:
     """One same-step-autoreset step of the core, building into its own buffers."""
-    core = GridCore(grid_task_for_map(map_name), num_envs, seed=0)
-    core.reset()
-    pool = _action_pool(core.num_actions, num_envs)
-    state = {"i": 0}
+    core, actions = _core_and_actions(map_name, num_envs)
 
     def step() -> int:
-        state["i"] = (state["i"] + 1) % ACTION_POOL
-        core.step_autoreset(pool[state["i"]])
+        core.step_autoreset(actions())
         return num_envs
 
     return step
@@ -81,12 +82,10 @@ def adapter_stepper(map_name: str, num_envs: int) -> Callable[[], int]:
 
     env = GridCoverageSB3VecEnv(num_envs, grid_task_for_map(map_name), seed=0)
     env.reset()
-    pool = _action_pool(env.action_space.n, num_envs)
-    state = {"i": 0}
+    rows = itertools.cycle(_action_pool(env.action_space.n, num_envs))
 
     def step() -> int:
-        state["i"] = (state["i"] + 1) % ACTION_POOL
-        env.step(pool[state["i"]])
+        env.step(next(rows))
         return num_envs
 
     return step
