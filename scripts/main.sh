@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The main job: set up the venv if needed, then run the default benchmark (Urban, quick profile, 3 seeds,
+# The main job: set up the venv if needed, then run the default benchmark (Urban, quick profile, 5 seeds,
 # every method) and print its tables. Extra arguments go to `hrgl-bench run`. Rerunning resumes: finished
 # jobs are kept, missing ones run.
 set -euo pipefail
