@@ -67,8 +67,8 @@ METHODS: dict[str, MethodSpec] = {m.name: m for m in (
                "(paper stage two)", "tab:blue", "hierarchical", adjacency=True, landmarks=True),
     MethodSpec("flat", "Flat DDQN", "a single Double DQN over primitive actions (reference)", "tab:purple",
                "learned"),
-    MethodSpec("greedy", "Greedy frontier", "classical planner: fly to the nearest cell that sees uncovered targets, "
-               "land before the battery runs out (reference)", "tab:brown", "reference"),
+    MethodSpec("greedy", "Greedy frontier", "classical planner: fly to the cell that sees the most uncovered targets "
+               "per step of travel, land before the battery runs out (reference)", "tab:brown", "reference"),
     MethodSpec("boustrophedon", "Boustrophedon", "classical lawnmower sweep with a return to land (reference)",
                "tab:gray", "reference"),
     MethodSpec("random", "Random", "uniformly random actions (floor reference)", "tab:olive", "reference"),

@@ -34,12 +34,15 @@ def _suite_lines(name: str, path: Path) -> list[str]:
     gen = suite.generalisation
     where = suite.header.map if gen is None else (f"train {len(gen.train_maps)} / eval {len(gen.eval_maps)} "
                                                   "generated maps")
-    budgets = ", ".join(f"{p} {b.train.total_env_steps}" for p, b in suite.profiles.items())
+    # A profile may set its own seed count (standard: 10); the suite's list gives the rest theirs.
+    budgets = ", ".join(f"{p} {b.train.total_env_steps} x {b.seeds or len(suite.header.seeds)}"
+                        for p, b in suite.profiles.items())
+    figures = f"; {suite.header.figures}" if suite.header.figures else ""
     return [f"  {name:<18} {suite.header.description}",
             f"  {'':<18} map {Path(where).name if where.endswith('.txt') else where}; milestone "
-            f"{suite.milestone:.0%}; seeds {list(suite.header.seeds)}; {suite.header.figures}",
+            f"{suite.milestone:.0%}; seeds {list(suite.header.seeds)}{figures}",
             f"  {'':<18} methods: {', '.join(suite.methods)}",
-            f"  {'':<18} env steps per learned job: {budgets}"]
+            f"  {'':<18} env steps per learned job x seeds: {budgets}"]
 
 
 def list_everything(stream: TextIO) -> int:

@@ -27,7 +27,8 @@ PROFILES: dict[str, ProfileInfo] = {
     "quick": ProfileInfo("quick", "Urban in under 20 minutes on 2 cores",
                          "the main job: every method, 5 seeds, enough for the learned methods to land and cover"),
     "standard": ProfileInfo("standard", "hours on 2 cores (far less with --workers on a bigger machine)",
-                            "a budget at which the methods have converged on Urban and Mahan"),
+                            "5x the quick budget on the 18-24 cell maps, 15x on the 50-64 cell ones, 10 seeds: "
+                            "converged on Urban, not on Mahan"),
     "paper": ProfileInfo("paper", "paper scale (hours to days per suite)", "the published-scale run"),
 }
 DEFAULT_PROFILE = "quick"

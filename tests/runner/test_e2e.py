@@ -231,6 +231,9 @@ def test_eval_refuses_a_checkpoint_of_another_layout(smoke_run):
 def test_list_command():
     proc = cli("list")
     assert proc.returncode == 0
+    # Each profile's own seed count (standard sets 10), and greedy described as it plans.
+    assert "quick 10000 x 5, standard 50000 x 10" in proc.stdout
+    assert "most uncovered targets per step of travel" in proc.stdout
     for name in ("urban", "industrial", "mahan", "metropolis", "generalisation", "urban-lambda", "mahan-landmarks"):
         assert f"  {name} " in proc.stdout
     assert "INVALID" not in proc.stdout
