@@ -11,6 +11,7 @@ import pytest
 
 from hrgl_bench.agents.registry import HIERARCHICAL, METHOD_BASES
 from hrgl_bench.envs.config import TaskConfig, task_config_for_map
+from hrgl_bench.maps.uavsim_png import MapImportWarning
 from hrgl_bench.runner.profiles import PROFILES
 from hrgl_bench.runner.suites import (
     SuiteError,
@@ -518,3 +519,26 @@ def test_key_lines_handles_dotted_quoted_inline_and_multiline():
     assert keys.line_of("nowhere") is None
     assert keys.line_of("a.t.after") == 17
     assert "1, 2" not in keys.lines and "a.t.a" not in keys.lines
+
+
+def test_the_readmes_custom_suite_snippet_runs_as_printed(tmp_path):
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    start = text.index("```toml\n# suites/my_uavsim.toml")
+    snippet = text[start + len("```toml\n"):text.index("```", start + 8)]
+    # The snippet's place: a suites/ folder with the shared file beside it and docs/ one level up.
+    (tmp_path / "suites").mkdir()
+    (tmp_path / "suites" / "_shared.toml").write_text((SUITES / "_shared.toml").read_text())
+    (tmp_path / "docs").symlink_to(ROOT / "docs")
+    path = tmp_path / "suites" / "my_uavsim.toml"
+    path.write_text(snippet)
+    with pytest.warns(MapImportWarning, match="dropped 17 target pixel"):  # uavSim's rule, as the README says
+        suite = load_suite(path)
+    assert set(suite.methods) == {"hrl", "greedy"} and suite.task.line_of_sight == "uavsim"
+    assert suite.task.battery_range == (50, 150)
+    jobs = suite.jobs("smoke")
+    assert {j.base for j in jobs} == {"hrl", "greedy"}
+    proc = subprocess.run([sys.executable, "-m", "hrgl_bench.cli", "run", "--suite", str(path), "--profile", "smoke",
+                           "--seeds", "1", "--methods", "greedy", "--out", str(tmp_path / "run"), "--quiet"],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "| Greedy frontier" in proc.stdout
