@@ -20,7 +20,7 @@ _EXPORTS = {
     "ControllerParams": "controller", "Mixer": "controller",
     "VehicleBinding": "controller", "WaypointFollower": "controller", "bind_follower": "controller",
     "EnergyModel": "energy", "FlightCalibration": "energy", "calibrate_flight": "energy",
-    "QuadrotorCoverageEnv": "env", "QuadrotorCoverageTask": "task",
+    "QuadrotorCoverageEnv": "env", "QuadrotorCoverageTask": "task", "QuadrotorCoverageDmEnv": "dm_env_adapter",
     "MapFrame": "scene", "Rect": "scene", "SceneModel": "scene", "SceneParams": "scene",
     "build_scene": "scene", "export_scene": "scene", "merge_obstacle_rectangles": "scene",
     "set_geom_rgba": "scene",

@@ -103,3 +103,10 @@ def test_bad_actions_raise():
         env.step(np.float64("nan"))
     with pytest.raises(ValueError, match="action"):
         env.step(np.int64(9))
+
+
+def test_the_adapter_is_exported_by_the_quadrotor_package():
+    import hrgl_bench.envs.quadrotor as quadrotor
+
+    assert quadrotor.QuadrotorCoverageDmEnv is QuadrotorCoverageDmEnv
+    assert "QuadrotorCoverageDmEnv" in quadrotor.__all__
