@@ -174,7 +174,21 @@ def add_render_parser(sub) -> None:
     parser.set_defaults(handler=_render_command)
 
 
+GRID_IGNORES = {"mode": "discrete", "variant": NOMINAL, "width": 640, "height": 480, "fps": 10.0, "speed": 10.0}
+"""The MuJoCo-only options of ``render`` and their defaults: ``--grid`` draws the grid's own frames at their own
+size and rate, so it refuses them rather than ignore them."""
+
+
+def _grid_conflicts(args: argparse.Namespace) -> list[str]:
+    return [f"--{key}" for key, default in GRID_IGNORES.items() if getattr(args, key) != default] if args.grid else []
+
+
 def _render_command(args: argparse.Namespace) -> int:
+    conflicts = _grid_conflicts(args)
+    if conflicts:
+        print(f"hrgl-bench render: --grid draws the grid rollout at its own size and frame rate and does not use "
+              f"{', '.join(conflicts)}; leave them out, or drop --grid to fly it in MuJoCo", file=sys.stderr)
+        return EXIT_USAGE
     try:
         request = RenderRequest(args.suite, args.method, args.out, args.checkpoint, args.seed, args.run,
                                 args.profile, args.mode, args.variant, args.grid, args.mcap, video_settings(args))

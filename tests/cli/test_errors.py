@@ -226,6 +226,8 @@ def test_messages_name_what_is_wrong(files, tmp_path, monkeypatch):
         ("export-scene", "urban", str(files["a-file"])): (2, f"{files['a-file']}: exists and is not a directory"),
         ("report", str(files["badsuite"])): (2, "urban/suite.json: unreadable"),
         ("demo", "--map", str(files["bad_char.txt"])): (2, str(files["bad_char.txt"])),
+        ("render", "--suite", "urban", "--method", "greedy", "--grid", "--fps", "30", "--width", "320", "--out",
+         "x.mp4"): (2, "--grid draws the grid rollout at its own size and frame rate and does not use --width, --fps"),
     }
     for argv, (code, words) in expect.items():
         got, err = _run(list(argv))
