@@ -93,8 +93,8 @@ from hrgl_bench.agents.registry import (
     METHODS,
     MethodSpec,
     UnknownMethodError,
-    method_spec,
     register_method,
+    registered_spec,
 )
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.typed import ConfigError, dataclass_from_dict
@@ -383,3 +383,11 @@ def probe(base: str, config: Any, task: TaskConfig) -> None:
     except Exception as exc:  # noqa: BLE001 -- the user's code: any failure is reported in one line
         raise ExternalMethodError(spec.target or base, f"{step} on one step of the suite's task: "
                                                        f"{_failure(exc)}") from None
+
+
+def method_spec(base: str) -> MethodSpec:
+    """The entry of ``base``: built in, loaded before, or an external method loaded now (a worker process meets
+    the jobs' external bases here first). Raises :class:`UnknownMethodError` with a one-line reason. It lives here,
+    not in the registry, so that the registry stays plain data that imports nothing of the package."""
+    spec = registered_spec(base)
+    return spec if spec is not None else load_external(base)

@@ -14,11 +14,12 @@ from typing import Any
 from hrgl_bench.agents import external
 from hrgl_bench.agents.base import Policy
 from hrgl_bench.agents.dqn.learner import DQNConfig
+from hrgl_bench.agents.external import method_spec
 from hrgl_bench.agents.flat import FlatDQNAgent
 from hrgl_bench.agents.hierarchy.agent import HierarchicalAgent
 from hrgl_bench.agents.hierarchy.config import HierarchyConfig
 from hrgl_bench.agents.planners import make_reference_policy
-from hrgl_bench.agents.registry import UnknownMethodError, method_spec
+from hrgl_bench.agents.registry import UnknownMethodError
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.typed import ConfigError, dataclass_from_dict

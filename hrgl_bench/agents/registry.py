@@ -13,7 +13,7 @@ config can read its own variants here (model: BenchMARL's algorithm registry, wh
 algorithm and its capabilities).
 
 A method written outside the package (a researcher's own class) is an *external* entry of this same table,
-kept in :data:`EXTERNAL` beside the built-in :data:`METHODS`: :func:`method_spec` finds either. Its ``base``
+kept in :data:`EXTERNAL` beside the built-in :data:`METHODS`: ``external.method_spec`` finds either. Its ``base``
 names where the class lives, ``"path/to/file.py:Class"``, ``"package.module:Class"`` or the name of a
 ``hrgl_bench.methods`` entry point, so every process that meets the name (a worker, a resumed run) can load
 it again; :mod:`hrgl_bench.agents.external` loads, checks and registers it, and documents what the class must
@@ -105,14 +105,3 @@ def registered_spec(base: str) -> MethodSpec | None:
     """The entry of ``base`` if it is built in or already loaded in this process; never imports anything (a
     checkpoint's ``base`` goes through here, and a data file must not decide which code runs)."""
     return METHODS.get(base) or EXTERNAL.get(base)
-
-
-def method_spec(base: str) -> MethodSpec:
-    """The entry of ``base``: built in, loaded before, or an external method loaded now (a worker process meets
-    the jobs' external bases here first). Raises :class:`UnknownMethodError` with a one-line reason."""
-    spec = registered_spec(base)
-    if spec is not None:
-        return spec
-    from hrgl_bench.agents.external import load_external  # lazy: imports the method's own module
-
-    return load_external(base)

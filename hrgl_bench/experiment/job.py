@@ -16,9 +16,10 @@ from typing import Any
 
 import torch
 
+from hrgl_bench.agents.external import method_spec
 from hrgl_bench.agents.factory import build_agent, method_config
 from hrgl_bench.agents.hierarchy.pretrain import pretrained_low_level
-from hrgl_bench.agents.registry import HIERARCHICAL, method_spec, registered_spec
+from hrgl_bench.agents.registry import HIERARCHICAL, registered_spec
 from hrgl_bench.compute import resolve_device
 from hrgl_bench.envs.config import RewardConfig, TaskConfig
 from hrgl_bench.envs.grid.core import GridCore

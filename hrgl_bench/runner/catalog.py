@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TextIO
 
-from hrgl_bench.agents.external import ENTRY_POINT_GROUP, entry_points
+from hrgl_bench.agents.external import ENTRY_POINT_GROUP, entry_points, method_spec
 from hrgl_bench.agents.factory import build_agent, method_config
-from hrgl_bench.agents.registry import DESCRIPTIONS, METHOD_BASES, method_spec
+from hrgl_bench.agents.registry import DESCRIPTIONS, METHOD_BASES
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.experiment.evaluate import arrival_key, run_episodes, summarise

@@ -17,7 +17,7 @@ from rich.live import Live
 from rich.markup import escape
 from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
 
-from hrgl_bench.agents.registry import method_spec
+from hrgl_bench.agents.external import method_spec
 from hrgl_bench.runner.executor import Event, JobFinished, JobProgress, JobStarted, JobTask
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
-from hrgl_bench.agents.registry import method_spec
+from hrgl_bench.agents.external import method_spec
 from hrgl_bench.compute import resolve_device
 from hrgl_bench.exit_codes import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_OUTPUT, EXIT_USAGE
 from hrgl_bench.runner import results as res

@@ -31,10 +31,10 @@ from typing import Any
 
 from hrgl_bench.agents import external
 from hrgl_bench.agents.dqn.learner import DQNConfig
-from hrgl_bench.agents.external import ExternalMethodError, canonical_target, is_target
+from hrgl_bench.agents.external import ExternalMethodError, canonical_target, is_target, method_spec
 from hrgl_bench.agents.factory import method_config
 from hrgl_bench.agents.hierarchy.config import LEVEL_DEFAULTS, HierarchyConfig
-from hrgl_bench.agents.registry import HIERARCHICAL, LABELS, LEARNED, UnknownMethodError, method_spec
+from hrgl_bench.agents.registry import HIERARCHICAL, LABELS, LEARNED, UnknownMethodError
 from hrgl_bench.envs.config import TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.experiment.job import JobSpec

@@ -11,9 +11,15 @@ import numpy as np
 import pytest
 
 from hrgl_bench.agents import external
-from hrgl_bench.agents.external import ExternalMethodError, canonical_target, load_external, parse_method_option
+from hrgl_bench.agents.external import (
+    ExternalMethodError,
+    canonical_target,
+    load_external,
+    method_spec,
+    parse_method_option,
+)
 from hrgl_bench.agents.factory import build_agent, method_config
-from hrgl_bench.agents.registry import EXTERNAL, METHODS, UnknownMethodError, method_spec, registered_spec
+from hrgl_bench.agents.registry import EXTERNAL, METHODS, UnknownMethodError, registered_spec
 from hrgl_bench.runner.suites import SuiteError, load_suite
 from hrgl_bench.typed import ConfigError
 from tests.agents.test_hierarchy import TINY_TASK, tiny_core
