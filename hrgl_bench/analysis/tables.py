@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from hrgl_bench.agents.hierarchy.diagnostics import DISTANCE_BANDS, band_key, band_title
 from hrgl_bench.analysis.runs import JobRecord, RunResults, SuiteResults
 from hrgl_bench.analysis.stats import TRIM, Interval, bootstrap_interval, iqm
 from hrgl_bench.cpu_kernels import MachineRecord
@@ -48,11 +49,12 @@ DIAGNOSTICS: tuple[Metric, ...] = (
     Metric("diag_subgoal_distance", "Subgoal dist.", "chosen subgoal's BFS distance (steps)", False),
     Metric("diag_option_length", "Option len.", "option length (low-level steps)", False),
     Metric("diag_arrival", "Arrival", "low level's arrival rate at its subgoal", True),
-    Metric("diag_arrival_d1_5", "Arr. 1–5", "arrival rate, subgoals 1–5 steps away", True),
-    Metric("diag_arrival_d6_10", "Arr. 6–10", "arrival rate, subgoals 6–10 steps away", True),
-    Metric("diag_arrival_d11_20", "Arr. 11–20", "arrival rate, subgoals 11–20 steps away", True),
-    Metric("diag_share_d11_20", "Share 11–20", "share of subgoals 11–20 steps away", True),
-    Metric("diag_share_d21_plus", "Share > 20", "share of subgoals more than 20 steps away", True),
+    # The arrival rate in every band but the farthest (where options that end at k never arrive), then the share
+    # of subgoals in the two far bands: how often the high level asks for more than one option can fly.
+    *(Metric(band_key(b), f"Arr. {band_title(b)}", f"arrival rate, subgoals {band_title(b)} steps away", True)
+      for b in DISTANCE_BANDS[:-1]),
+    *(Metric(band_key(b, "share"), f"Share {band_title(b)}", f"share of subgoals {band_title(b)} steps away", True)
+      for b in DISTANCE_BANDS[2:]),
     Metric("diag_goal_density", "Goal density", "dynamic goal block's uncovered-target density", True),
     Metric("diag_goal_distance", "Goal dist.", "dynamic goal's BFS distance (steps)", False),
     Metric("diag_landmark_hops", "Hops", "landmark path hops to the dynamic goal", False),

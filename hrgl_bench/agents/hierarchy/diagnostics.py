@@ -30,9 +30,15 @@ DIAG_PREFIX = "diag_"
 """The diagnostics' key prefix in curves and summaries (kept apart from the task metrics)."""
 
 
-def band_key(band: tuple[int, int]) -> str:
+def band_key(band: tuple[int, int], what: str = "arrival") -> str:
+    """The summary key of a distance band: ``what`` is "arrival" (the rate) or "share" (of all options)."""
     low, high = band
-    return f"{DIAG_PREFIX}arrival_d{low}_{high}" if high < 10**9 else f"{DIAG_PREFIX}arrival_d{low}_plus"
+    return f"{DIAG_PREFIX}{what}_d{low}_{high}" if high < 10**9 else f"{DIAG_PREFIX}{what}_d{low}_plus"
+
+
+def band_title(band: tuple[int, int]) -> str:
+    low, high = band
+    return f"{low}–{high}" if high < 10**9 else f"> {low - 1}"
 
 
 def _mean(total: float, count: float) -> float:
@@ -89,7 +95,7 @@ class DecisionTally:
                f"{DIAG_PREFIX}arrival": _mean(self.arrivals, self.options)}
         for b, band in enumerate(DISTANCE_BANDS):
             out[band_key(band)] = _mean(self.band_arrivals[b], self.band_options[b])
-            out[band_key(band).replace("arrival_", "share_")] = _mean(self.band_options[b], self.options)
+            out[band_key(band, "share")] = _mean(self.band_options[b], self.options)
         return out
 
     def landmark_summary(self) -> dict[str, float]:
