@@ -19,7 +19,15 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from hrgl_bench.maps.gridmap import DEFAULT_BUILDING_HEIGHT, DEFAULT_HEIGHT_STEP, GridMap, MapError, cell_of
+from hrgl_bench.maps.gridmap import (
+    DEFAULT_BUILDING_HEIGHT,
+    DEFAULT_HEIGHT_STEP,
+    DEFAULT_LINE_OF_SIGHT,
+    DEFAULT_SENSOR_HALF_SIZE,
+    GridMap,
+    MapError,
+    cell_of,
+)
 from hrgl_bench.maps.validation import validate_map
 from hrgl_bench.maps.visibility import seeable_cells
 
@@ -66,7 +74,7 @@ class CityGeneratorConfig:
     """Number of pads; None gives one per started 1024 cells."""
     cell_size: float = 10.0
     """Metres per cell."""
-    sensor_half_size: int = 2
+    sensor_half_size: int = DEFAULT_SENSOR_HALF_SIZE
     """Camera half-size the map is validated for: every target is seeable with it."""
     max_attempts: int = 8
     """Layouts drawn (with derived seeds) before the best one so far is returned."""
@@ -108,7 +116,8 @@ def _require(condition: bool, message: str) -> None:
 # --------------------------------------------------------------------------- target shapes
 
 
-def target_eligible_cells(gmap: GridMap, sensor_half_size: int = 2, line_of_sight: str = "segment") -> np.ndarray:
+def target_eligible_cells(gmap: GridMap, sensor_half_size: int = DEFAULT_SENSOR_HALF_SIZE,
+                          line_of_sight: str = DEFAULT_LINE_OF_SIGHT) -> np.ndarray:
     """``(H, W)`` bool of the cells that may hold a target: seeable from a reachable cell, not obstacle.
 
     Cached on the map, because :func:`sample_targets` needs it at every episode reset.
@@ -117,7 +126,7 @@ def target_eligible_cells(gmap: GridMap, sensor_half_size: int = 2, line_of_sigh
 
 
 def _eligible_and_index(gmap: GridMap, sensor_half_size: int,
-                        line_of_sight: str = "segment") -> tuple[np.ndarray, np.ndarray]:
+                        line_of_sight: str = DEFAULT_LINE_OF_SIGHT) -> tuple[np.ndarray, np.ndarray]:
     key = ("target_eligible", sensor_half_size, line_of_sight)
     if key not in gmap._cache:
         eligible = seeable_cells(gmap, sensor_half_size, line_of_sight) & ~gmap.obstacle
@@ -216,7 +225,8 @@ def _count_range(total: int, fraction_range: tuple[float, float]) -> tuple[int, 
 
 def sample_targets(gmap: GridMap, rng: np.random.Generator,
                    fraction_range: tuple[float, float] = (0.2, 0.5),
-                   sensor_half_size: int = 2, *, line_of_sight: str = "segment") -> np.ndarray:
+                   sensor_half_size: int = DEFAULT_SENSOR_HALF_SIZE, *,
+                   line_of_sight: str = DEFAULT_LINE_OF_SIGHT) -> np.ndarray:
     """A fresh ``(H, W)`` bool target layer of random rectangles and blobs (uavSim style).
 
     The targets cover a fraction, drawn uniformly from ``fraction_range``, of the eligible cells:

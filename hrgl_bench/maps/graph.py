@@ -1,8 +1,9 @@
 """The grid graph: 4-neighbour moves between passable cells, its one BFS and its connected components.
 
-Every shortest-path distance and flood fill in the package goes through here: the action masks' distances
-home, the planners' fields, the hierarchy's subgoal distances and nearest landing cells, HRAC's adjacency
-test, the map's reachable area and the landmark goal's components. Cells are flat indices
+Every shortest-path distance, shortest path and flood fill in the package goes through here: the action masks'
+distances home, the planners' fields, the hierarchy's subgoal distances and nearest landing cells, HRAC's
+adjacency test, the map's reachable area, the landmark goal's components and the MuJoCo waypoint low level's
+routes (:func:`shortest_path`). Cells are flat indices
 ``row * width + col`` (:meth:`~hrgl_bench.maps.gridmap.GridMap.index_of`).
 
 The BFS is scipy's ``breadth_first_order`` on the sparse graph, with the depths recovered from its tree by
@@ -14,11 +15,13 @@ level and 0.37 ms for scipy's unweighted Dijkstra.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import ndimage
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import breadth_first_order
+
+# scipy is imported where it is used: it is a third of ``import hrgl_bench``, which every ``--help`` pays.
+if TYPE_CHECKING:
+    from scipy.sparse import csr_matrix
 
 UNREACHABLE = np.iinfo(np.int32).max
 """Distance of a cell with no path to any source."""
@@ -35,6 +38,8 @@ class GridGraph:
 
     @classmethod
     def over(cls, passable: np.ndarray) -> GridGraph:
+        from scipy.sparse import csr_matrix
+
         passable = np.asarray(passable, dtype=bool)
         if passable.ndim != 2:
             raise ValueError(f"the passable mask must be 2-D, got shape {passable.shape}")
@@ -71,8 +76,33 @@ def bfs_distances(graph: GridGraph, sources: np.ndarray | int | list[int]) -> np
     return dist
 
 
+def shortest_path(graph: GridGraph, start: int, goal: int) -> np.ndarray:
+    """``(n + 1,)`` int64 flat cells of a shortest 4-neighbour path from ``start`` to ``goal``, both included.
+
+    It walks down ``goal``'s BFS distance field from ``start``; where several neighbours are one move closer it
+    takes the lowest flat index, so the path is deterministic. ValueError if
+    ``goal`` cannot be reached from ``start``.
+    """
+    start, goal = int(start), int(goal)
+    if not graph.passable.reshape(-1)[start]:
+        raise ValueError(f"shortest_path start cell {start} is not passable")
+    dist = bfs_distances(graph, goal)
+    if dist[start] == UNREACHABLE:
+        raise ValueError(f"shortest_path: cell {goal} cannot be reached from cell {start}")
+    path = np.empty(int(dist[start]) + 1, dtype=np.int64)
+    path[0] = cell = start
+    indptr, indices = graph.edges.indptr, graph.edges.indices
+    for step in range(1, len(path)):
+        nbrs = indices[indptr[cell]:indptr[cell + 1]]
+        cell = int(nbrs[dist[nbrs] == dist[cell] - 1].min())
+        path[step] = cell
+    return path
+
+
 def _with_root(edges: csr_matrix, cells: np.ndarray) -> csr_matrix:
     """``edges`` with one more node (index ``H*W``) pointing at each of ``cells``."""
+    from scipy.sparse import csr_matrix
+
     n = edges.shape[0]
     indptr = np.concatenate([edges.indptr, [edges.indptr[-1] + cells.size]])
     indices = np.concatenate([edges.indices, cells.astype(edges.indices.dtype)])
@@ -86,6 +116,8 @@ def _tree_depths(edges: csr_matrix, root: int) -> tuple[np.ndarray, np.ndarray]:
     scipy's BFS returns the tree but not the depths; pointer doubling over the tree recovers them in
     log2(depth) vectorised passes.
     """
+    from scipy.sparse.csgraph import breadth_first_order
+
     order, pred = breadth_first_order(edges, root, directed=True, return_predecessors=True)
     local = np.empty(edges.shape[0], dtype=np.int64)
     local[order] = np.arange(len(order))
@@ -107,5 +139,7 @@ def connected_components(passable: np.ndarray) -> tuple[np.ndarray, int]:
     mask = np.asarray(passable, dtype=bool)
     if mask.ndim != 2:
         raise ValueError(f"binary map must be 2-D, got shape {mask.shape}")
+    from scipy import ndimage
+
     labels, count = ndimage.label(mask)  # the default structure is the 4-neighbour cross
     return labels.astype(np.int32, copy=False), int(count)

@@ -70,6 +70,11 @@ CELLS_LISTED = 5
 # The line-of-sight rules of hrgl_bench.maps.visibility, named in this numpy-only module so that a task config
 # can check a rule's name without loading numba.
 LINE_OF_SIGHT_RULES = ("segment", "uavsim")
+DEFAULT_LINE_OF_SIGHT = "segment"
+"""The rule every task uses unless its config says otherwise (``TaskConfig.line_of_sight`` reads it)."""
+DEFAULT_SENSOR_HALF_SIZE = 2
+"""The camera footprint's half-size r, (2r+1)^2 cells, unless a task says otherwise (``TaskConfig.sensor_half_size``
+reads it; the maps' checks of target visibility and landing reach default to it)."""
 
 # char -> (obstacle, nfz, landing, target); digits and the low building are handled separately.
 LEGEND: dict[str, tuple[bool, bool, bool, bool]] = {

@@ -9,14 +9,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from hrgl_bench.maps.generator import generate_map_from_spec
-from hrgl_bench.maps.gridmap import GridMap, MapError, parse_grid_text
+from hrgl_bench.maps.gridmap import DEFAULT_SENSOR_HALF_SIZE, GridMap, MapError, parse_grid_text
 from hrgl_bench.maps.shipped import SHIPPED_MAPS, shipped_map_path
 from hrgl_bench.maps.uavsim_png import load_png_map
 from hrgl_bench.maps.validation import MapChecks, validate_map
 
 
 def parse_map_text(text: str, source: str = "<string>", *, validate: bool = True,
-                   sensor_half_size: int = 2, checks: MapChecks | None = None) -> GridMap:
+                   sensor_half_size: int = DEFAULT_SENSOR_HALF_SIZE, checks: MapChecks | None = None) -> GridMap:
     """Parse the text format and validate the map. Raises :class:`MapError` naming the line and column of any
     fault."""
     gmap, first_line = parse_grid_text(text, source)
@@ -25,7 +25,8 @@ def parse_map_text(text: str, source: str = "<string>", *, validate: bool = True
     return gmap
 
 
-def load_map_file(path: str | Path, *, sensor_half_size: int = 2, checks: MapChecks | None = None) -> GridMap:
+def load_map_file(path: str | Path, *, sensor_half_size: int = DEFAULT_SENSOR_HALF_SIZE,
+                  checks: MapChecks | None = None) -> GridMap:
     """A ``.txt`` map file."""
     path = Path(path)
     if path.suffix.lower() == ".png":
@@ -41,8 +42,8 @@ def load_map_file(path: str | Path, *, sensor_half_size: int = 2, checks: MapChe
     return parse_map_text(text, str(path), sensor_half_size=sensor_half_size, checks=checks)
 
 
-def load_map(name_or_path: str | Path | GridMap, *, sensor_half_size: int = 2, target_map: str | Path | None = None,
-             checks: MapChecks | None = None) -> GridMap:
+def load_map(name_or_path: str | Path | GridMap, *, sensor_half_size: int = DEFAULT_SENSOR_HALF_SIZE,
+             target_map: str | Path | None = None, checks: MapChecks | None = None) -> GridMap:
     """A shipped map by name (``"urban"``), a ``.txt`` file, a uavSim ``.png`` (its targets from ``target_map``
     or ``<stem>_target.png`` beside it), a ``generated:HxW:seed=S`` spec, or a ready :class:`GridMap`."""
     checks = checks or MapChecks(sensor_half_size=sensor_half_size)

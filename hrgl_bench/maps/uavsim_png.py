@@ -37,6 +37,7 @@ from hrgl_bench.maps.gridmap import (
     DEFAULT_BUILDING_HEIGHT,
     DEFAULT_CELL_SIZE,
     DEFAULT_LOW_BUILDING_HEIGHT,
+    DEFAULT_SENSOR_HALF_SIZE,
     GridMap,
     MapError,
     MapReport,
@@ -117,7 +118,8 @@ def target_png_beside(path: Path) -> Path | None:
 
 def load_png_map(path: str | Path, target_png: str | Path | None = None, *, name: str | None = None,
                  cell_size: float = DEFAULT_CELL_SIZE, building_height: float = DEFAULT_BUILDING_HEIGHT,
-                 low_building_height: float = DEFAULT_LOW_BUILDING_HEIGHT, sensor_half_size: int = 2,
+                 low_building_height: float = DEFAULT_LOW_BUILDING_HEIGHT,
+                 sensor_half_size: int = DEFAULT_SENSOR_HALF_SIZE,
                  validate: bool = True, checks: MapChecks | None = None) -> GridMap:
     """Import a uavSim map PNG and its targets (``target_png``, else ``<stem>_target.png`` beside it, else none).
 

@@ -10,9 +10,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
-from hrgl_bench.maps.gridmap import GridMap, MapError, format_cells
+from hrgl_bench.maps.gridmap import DEFAULT_LINE_OF_SIGHT, DEFAULT_SENSOR_HALF_SIZE, GridMap, MapError, format_cells
 from hrgl_bench.maps.visibility import seeable_cells
 
 FitCheck = Callable[[tuple[int, int], str], None]
@@ -23,8 +22,8 @@ FitCheck = Callable[[tuple[int, int], str], None]
 class MapChecks:
     """What a task needs of its map, beyond the map's own consistency."""
 
-    sensor_half_size: int = 2
-    line_of_sight: str = "segment"
+    sensor_half_size: int = DEFAULT_SENSOR_HALF_SIZE
+    line_of_sight: str = DEFAULT_LINE_OF_SIGHT
     require_targets: bool = True
     """False when targets are regenerated every episode: the map's own may be absent."""
     start_cell: tuple[int, int] | None = None
@@ -42,7 +41,7 @@ def _legend_hint(gmap: GridMap, kind: str) -> str:
     return {"landing": "landing cells", "target": "target cells"}[kind]
 
 
-def validate_map(gmap: GridMap, *, sensor_half_size: int = 2, line_offset: int | None = None,
+def validate_map(gmap: GridMap, *, sensor_half_size: int = DEFAULT_SENSOR_HALF_SIZE, line_offset: int | None = None,
                  checks: MapChecks | None = None) -> None:
     """Raise :class:`MapError` for a map the task cannot use. Nothing is silently fixed."""
     checks = checks or MapChecks(sensor_half_size=sensor_half_size)
@@ -108,32 +107,38 @@ def _check_reachability(gmap: GridMap, checks: MapChecks, reject_cells) -> None:
             raise MapError(gmap.source, "no landing zone can be reached from the start cell", row=r, col=c)
 
 
-def describe_map(gmap: GridMap, sensor_half_size: int = 2, line_of_sight: str = "segment") -> dict:
+def describe_map(gmap: GridMap, sensor_half_size: int = DEFAULT_SENSOR_HALF_SIZE,
+                 line_of_sight: str = DEFAULT_LINE_OF_SIGHT) -> dict:
     """Counts of every cell kind, the reachable area and what the importer dropped, for people."""
     labels, count = gmap.components()
     reachable = gmap.reachable()
     landing_parts = set(np.unique(labels[gmap.landing]).tolist())
     cut_off = [p for p in range(1, count + 1) if p not in landing_parts]
-    sizes = ndimage.sum_labels(np.ones(gmap.shape), labels, cut_off) if cut_off else []
     seen = _seeable(gmap, MapChecks(sensor_half_size, line_of_sight))
     return {
         "name": gmap.name, "size": f"{gmap.shape[0]}x{gmap.shape[1]}",
         "obstacle": int((gmap.obstacle & ~gmap.low).sum()), "low_building": int(gmap.low.sum()),
         "nfz": int(gmap.nfz.sum()), "landing": int(gmap.landing.sum()), "targets": int(gmap.target.sum()),
         "dropped_targets": len(gmap.report.dropped_targets), "reachable": int(reachable.sum()),
-        "cut_off_parts": len(cut_off), "cut_off_cells": int(np.sum(sizes)),
+        "cut_off_parts": len(cut_off), "cut_off_cells": int(np.isin(labels, cut_off).sum()),
         "unseeable_targets": int((gmap.target & ~seen).sum()),
     }
 
 
-def format_report(gmap: GridMap, sensor_half_size: int = 2, line_of_sight: str = "segment") -> str:
+def _cut_off_text(parts: int, cells: int) -> str:
+    if parts == 0:
+        return "every flyable cell can be reached from a landing zone"
+    return f"{parts} part(s) of {cells} flyable cell(s) cannot be reached from a landing zone"
+
+
+def format_report(gmap: GridMap, sensor_half_size: int = DEFAULT_SENSOR_HALF_SIZE,
+                  line_of_sight: str = DEFAULT_LINE_OF_SIGHT) -> str:
     """A few lines for the command line: counts, reachability and everything the importer dropped."""
     d = describe_map(gmap, sensor_half_size, line_of_sight)
     lines = [f"map {d['name']} {d['size']} ({gmap.source})",
              f"  obstacles {d['obstacle']}  low buildings {d['low_building']}  no-fly {d['nfz']}  "
              f"landing {d['landing']}  targets {d['targets']}",
-             f"  reachable cells {d['reachable']}; {d['cut_off_parts']} part(s) of {d['cut_off_cells']} flyable "
-             "cell(s) cannot be reached from a landing zone"]
+             f"  reachable cells {d['reachable']}; " + _cut_off_text(d['cut_off_parts'], d['cut_off_cells'])]
     if gmap.report.dropped_targets:
         lines.append(f"  dropped {len(gmap.report.dropped_targets)} target pixel(s) on obstacles (uavSim's rule): "
                      f"{format_cells(gmap.report.dropped_targets)}")

@@ -10,6 +10,7 @@ from scipy.sparse.csgraph import connected_components as csgraph_components
 from scipy.sparse.csgraph import shortest_path
 
 from hrgl_bench.maps.graph import UNREACHABLE, GridGraph, bfs_distances, connected_components
+from hrgl_bench.maps.graph import shortest_path as grid_shortest_path
 from hrgl_bench.maps.gridmap import GridMap
 from hrgl_bench.maps.loader import parse_map_text
 
@@ -158,3 +159,21 @@ def test_cell_index_helpers_invert_each_other() -> None:
     rows, cols = gmap.cell_of(np.arange(20))
     np.testing.assert_array_equal(gmap.index_of(rows, cols), np.arange(20))
     assert rows.tolist() == [r for r in range(4) for _ in range(5)]
+
+
+def test_shortest_path_walks_round_the_wall_by_hand() -> None:
+    gmap = pocket()
+    path = grid_shortest_path(gmap.graph(), gmap.index_of(0, 0), gmap.index_of(1, 3))
+    # 8 moves (POCKET_FROM_ORIGIN); of the equally short next cells, the lowest flat index: east to (0, 1) = 1
+    # before south to (1, 0) = 5, then down column 1.
+    assert [gmap.cell_of(int(c)) for c in path] == [(0, 0), (0, 1), (1, 1), (2, 1), (3, 1), (3, 2), (3, 3),
+                                                     (2, 3), (1, 3)]
+    assert grid_shortest_path(gmap.graph(), 6, 6).tolist() == [6]
+
+
+def test_shortest_path_refuses_an_unreachable_goal_or_a_blocked_start() -> None:
+    gmap = pocket()
+    with pytest.raises(ValueError, match="cell 4 cannot be reached from cell 0"):
+        grid_shortest_path(gmap.graph(), 0, gmap.index_of(0, 4))
+    with pytest.raises(ValueError, match="start cell 2 is not passable"):
+        grid_shortest_path(gmap.graph(), 2, 0)

@@ -12,9 +12,12 @@ from scipy import ndimage
 from hrgl_bench.envs.config import task_config_for_map
 from hrgl_bench.envs.grid.render import (
     COVERED_RGB,
+    LANDING_RGB,
     TARGET_RGB,
     TITLE_PX,
     UAV_FILL_RGB,
+    add_legend,
+    map_legend,
     render_map_gallery,
     render_map_rgb,
     save_png,
@@ -372,8 +375,28 @@ def test_save_png_and_gallery(tmp_path: Path) -> None:
     assert [p.stem for p in paths] == list(SHIPPED_MAPS)
     for path, name in zip(paths, SHIPPED_MAPS, strict=True):
         h, w = SHIPPED_SIZES[name]
+        gmap = load_map(name)
+        entries = map_legend(gmap, covered=False, trajectory=False, uav=False, footprint=False)
+        legend_px = add_legend(np.zeros((1, w * 2, 3), dtype=np.uint8), entries).shape[0] - 1
         with Image.open(path) as img:
-            assert img.size == (w * 2, h * 2 + TITLE_PX)
+            assert img.size == (w * 2, h * 2 + TITLE_PX + legend_px)
+
+
+def test_the_legend_names_what_is_drawn_and_fits_the_width() -> None:
+    gmap = load_map("urban")
+    labels = [e.label for e in map_legend(gmap, covered=True, trajectory=True, uav=True, footprint=True)]
+    assert labels == ["free", "building (darker: taller)", "no-fly zone", "landing zone", "target", "covered target",
+                      "path (dot: start)", "UAV", "camera footprint"]
+    bare = [e.label for e in map_legend(gmap, covered=False, trajectory=False, uav=False, footprint=False)]
+    assert "covered target" not in bare and "UAV" not in bare and "path (dot: start)" not in bare
+    plain = render_map_rgb(gmap, cell_px=16, position=(17, 5), footprint_half_size=2)
+    with_legend = render_map_rgb(gmap, cell_px=16, position=(17, 5), footprint_half_size=2, legend=True)
+    np.testing.assert_array_equal(with_legend[:plain.shape[0]], plain)  # the map is untouched, the band below
+    band = with_legend[plain.shape[0]:]
+    assert band.shape[0] > 0 and (band != 255).any()
+    # Each swatch's colour is in the band: the landing zone's blue, the UAV's orange.
+    for colour in (LANDING_RGB, UAV_FILL_RGB):
+        assert (band == np.asarray(colour, dtype=np.uint8)).all(axis=2).any(), colour
 
 
 def test_render_uses_episode_targets_when_given() -> None:

@@ -310,3 +310,14 @@ def test_greedy_planner_lands_every_episode(tmp_path: Path, name: str) -> None:
     log = run_episodes(make_reference_policy("greedy"), core, 8)
     assert log.column("landed").all()
     assert log.mean("coverage") > 0.5
+
+
+def test_the_map_report_says_plainly_whether_parts_are_cut_off(tmp_path: Path) -> None:
+    from hrgl_bench.maps.loader import load_map
+    from hrgl_bench.maps.validation import format_report
+
+    assert "every flyable cell can be reached from a landing zone" in format_report(load_map("urban"))
+    map_png, _, _ = write_test_map(tmp_path, "courtyard50")
+    with pytest.warns(MapImportWarning):
+        gmap = load_png_map(map_png)
+    assert "1 part(s) of 100 flyable cell(s) cannot be reached from a landing zone" in format_report(gmap)
