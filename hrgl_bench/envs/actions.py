@@ -88,3 +88,20 @@ def check_waypoint_action(action) -> np.ndarray:
     if np.abs(values).max() > 1.0 + 1e-6:
         raise ValueError(f"waypoint action {values.tolist()} is outside the action space Box(-1, 1, (3,))")
     return np.clip(values, -1.0, 1.0)
+
+
+def check_route_action(action, points: int) -> np.ndarray:
+    """A quadrotor ``route`` action as a float64 ``(points, 4)`` array of leg ends ``(x, y, z, pass radius)``
+    (world metres, radius >= 0); ``ValueError`` otherwise."""
+    try:
+        values = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"route action {action!r} is not an array of numbers") from None
+    if values.size != points * 4:
+        raise ValueError(f"route actions have shape ({points}, 4), got {np.shape(action)}")
+    values = values.reshape(points, 4)
+    if not np.isfinite(values).all():
+        raise ValueError(f"route action contains NaN or inf: {values.tolist()}")
+    if (values[:, 3] < 0).any():
+        raise ValueError(f"route pass radii must be >= 0, got {values[:, 3].tolist()}")
+    return values

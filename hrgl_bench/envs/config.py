@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from hrgl_bench.maps.gridmap import LINE_OF_SIGHT_RULES
+from hrgl_bench.maps.gridmap import DEFAULT_LINE_OF_SIGHT, DEFAULT_SENSOR_HALF_SIZE, LINE_OF_SIGHT_RULES
 
 # Per-map defaults for the registered environments, from each shipped map's header; suites may override them.
 from hrgl_bench.maps.shipped import MAP_PRESETS
@@ -127,7 +127,7 @@ class TaskConfig:
     (otherwise the map has no targets of its own and needs ``random_targets``)."""
     battery_range: tuple[int, int] = (50, 150)
     """Battery budget in actions, drawn uniformly (inclusive) per episode; every action costs 1."""
-    sensor_half_size: int = 2
+    sensor_half_size: int = DEFAULT_SENSOR_HALF_SIZE
     """Half-size r of the square camera footprint: (2r+1)^2 cells."""
     local_size: int = 17
     """Side l of the egocentric local maps (odd)."""
@@ -135,7 +135,7 @@ class TaskConfig:
     """Block side g of the average-pooled global maps."""
     allow_hover: bool = True
     """With False the action set is N, E, S, W, LAND."""
-    line_of_sight: str = "segment"
+    line_of_sight: str = DEFAULT_LINE_OF_SIGHT
     """``"segment"`` (a cell is seen when the segment between cell centres crosses no obstacle's interior) or
     ``"uavsim"`` (uavSim's shadowing rays); see :mod:`hrgl_bench.maps.visibility`."""
     start_cell: tuple[int, int] | None = None

@@ -106,6 +106,14 @@ class CoverageTracker:
         self.covered[envs] = 0
         self.milestone_step[envs] = -1
 
+    def copy_env(self, source: CoverageTracker, env: int = 0, into: int = 0) -> None:
+        """Make env ``into`` hold what env ``env`` of ``source`` (a tracker of the same layout) has covered: a
+        what-if copy that can be stepped without touching the source."""
+        if source.layout != self.layout or source.num_blocks != self.num_blocks:
+            raise ValueError("copy_env needs a tracker of the same layout and pooling")
+        for name in ("uncovered", "targets", "block_uncovered", "total", "covered", "milestone_step"):
+            getattr(self, name)[into] = getattr(source, name)[env]
+
     def _padded_layer(self, layer: np.ndarray) -> np.ndarray:
         cached = self._padded_cache
         if cached is None or cached[0] is not layer:

@@ -15,8 +15,11 @@ Rules (``TaskConfig.action_mask``):
   this rule with its safety margin.
 
 The rule keeps at least one action per state: from any cell with ``b >= home_dist + 1`` a neighbour one
-step closer to home stays allowed, and a row that would have none (an episode started with too little
-budget to get anywhere) falls back to the non-refused actions, then to all of them.
+step closer to home stays allowed, and a row that would have none falls back to the moves one step closer to
+home (and LAND on a landing cell), then to the non-refused actions, then to all of them. On the grid such a row
+is an episode started with too little budget to get anywhere; in the MuJoCo task, whose budget is the energy left
+priced at the measured cost of a move, a move that costs more than expected can leave a UAV one move short, and
+heading home is then still the best it can do.
 
 ``home_dist`` is the 4-connected BFS distance to the nearest landing cell over the cells that can be flown
 (:func:`~hrgl_bench.maps.graph.bfs_distances`), computed once per map.
@@ -62,6 +65,8 @@ class ActionMasker:
         # Per (cell, action) tables, so a mask is two gathers and a compare (the single env asks every step).
         object.__setattr__(self, "_not_refused", ~self.refused)
         object.__setattr__(self, "_reserve_next", self.reserve(self.next_cell))
+        closer = self.home_dist[self.next_cell] < self.home_dist[:, None]
+        object.__setattr__(self, "_homeward", ~self.refused & (self.lands | closer))
 
     @classmethod
     def for_map(cls, gmap: GridMap, actions: tuple[Action, ...], rule: MaskRule = "return",
@@ -94,7 +99,9 @@ class ActionMasker:
         allowed = fallback & (self.lands[pos] | (left >= self._reserve_next[pos]))
         stuck = ~allowed.any(axis=1)
         if stuck.any():
-            allowed[stuck] = fallback[stuck]
+            allowed[stuck] = self._homeward[pos[stuck]]
+            empty = ~allowed.any(axis=1)
+            allowed[empty] = fallback[empty]
             empty = ~allowed.any(axis=1)
             allowed[empty] = True
         return allowed
@@ -108,7 +115,10 @@ class ActionMasker:
             return fallback.copy()
         allowed = fallback & (self.lands[pos] | (int(budget // 1) - 1 >= self._reserve_next[pos]))
         if not allowed.any():
-            allowed = fallback.copy() if fallback.any() else np.ones(self.num_actions, dtype=bool)
+            for rescue in (self._homeward[pos], fallback):
+                if rescue.any():
+                    return rescue.copy()
+            allowed = np.ones(self.num_actions, dtype=bool)
         return allowed
 
     def must_return(self, pos: np.ndarray, budget: np.ndarray) -> np.ndarray:
@@ -124,13 +134,26 @@ class ActionMasker:
         (N, A) (e.g. the uncovered targets its camera would see, as the planners choose), ties and
         ``gains=None`` going to the first in the action set's order."""
         pos = np.asarray(pos, dtype=np.int64).reshape(-1)
-        here = self.home_dist[pos]
-        closer = (self.home_dist[self.next_cell[pos]] < here[:, None]) & ~self.refused[pos] & ~self.lands[pos]
-        score = closer.astype(np.float64) if gains is None else np.where(closer, 1.0 + gains, 0.0)
-        choice = np.argmax(score, axis=1)
+        # No closer move (a cell no landing cell reaches): the first action, as before descend() existed.
+        choice = np.maximum(self.descend(pos, self.home_dist[pos], self.home_dist[self.next_cell[pos]], gains), 0)
         on_pad = self.lands[pos].any(axis=1)
         land = np.argmax(self.lands[pos], axis=1)
         return np.where(on_pad, land, choice).astype(np.int64)
+
+    def descend(self, pos: np.ndarray, here: np.ndarray, after: np.ndarray, gains: np.ndarray | None = None,
+                actions: np.ndarray | None = None, allowed: np.ndarray | None = None) -> np.ndarray:
+        """(N,) the index into ``actions`` (default: every action) of a move one step down a distance field:
+        ``here`` (N,) is the field at ``pos``, ``after`` (N, len(actions)) at each action's next cell. Among the
+        non-refused, non-landing moves that lower it, the one with the largest ``gains`` wins, ties to the first
+        in order; a row with no such move (the field's source, or a cell it does not reach) gets -1. ``allowed``
+        (N, len(actions)), e.g. the task's mask, further restricts the moves."""
+        actions = np.arange(self.next_cell.shape[1]) if actions is None else actions
+        movable = ~self.refused[pos][:, actions] & ~self.lands[pos][:, actions]
+        if allowed is not None:
+            movable &= allowed
+        closer = (after < np.asarray(here)[:, None]) & movable
+        score = closer.astype(np.float64) if gains is None else np.where(closer, 1.0 + gains, 0.0)
+        return np.where(closer.any(axis=1), np.argmax(score, axis=1), -1)
 
 
 def move_tables(gmap: GridMap, actions: tuple[Action, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -157,14 +157,15 @@ class CoverageTask:
         ``take``: one env's Python scalar (:meth:`metrics_of`, the per-step info) or the batch's own copy
         (:meth:`metrics`). The arithmetic is the same on both (true division, float times bool), so the two agree
         bit for bit; a metric added here is in both and in every env's ``info``."""
-        coverage = self.coverage
+        coverage, width = self.coverage, self.map.shape[1]
         rate = take(coverage.covered) / take(coverage.total)
         landed = take(self.landed)
         metrics = {
             "coverage": rate, "landed": landed, "crashed": take(self.crashed), "cral": rate * landed,
             "steps": take(self.steps), "battery": take(self.battery),
             "safety_activations": take(self.safety_activations), "return": take(self.return_reward),
-            "start_cell": take(self.start_cell), "start_battery": take(self.start_battery),
+            "start_row": take(self.start_cell // width), "start_col": take(self.start_cell % width),
+            "start_battery": take(self.start_battery),
         }
         for k, key in enumerate(self._milestone_keys):
             metrics[key] = take(coverage.milestone_step[:, k])
@@ -175,8 +176,11 @@ class CoverageTask:
         return self.read_metrics(np.copy)
 
     def metrics_of(self, env: int) -> dict[str, float | int | bool]:
-        """The :meth:`metrics` of one env as Python scalars."""
-        return self.read_metrics(lambda column: column.item(env))
+        """The :meth:`metrics` of one env as Python scalars, and its start as ``start_cell``: the (row, col) pair
+        :attr:`TaskConfig.start_cell <hrgl_bench.envs.config.TaskConfig.start_cell>` takes."""
+        metrics = self.read_metrics(lambda column: column.item(env))
+        metrics["start_cell"] = (metrics["start_row"], metrics["start_col"])
+        return metrics
 
     def cell_of(self, env: int) -> tuple[int, int]:
         return self.map.cell_of(int(self.pos[env]))

@@ -55,9 +55,13 @@ def test_return_rule_keeps_a_landing_reachable_with_the_budget_left():
 
 def test_return_rule_never_leaves_a_state_without_an_action():
     masker = corridor()
-    # Column 4 with b = 2 cannot get home (needs 5): the row falls back to the moves that are not refused.
-    mask = masker(np.array([4]), np.array([2]))[0]
-    assert mask.any() and not mask[LAND] and not mask[N]
+    # Column 4 with b = 2 cannot get home (needs 5): the row falls back to the one move closer to home, west, as
+    # does the single env's path; a pad's row falls back to LAND.
+    assert masker(np.array([4]), np.array([2]))[0].tolist() == [False, False, False, True, False, False]
+    assert masker.mask_one(4, 2.0).tolist() == [False, False, False, True, False, False]
+    # A wall-locked cell with no way home keeps its non-refused actions.
+    boxed = ActionMasker.for_map(parse_map_text("L#.\n.#.\n", validate=False), tuple(Action), "return")
+    assert boxed(np.array([2]), np.array([1]))[0].tolist() == [False, False, True, False, True, False]
 
 
 def test_must_return_and_home_step():

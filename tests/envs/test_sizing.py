@@ -10,7 +10,7 @@ from hrgl_bench.bench.map import city_text, run_map_benchmark
 from hrgl_bench.envs.config import TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.sizing import MEMORY_ENV, estimate_core_bytes
-from hrgl_bench.maps import visibility
+from hrgl_bench.maps import uavsim_rays, visibility
 from hrgl_bench.maps.gridmap import MapError
 
 
@@ -50,7 +50,7 @@ def test_sensor_and_crop_sizes_are_bounded_by_the_map(monkeypatch) -> None:
         raise AssertionError("a visibility table was built for a task that is refused")
 
     monkeypatch.setattr(visibility, "visibility_table", no_tables)
-    monkeypatch.setattr(visibility, "uavsim_visibility_table", no_tables)
+    monkeypatch.setattr(uavsim_rays, "uavsim_visibility_table", no_tables)
     with pytest.raises(MapError, match=r"sensor_half_size 100 is larger than a 18x18 map can use: at most 17"):
         GridCore(task_config_for_map("urban", sensor_half_size=100), 1)
     with pytest.raises(MapError, match=r"local_size 101 is larger than a 18x18 map can use: at most 35"):

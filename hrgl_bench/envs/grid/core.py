@@ -95,6 +95,10 @@ class GridCore(CoverageTask):
         """(N,) actions each env may still take: its battery, or the steps left before ``max_steps``."""
         return np.minimum(self.battery, self.max_steps - self.steps)
 
+    def budget_one(self, env: int = 0) -> int:
+        """:meth:`budget` of one env, as a Python int (the single env's per-step path, without an (N,) array)."""
+        return min(int(self.battery[env]), self.max_steps - int(self.steps[env]))
+
     def action_masks(self) -> np.ndarray:
         """(N, A) bool: the actions allowed now under the task's ``action_mask`` rule (:mod:`.masks`)."""
         return self.masker(self.pos, self.budget())

@@ -81,7 +81,7 @@ class GridCoverageEnv(gym.Env):
     def action_masks(self) -> np.ndarray:
         """(A,) bool: the actions allowed in the current state (see :mod:`hrgl_bench.envs.masks`)."""
         core = self.core
-        return core.masker.mask_one(int(core.pos[0]), min(int(core.battery[0]), core.max_steps - int(core.steps[0])))
+        return core.masker.mask_one(int(core.pos[0]), core.budget_one(0))
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -104,6 +104,14 @@ def check_autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
             return known
     raise ValueError(f"autoreset_mode must be one of {', '.join(m.value for m in AUTORESET_MODES)} (or the "
                      f"AutoresetMode), got {mode!r}")
+
+
+def _start_pairs(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Each env's start as the single env's ``info["start_cell"]``, a (row, col) tuple, in an object array: how
+    gymnasium's ``SyncVectorEnv`` batches a tuple-valued info."""
+    pairs = np.empty(len(rows), dtype=object)
+    pairs[:] = list(zip(rows.tolist(), cols.tolist(), strict=True))
+    return pairs
 
 
 class GridCoverageVectorEnv(VectorEnv):
@@ -199,6 +207,9 @@ class GridCoverageVectorEnv(VectorEnv):
             column[step.finished] = values
             final_info[key] = column
             final_info[f"_{key}"] = finished.copy()
+        pairs = np.full(self.num_envs, None, dtype=object)
+        pairs[step.finished] = _start_pairs(step.final_metrics["start_row"], step.final_metrics["start_col"])
+        final_info["start_cell"], final_info["_start_cell"] = pairs, finished.copy()
         return {"final_obs": final_obs, "_final_obs": finished, "final_info": final_info,
                 "_final_info": finished.copy()}
 
@@ -213,6 +224,7 @@ class GridCoverageVectorEnv(VectorEnv):
         for key, value in self.core.metrics().items():
             info[key] = value
             info[f"_{key}"] = mask
+        info["start_cell"], info["_start_cell"] = _start_pairs(info["start_row"], info["start_col"]), mask
         info["action_mask"] = self.action_masks()
         info["_action_mask"] = mask
         return info

@@ -8,6 +8,7 @@ indices ``row * width + col``, the form the environment stores.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ from PIL import Image, ImageDraw, ImageFont
 from hrgl_bench.maps.gridmap import GridMap, cell_of
 from hrgl_bench.maps.loader import load_map
 from hrgl_bench.maps.shipped import SHIPPED_MAPS
+from hrgl_bench.storage import atomic_write
 
 FREE_RGB = np.array([222, 222, 222], dtype=np.float32)
 LANDING_RGB = np.array([70, 130, 225], dtype=np.float32)
@@ -33,6 +35,9 @@ TITLE_BG_RGB = (255, 255, 255)
 TITLE_FG_RGB = (0, 0, 0)
 TITLE_PX = 18
 MIN_GRID_PX = 5
+LEGEND_ROW_PX = 14
+LEGEND_SWATCH_PX = 10
+LEGEND_GAP_PX = 10
 
 Position = tuple[int, int]
 
@@ -144,6 +149,92 @@ def _draw_title(draw: ImageDraw.ImageDraw, title: str) -> None:
     draw.text((4, 3), title, fill=TITLE_FG_RGB, font=font)
 
 
+@dataclass(frozen=True)
+class LegendEntry:
+    """One item of a picture's colour legend: a swatch drawn as ``shape`` in ``colour``, and its label."""
+
+    label: str
+    colour: tuple[int, int, int]
+    shape: str = "square"
+    """``square`` (a cell colour), ``line``, ``dot``, ``outline``, ``ring`` or ``diamond``."""
+
+
+def _rgb(colour: np.ndarray) -> tuple[int, int, int]:
+    return tuple(int(v) for v in colour)
+
+
+def map_legend(gmap: GridMap, *, covered: bool, trajectory: bool, uav: bool, footprint: bool) -> list[LegendEntry]:
+    """The legend of what :func:`render_map_rgb` draws: the map's cell kinds (those it has), then the flight's marks."""
+    mid_grey = (OBSTACLE_GREY_LOW + OBSTACLE_GREY_HIGH) / 2
+    entries = [LegendEntry("free", _rgb(FREE_RGB)),
+               LegendEntry("building (darker: taller)", _rgb(np.full(3, mid_grey)))]
+    if gmap.nfz.any():
+        entries.append(LegendEntry("no-fly zone", _rgb((1.0 - NFZ_TINT) * FREE_RGB + NFZ_TINT * NFZ_RGB)))
+    entries.append(LegendEntry("landing zone", _rgb(LANDING_RGB)))
+    entries.append(LegendEntry("target", _rgb(TARGET_RGB)))
+    if covered:
+        entries.append(LegendEntry("covered target", _rgb(COVERED_RGB)))
+    if trajectory:
+        entries.append(LegendEntry("path (dot: start)", TRAJECTORY_RGB, "line"))
+    if uav:
+        entries.append(LegendEntry("UAV", UAV_FILL_RGB, "dot"))
+    if footprint:
+        entries.append(LegendEntry("camera footprint", FOOTPRINT_RGB, "outline"))
+    return entries
+
+
+def _legend_rows(entries: Sequence[LegendEntry], width: int, font) -> list[list[tuple[LegendEntry, int]]]:
+    """The entries wrapped into rows that fit ``width`` pixels, each with its x offset."""
+    rows: list[list[tuple[LegendEntry, int]]] = [[]]
+    x = 4
+    for entry in entries:
+        span = LEGEND_SWATCH_PX + 4 + int(font.getlength(entry.label))
+        if rows[-1] and x + span > width - 4:
+            rows.append([])
+            x = 4
+        rows[-1].append((entry, x))
+        x += span + LEGEND_GAP_PX
+    return rows
+
+
+def _draw_swatch(draw: ImageDraw.ImageDraw, entry: LegendEntry, x: int, y: int) -> None:
+    s = LEGEND_SWATCH_PX
+    box = [x, y, x + s - 1, y + s - 1]
+    if entry.shape == "square":
+        draw.rectangle(box, fill=entry.colour, outline=GRID_RGB)
+    elif entry.shape == "line":
+        draw.line([(x, y + s // 2), (x + s - 1, y + s // 2)], fill=entry.colour, width=2)
+    elif entry.shape == "dot":
+        draw.ellipse(box, fill=entry.colour, outline=(0, 0, 0))
+    elif entry.shape == "outline":
+        draw.rectangle(box, outline=entry.colour, width=2)
+    elif entry.shape == "ring":
+        draw.ellipse(box, outline=entry.colour, width=2)
+    elif entry.shape == "diamond":
+        draw.polygon([(x + s / 2, y), (x + s - 1, y + s / 2), (x + s / 2, y + s - 1), (x, y + s / 2)],
+                     fill=entry.colour)
+    else:
+        raise ValueError(f"unknown legend swatch shape {entry.shape!r}")
+
+
+def add_legend(rgb: np.ndarray, entries: Sequence[LegendEntry]) -> np.ndarray:
+    """``rgb`` with a white band below it holding the colour legend, its entries wrapped to the image's width (so
+    every frame of one video gets the same band)."""
+    font = ImageFont.load_default()
+    rows = _legend_rows(entries, rgb.shape[1], font)
+    band = len(rows) * LEGEND_ROW_PX + 4
+    canvas = np.full((rgb.shape[0] + band, rgb.shape[1], 3), TITLE_BG_RGB, dtype=np.uint8)
+    canvas[:rgb.shape[0]] = rgb
+    img = Image.fromarray(canvas)
+    draw = ImageDraw.Draw(img)
+    for i, row in enumerate(rows):
+        y = rgb.shape[0] + 3 + i * LEGEND_ROW_PX
+        for entry, x in row:
+            _draw_swatch(draw, entry, x, y)
+            draw.text((x + LEGEND_SWATCH_PX + 4, y - 1), entry.label, fill=TITLE_FG_RGB, font=font)
+    return np.asarray(img, dtype=np.uint8).copy()
+
+
 def _check_layer(layer: np.ndarray | None, shape: tuple[int, int], what: str) -> np.ndarray | None:
     if layer is None:
         return None
@@ -164,10 +255,12 @@ def render_map_rgb(gmap: GridMap, *, uncovered: np.ndarray | None = None,
                    position: Position | None = None,
                    trajectory: Sequence[Position] | np.ndarray | None = None,
                    footprint_half_size: int | None = None, cell_px: int = 16,
-                   title: str | None = None, targets: np.ndarray | None = None) -> np.ndarray:
+                   title: str | None = None, targets: np.ndarray | None = None, legend: bool = False,
+                   legend_extra: Sequence[LegendEntry] = ()) -> np.ndarray:
     """Draw the map as a ``uint8`` image of ``H*cell_px`` by ``W*cell_px`` pixels (RGB).
 
-    A ``title`` adds a white band of ``TITLE_PX`` pixels above the map. The footprint outline is
+    A ``title`` adds a white band of ``TITLE_PX`` pixels above the map; ``legend`` a band below it naming every
+    colour drawn (:func:`map_legend`, then ``legend_extra``, what a caller draws on top). The footprint outline is
     drawn around ``position`` and needs both ``position`` and ``footprint_half_size``. ``targets``
     is the episode's target layer when it is not the map's own (random targets per episode).
     """
@@ -199,7 +292,12 @@ def render_map_rgb(gmap: GridMap, *, uncovered: np.ndarray | None = None,
         _draw_uav(draw, pos, cell_px, top)
     if title:
         _draw_title(draw, title)
-    return np.asarray(img, dtype=np.uint8).copy()
+    rgb = np.asarray(img, dtype=np.uint8).copy()
+    if not legend:
+        return rgb
+    entries = map_legend(gmap, covered=uncovered is not None, trajectory=trajectory is not None,
+                         uav=position is not None, footprint=position is not None and footprint_half_size is not None)
+    return add_legend(rgb, [*entries, *legend_extra])
 
 
 def save_png(rgb: np.ndarray, path: str | Path) -> Path:
@@ -207,9 +305,6 @@ def save_png(rgb: np.ndarray, path: str | Path) -> Path:
     arr = np.asarray(rgb)
     if arr.dtype != np.uint8 or arr.ndim != 3 or arr.shape[2] != 3:
         raise ValueError(f"expected an (H, W, 3) uint8 image, got {arr.dtype} {arr.shape}")
-    # Lazy: storage imports torch, too costly for every env import.
-    from hrgl_bench.storage import atomic_write
-
     return atomic_write(path, lambda handle: Image.fromarray(arr).save(handle, format="PNG", optimize=True))
 
 
@@ -219,11 +314,11 @@ def _gallery_title(gmap: GridMap) -> str:
     return f"{gmap.name} {h}x{w}"
 
 
-def render_map_gallery(out_dir: str | Path = "docs/maps", *, cell_px: int = 12) -> list[Path]:
+def render_map_gallery(out_dir: str | Path = "docs/figures/maps", *, cell_px: int = 12) -> list[Path]:
     """Write ``<out_dir>/<name>.png`` for every shipped map and return the paths."""
     paths = []
     for name in SHIPPED_MAPS:
         gmap = load_map(name)
-        rgb = render_map_rgb(gmap, cell_px=cell_px, title=_gallery_title(gmap))
+        rgb = render_map_rgb(gmap, cell_px=cell_px, title=_gallery_title(gmap), legend=True)
         paths.append(save_png(rgb, Path(out_dir) / f"{name}.png"))
     return paths

@@ -21,6 +21,7 @@ from hrgl_bench.maps.gridmap import GridMap, MapError
 class ActionMode(StrEnum):
     DISCRETE = "discrete"
     WAYPOINT = "waypoint"
+    ROUTE = "route"
 
 
 class Outcome(StrEnum):
@@ -67,7 +68,8 @@ class QuadrotorConfig:
     """Everything about the quadrotor variant that the grid's :class:`TaskConfig` does not hold.
 
     Attributes:
-        action_mode: ``"discrete"`` (the grid's actions) or ``"waypoint"`` (continuous targets).
+        action_mode: ``"discrete"`` (the grid's actions), ``"waypoint"`` (continuous targets) or ``"route"``
+            (a polyline of leg ends flown without stopping at its corners: the waypoint low level's flights).
         altitude: nominal flight height of the vehicle's centre above the ground, m. Below the lowest roof of
             every shipped map, so buildings block sight as on the grid.
         camera_fov: full field of view of the square nadir camera, degrees; None chooses the one whose
@@ -86,6 +88,9 @@ class QuadrotorConfig:
         divergence_speed, divergence_rate: speed (m/s) and body rate (rad/s) beyond which the simulation
             counts as diverged.
         render_size: (height, width) of ``render()`` frames, pixels.
+        return_reserve: the return rule prices each move of the flight home at the measured cost plus this many
+            times its excess over the nominal move (see :meth:`~hrgl_bench.envs.quadrotor.energy.EnduranceEstimate.
+            moves_left`): 1 counts the disturbance seen so far twice on the way home.
         vehicle, controller, energy: the airframe, its flight controller and the power model.
     """
 
@@ -106,6 +111,7 @@ class QuadrotorConfig:
     divergence_speed: float = 50.0
     divergence_rate: float = 100.0
     render_size: tuple[int, int] = (480, 640)
+    return_reserve: float = 1.0
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
     energy: EnergyParams = field(default_factory=EnergyParams)
@@ -119,6 +125,8 @@ class QuadrotorConfig:
                 raise ValueError(f"QuadrotorConfig.{name} must be positive, got {getattr(self, name)}")
         if self.control_period < 1 or self.corner_tolerance < 0 or self.landing_depth < 0:
             raise ValueError("control_period must be >= 1 and corner_tolerance, landing_depth >= 0")
+        if not self.return_reserve >= 0:
+            raise ValueError(f"QuadrotorConfig.return_reserve must be >= 0, got {self.return_reserve}")
         if self.camera_fov is not None and not 0 < self.camera_fov < 180:
             raise ValueError(f"camera_fov must lie in (0, 180) degrees, got {self.camera_fov}")
         if self.max_altitude is not None and self.max_altitude < self.altitude:

@@ -18,11 +18,25 @@ every gust and every noise sample of every episode, in order.
   with its yaw torque scaled alike. The energy model charges the commanded thrust, so the loss costs energy.
 * :class:`PositionNoise`: the navigation position estimate wanders around the truth (GNSS-like, time-correlated
   horizontal error of a given standard deviation). The controller, the arrival test and the cell the agent
-  observes see the estimate (see ``position_error`` in :mod:`hrgl_bench.envs.quadrotor.task`); the camera and
+  observes see the estimate (see ``position_error`` below); the camera and
   collisions see the truth.
 
 The battery units stay the nominal vehicle's (the calibration flies the undisturbed model), so a disturbance that
 costs energy drains the battery faster per action, as it would for a planner that budgets in actions.
+
+The task's hooks, which every disturbance here uses and a new one may use alike:
+
+* ``tick_hooks``: callables ``hook(task)`` run once per control tick, before the controller computes the rotor
+  thrusts (e.g. to write an external force into ``data.xfrc_applied``, or to move ``position_error``);
+* ``reset_hooks``: callables ``hook(task)`` run at every reset, after the vehicle is placed;
+* ``position_error`` (3,) m, zero by default: the error of the navigation position estimate (estimate = truth +
+  error; hooks write it in place). The waypoint follower, the arrival test, ``waypoint`` offsets and the cell
+  the agent observes (``pos``, and so the discrete move table) use the estimate; contacts, the camera, NFZ
+  entries, landing pads and the ``vehicle`` observation key use the truth. The follower gets the estimate by
+  being given the target shifted by ``-error`` (its position loop is then exactly that of a controller reading
+  the estimate; velocities stay true).
+
+With no hooks and a zero error the flight is exactly the unhooked one.
 
 :data:`VARIANTS` names the variants the transfer evaluation reports, with documented defaults.
 """

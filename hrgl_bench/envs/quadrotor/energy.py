@@ -17,6 +17,15 @@ reference action costs more than one unit (a hover about 0.92, a landing about 0
 that starts with speed left from the last one (within the arrival tolerance) can cost up to about 1 % more,
 which the cheaper hovers and landings more than repay, so a budget that a grid planner keeps in actions is not
 overdrawn by normal flight. ``battery`` is the float number of units left.
+
+The return rule
+---------------
+The budget the return rule keeps (:meth:`~hrgl_bench.envs.quadrotor.task.QuadrotorCoverageTask.budget`) is priced
+by :class:`EnduranceEstimate`: the energy per metre and per second fitted to the flight so far, and its seconds per
+metre, give what one more grid move costs, and the flight home keeps a reserve of ``return_reserve`` times the
+excess of that cost over the nominal move, once more per move home. A disturbed vehicle that spends more per action
+than the calibration (wind, more mass, weaker rotors) so turns home in time; an undisturbed one keeps the grid's
+budget exactly.
 """
 
 from __future__ import annotations
@@ -26,6 +35,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import mujoco
+import numpy as np
 
 from hrgl_bench.envs.quadrotor.config import EnergyParams, QuadrotorConfig
 from hrgl_bench.envs.quadrotor.controller import WaypointFollower, bind_follower
@@ -123,3 +133,95 @@ def _calibration_leg(model: mujoco.MjModel, data: mujoco.MjData, follower: Waypo
             raise RuntimeError(f"calibration flight '{until}' did not finish in {CALIBRATION_LIMIT_S} s: the "
                                "controller cannot fly this configuration")
     return ticks * tick, joules
+
+
+PRIOR_WEIGHT = 2.0
+"""How many nominal moves and hovers the calibration's rates count as, before the flight's own samples."""
+
+
+HEADINGS = 4
+"""Compass sectors (east, north, west, south) in which the seconds per metre are measured apart: against the wind a
+move takes longer, and the flight home may have to go that way."""
+
+
+def heading_of(dx: float, dy: float) -> int:
+    """The compass sector (0 east, 1 north, 2 west, 3 south) of a horizontal displacement."""
+    return int(np.argmax([dx, dy, -dx, -dy]))
+
+
+@dataclass
+class EnduranceEstimate:
+    """What the flight so far says a grid move costs: energy per metre and per second, and seconds per metre.
+
+    Every action is a sample ``(metres, seconds, joules)`` (the odometer's horizontal distance, the flight time and
+    the energy drawn) and, if it flew at least half a cell, its heading. ``joules = per_metre * metres + per_second *
+    seconds`` is fitted to the samples by least squares, starting from :data:`PRIOR_WEIGHT` copies of the
+    calibration's nominal move and hover (so the first actions neither divide by zero nor swing the fit). The seconds
+    per metre are the time over the distance of the moving samples, overall and per compass sector, each starting
+    from the same prior moves. A disturbance that costs energy (a heavier or weaker vehicle, wind) shows in the fit;
+    one that slows the vehicle (a head wind, timeouts) in the seconds per metre.
+
+    One grid move costs ``(per_metre + per_second * seconds_per_metre) * cell``; a move home is priced at the slowest
+    sector's seconds per metre (the way home may lie against the wind). In undisturbed flight both are the
+    calibration's move energy, one battery unit.
+    """
+
+    cell_size: float
+    prior: FlightCalibration
+
+    def __post_init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        cal, cs, w = self.prior, self.cell_size, PRIOR_WEIGHT
+        # Normal equations of the fit: sums over samples of [m, s]^T [m, s] and [m, s]^T J.
+        self._gram = w * (np.outer([cs, cal.step_period], [cs, cal.step_period])
+                          + np.outer([0.0, cal.step_period], [0.0, cal.step_period]))
+        self._rhs = w * (np.array([cs, cal.step_period]) * cal.move_energy
+                         + np.array([0.0, cal.step_period]) * cal.hover_energy)
+        self._moving = np.array([w * cs, w * cal.step_period])
+        self._sectors = np.tile(self._moving, (HEADINGS, 1))
+
+    def record(self, metres: float, seconds: float, joules: float, heading: int | None = None) -> None:
+        """One action's sample; ``heading`` (:func:`heading_of`) is the sector it moved in."""
+        if not (metres >= 0 and seconds >= 0 and joules >= 0):
+            raise ValueError(f"an endurance sample needs metres, seconds, joules >= 0, got {metres}, {seconds}, "
+                             f"{joules}")
+        x = np.array([metres, seconds])
+        self._gram += np.outer(x, x)
+        self._rhs += x * joules
+        if metres >= 0.5 * self.cell_size:
+            self._moving += x
+            if heading is not None:
+                self._sectors[heading] += x
+
+    def rates(self) -> tuple[float, float]:
+        """(J per metre, J per second) of the flight so far; neither below zero (a negative rate is noise)."""
+        per_metre, per_second = np.linalg.solve(self._gram, self._rhs)
+        return max(float(per_metre), 0.0), max(float(per_second), 0.0)
+
+    @property
+    def seconds_per_metre(self) -> float:
+        return float(self._moving[1] / self._moving[0])
+
+    @property
+    def slowest_seconds_per_metre(self) -> float:
+        """The seconds per metre of the slowest compass sector (never below the flight's own)."""
+        return max(float((self._sectors[:, 1] / self._sectors[:, 0]).max()), self.seconds_per_metre)
+
+    def move_energy(self, seconds_per_metre: float | None = None) -> float:
+        """Joules one grid move (a cell of travel) costs at the rates of the flight so far (at ``seconds_per_metre``,
+        default the flight's own)."""
+        per_metre, per_second = self.rates()
+        pace = self.seconds_per_metre if seconds_per_metre is None else seconds_per_metre
+        return (per_metre + per_second * pace) * self.cell_size
+
+    def moves_left(self, joules_left: float, moves_home: float, reserve: float) -> float:
+        """Grid moves ``joules_left`` affords at the measured cost, keeping what the ``moves_home`` (the moves to a
+        landing cell and the landing) will need beyond that: each move home is priced at the slowest sector's pace,
+        plus ``reserve`` times its excess over the nominal move (the disturbance seen so far may be worse on the way
+        home). Undisturbed flight has no excess and no slow sector, so it keeps the grid's budget."""
+        cost = self.move_energy()
+        home = self.move_energy(self.slowest_seconds_per_metre)
+        price = home + reserve * max(home - self.prior.move_energy, 0.0)
+        return joules_left / cost - moves_home * (price - cost) / cost

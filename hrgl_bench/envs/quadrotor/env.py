@@ -42,6 +42,12 @@ class QuadrotorCoverageEnv(gym.Env):
     elsewhere). No safety controller: collisions are possible. The step ends on arrival or after
     ``timeout_factor * max(1, waypoint_reach)`` step periods.
 
+    ``action_mode="route"``: ``Box((16, 4))``, up to 16 leg ends ``(x, y, z, pass radius)`` in world metres (rows
+    past the last repeat it), flown in turn without stopping at a leg end whose pass radius is positive; the step
+    counts one step per cell entered and ends on arrival at the last. This is how the waypoint low level
+    (:mod:`~hrgl_bench.envs.quadrotor.routes`, :class:`~hrgl_bench.transfer.policy.SubgoalRoutePolicy`) flies the
+    high level's subgoals; no safety controller either.
+
     Out-of-range, NaN or infinite actions raise ``ValueError``.
 
     ## Observation Space

@@ -14,7 +14,9 @@ checked in this order:
 
 1. divergence: one of MuJoCo's bad-state warnings was raised, or the vehicle left the world box (a NaN position
    fails the box test too); the loop stops at once, before the energy of the tick is counted;
-2. energy: ``base + coef * sum f_i^1.5`` joules for the tick, drawn from the battery (in grid action units);
+2. energy: ``base + coef * sum f_i^1.5`` joules for the tick, drawn from the battery (in grid action units); the
+   odometer adds the tick's horizontal distance (speed times the tick's length), which the return rule's
+   energy-per-metre estimate reads;
 3. contact: the airframe's contact sensor found a contact; the speed it is judged by is the one of the last
    tick before it (by the end of the tick that makes a contact the impact has been absorbed), which the loop
    tracks only near the ground;
@@ -43,11 +45,11 @@ EV_DIVERGED, EV_CONTACT, EV_VIEW, EV_BATTERY, EV_ARRIVED = 1, 2, 4, 8, 16
 
 # Constants of the loop.
 (L_BOX_X, L_BOX_Y, L_Z_LOW, L_Z_HIGH, L_TICK_BASE_J, L_TICK_ROTOR_J, L_INV_UNIT, L_INV_CELL, L_HALF_COLS,
- L_HALF_ROWS, L_RINGS_SCALE, L_MAX_RINGS, L_ARRIVAL_TOL2, L_ARRIVAL_SPEED2, L_NEAR_GROUND) = range(15)
-LIMITS_SIZE = 15
+ L_HALF_ROWS, L_RINGS_SCALE, L_MAX_RINGS, L_ARRIVAL_TOL2, L_ARRIVAL_SPEED2, L_NEAR_GROUND, L_TICK_S) = range(16)
+LIMITS_SIZE = 16
 # Running state, read and written by the loop; the env seeds it before a flight and reads it after events.
-F_BATTERY, F_USED, F_APPROACH, F_CONTACT_APPROACH, F_ROW, F_COL, F_RINGS = range(7)
-STATE_SIZE = 7
+F_BATTERY, F_USED, F_APPROACH, F_CONTACT_APPROACH, F_ROW, F_COL, F_RINGS, F_ODOMETER = range(8)
+STATE_SIZE = 8
 
 
 @dataclass(frozen=True)
@@ -85,11 +87,12 @@ def fly_ticks(handles: np.ndarray, substeps: int, max_ticks: int, arrive: bool, 
             f0 * np.sqrt(f0) + f1 * np.sqrt(f1) + f2 * np.sqrt(f2) + f3 * np.sqrt(f3))
         state[F_USED] += joules
         state[F_BATTERY] -= joules * lim[L_INV_UNIT]
+        vx, vy, vz = qvel[0], qvel[1], qvel[2]
+        state[F_ODOMETER] += np.sqrt(vx * vx + vy * vy) * lim[L_TICK_S]
         events = 0
         if sensordata[contact_adr] > 0.0:
             events |= EV_CONTACT
             state[F_CONTACT_APPROACH] = state[F_APPROACH]
-        vx, vy, vz = qvel[0], qvel[1], qvel[2]
         if z < lim[L_NEAR_GROUND]:
             state[F_APPROACH] = np.sqrt(vx * vx + vy * vy + vz * vz)
         row = np.floor(lim[L_HALF_ROWS] - y * lim[L_INV_CELL])
@@ -137,20 +140,27 @@ class FlightLoop:
                    limits=np.zeros(LIMITS_SIZE), state=np.zeros(STATE_SIZE))
 
     def set_limits(self, box, frame, *, joules_per_tick: tuple[float, float], unit_energy: float,
-                   rings_scale: float, max_rings: int, arrival: tuple[float, float], near_ground: float) -> None:
+                   rings_scale: float, max_rings: int, arrival: tuple[float, float], near_ground: float,
+                   tick_seconds: float) -> None:
         """Fill the loop's constants: the world box (``x, y, z_low, z_high``), the map frame (``cell_size,
         n_rows, n_cols``), the energy of a tick (base, per unit of ``sum f^1.5``), one battery unit (J), the
-        footprint's rings per metre of height and their cap, the arrival tolerance and speed, and the height
-        below which the touchdown speed is tracked."""
+        footprint's rings per metre of height and their cap, the arrival tolerance and speed, the height
+        below which the touchdown speed is tracked, and a tick's length (s)."""
         lim = self.limits
+        lim[L_TICK_S] = tick_seconds
         lim[L_BOX_X], lim[L_BOX_Y], lim[L_Z_LOW], lim[L_Z_HIGH] = box.x, box.y, box.z_low, box.z_high
         lim[L_TICK_BASE_J], lim[L_TICK_ROTOR_J] = joules_per_tick
         lim[L_INV_UNIT] = 1.0 / unit_energy
         lim[L_INV_CELL] = 1.0 / frame.cell_size
         lim[L_HALF_COLS], lim[L_HALF_ROWS] = frame.n_cols / 2.0, frame.n_rows / 2.0
         lim[L_RINGS_SCALE], lim[L_MAX_RINGS] = rings_scale, max_rings
-        lim[L_ARRIVAL_TOL2], lim[L_ARRIVAL_SPEED2] = arrival[0] ** 2, arrival[1] ** 2
+        self.set_arrival(*arrival)
         lim[L_NEAR_GROUND] = near_ground
+
+    def set_arrival(self, tolerance: float, speed: float) -> None:
+        """The arrival test: within ``tolerance`` m of the target and slower than ``speed`` m/s (``inf``: any
+        speed, which a route uses to pass a corner without stopping)."""
+        self.limits[L_ARRIVAL_TOL2], self.limits[L_ARRIVAL_SPEED2] = tolerance ** 2, speed ** 2
 
     def run(self, max_ticks: int, arrive: bool) -> tuple[int, int]:
         """:func:`fly_ticks` on the bound arrays."""

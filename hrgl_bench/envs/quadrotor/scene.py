@@ -179,8 +179,11 @@ class SceneParams:
     start_cell: tuple[int, int] | None = None
     offscreen_size: tuple[int, int] = (1280, 960)
     camera_fovy: float = 45.0
-    chase_distance: float = 8.0
-    chase_elevation: float = 30.0
+    # 45 m at 60 degrees frames the vehicle with its whole sensor footprint (Urban's 5x5 cells) and the cells
+    # around it, seen over the buildings west of it; at 8 m and 30 degrees the vehicle was ~30 px of a 480 px view,
+    # and two cells of ground filled the rest.
+    chase_distance: float = 45.0
+    chase_elevation: float = 60.0
     draw_targets: bool = True
     obstacle_rgba: Rgba = (0.58, 0.56, 0.54, 1.0)
     nfz_rgba: Rgba = (0.9, 0.1, 0.1, 0.18)
@@ -262,6 +265,35 @@ def set_geom_rgba(model: mujoco.MjModel, geom_ids: np.ndarray, rgba: Rgba) -> No
     """Recolour geoms (e.g. ``target_geom_ids(model)[covered_mask]``); takes effect at the next render."""
     ids = np.asarray(geom_ids).ravel()
     model.geom_rgba[ids[ids >= 0]] = rgba
+
+
+class TopView:
+    """The task's top camera, rendered on demand: ``(height, width, 3)`` uint8 frames with the target geoms
+    coloured by coverage (hidden off-target, ``target_rgba`` uncovered, ``covered_rgba`` covered). The GL
+    renderer is made at the first frame, so a task that is never looked at never makes a GL context."""
+
+    def __init__(self, scene: SceneModel, model: mujoco.MjModel, size: tuple[int, int]):
+        self._scene, self._model, self._size = scene, model, size
+        self._renderer: mujoco.Renderer | None = None
+        self._target_ids: np.ndarray | None = None
+
+    def render(self, data: mujoco.MjData, targets: np.ndarray, uncovered: np.ndarray) -> np.ndarray:
+        """One frame of ``data``; ``targets`` and ``uncovered`` are the episode's (H, W) bool maps."""
+        if self._renderer is None:
+            height, width = self._size
+            self._renderer = mujoco.Renderer(self._model, height, width)
+            self._target_ids = self._scene.target_geom_ids(self._model)
+        ids, params = self._target_ids, self._scene.params
+        set_geom_rgba(self._model, ids[~targets], params.target_rgba[:3] + (0.0,))
+        set_geom_rgba(self._model, ids[targets & uncovered], params.target_rgba)
+        set_geom_rgba(self._model, ids[targets & ~uncovered], params.covered_rgba)
+        self._renderer.update_scene(data, camera=self._scene.top_camera_name)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
 
 def build_task_scene(gmap: GridMap, vehicle: VehicleParams, render_size: tuple[int, int], render: bool,

@@ -20,20 +20,8 @@ cells passed on a disturbed or timed-out flight; ``waypoint`` flights over any p
 
 Hooks
 -----
-Disturbances (wind, model errors, sensor noise; see :mod:`hrgl_bench.envs.quadrotor.disturbances`) plug in
-without touching the flight loop's code:
-
-* ``tick_hooks``: callables ``hook(task)`` run once per control tick, before the controller computes the rotor
-  thrusts (e.g. to write an external force into ``data.xfrc_applied``, or to move ``position_error``);
-* ``reset_hooks``: callables ``hook(task)`` run at every reset, after the vehicle is placed;
-* ``position_error`` (3,) m, zero by default: the error of the navigation position estimate (estimate = truth +
-  error; hooks write it in place). The waypoint follower, the arrival test, ``waypoint`` offsets and the cell
-  the agent observes (``pos``, and so the discrete move table) use the estimate; contacts, the camera, NFZ
-  entries, landing pads and the ``vehicle`` observation key use the truth. The follower gets the estimate by
-  being given the target shifted by ``-error`` (its position loop is then exactly that of a controller reading
-  the estimate; velocities stay true).
-
-With no hooks and a zero error the flight is exactly the unhooked one.
+Disturbances plug in without touching the flight loop's code, through ``tick_hooks``, ``reset_hooks`` and
+``position_error``: :mod:`hrgl_bench.envs.quadrotor.disturbances` documents them.
 
 Speed
 -----
@@ -52,7 +40,7 @@ import mujoco
 import numpy as np
 from dm_control import mjcf
 
-from hrgl_bench.envs.actions import check_discrete_action, check_waypoint_action
+from hrgl_bench.envs.actions import check_discrete_action, check_route_action, check_waypoint_action
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.quadrotor import flight
 from hrgl_bench.envs.quadrotor.config import (
@@ -64,21 +52,18 @@ from hrgl_bench.envs.quadrotor.config import (
     check_low_buildings,
 )
 from hrgl_bench.envs.quadrotor.controller import bind_follower
-from hrgl_bench.envs.quadrotor.energy import EnergyModel, calibrate_flight
-from hrgl_bench.envs.quadrotor.scene import build_task_scene, set_geom_rgba
+from hrgl_bench.envs.quadrotor.energy import EnduranceEstimate, EnergyModel, calibrate_flight, heading_of
+from hrgl_bench.envs.quadrotor.faults import BAD_STATE_WARNINGS, contact_outcome, divergence_reason
+from hrgl_bench.envs.quadrotor.routes import ROUTE_POINTS, route_length, route_points, vehicle_radius
+from hrgl_bench.envs.quadrotor.scene import TopView, build_task_scene
 from hrgl_bench.envs.quadrotor.sensing import CameraModel, CameraSensor
+from hrgl_bench.envs.quadrotor.spaces import action_space, clamp_target, vehicle_space, world_box
 from hrgl_bench.envs.task import CoverageTask, StepResult
 from hrgl_bench.maps.gridmap import GridMap
 
 VEHICLE_STATE_SIZE = 13
-# MuJoCo's bad-value warnings, checked every control tick: on each it resets the data (or zeroes a bad ctrl),
-# so a diverged state would otherwise reappear as a vehicle standing on the start pad. All warnings are checked
-# at the start and end of every action.
-BAD_STATE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                      mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
 NEAR_GROUND = 1.0
 """Height above the resting height (m) below which the flight loop tracks the touchdown speed."""
-ALL_WARNINGS = tuple(w for name, w in mujoco.mjtWarning.__members__.items() if name.startswith("mjWARN_"))
 
 TaskHook = Callable[["QuadrotorCoverageTask"], None]
 """A tick or reset hook (see the module docstring): called with the task."""
@@ -111,13 +96,13 @@ class QuadrotorCoverageTask(CoverageTask):
         self.divergence = ""
         self.energy_used = 0.0
         self.last_action_time = 0.0
-        self._renderer: mujoco.Renderer | None = None
-        self._target_ids: np.ndarray | None = None
         self._vehicle_state = np.zeros(VEHICLE_STATE_SIZE, dtype=np.float32)
         self.tick_hooks: list[TaskHook] = []
         self.reset_hooks: list[TaskHook] = []
         self.position_error = np.zeros(3)
         self._nav_target = (0.0, 0.0, 0.0)
+        self._route_cells = 0
+        self._route_cut = False
         self.seed(seed)
 
     # --- construction ---------------------------------------------------------------------------------
@@ -131,6 +116,7 @@ class QuadrotorCoverageTask(CoverageTask):
         self.physics = mjcf.Physics.from_mjcf_model(self.scene.root)
         self.model: mujoco.MjModel = self.physics.model.ptr
         self.data: mujoco.MjData = self.physics.data.ptr
+        self._top_view = TopView(self.scene, self.model, quad.render_size)
         self.follower = bind_follower(self.model, self.data, quad.controller, self.scene.airframe_body,
                                       quad.control_period)
         self._bind_handles()
@@ -141,8 +127,9 @@ class QuadrotorCoverageTask(CoverageTask):
                                    quad.corner_tolerance * self.map.cell_size)
         self.energy = EnergyModel.for_vehicle(quad.vehicle, quad.energy)
         self.calibration = calibrate_flight(quad, float(self.map.cell_size))
+        self.endurance = EnduranceEstimate(float(self.map.cell_size), self.calibration)
         self._timing()
-        self.world = self._world_box()
+        self.world = world_box(self.frame, self.map, self.scene.params.margin_cells, self.quad.ceiling)
         self._set_loop_limits()
 
     def _bind_handles(self) -> None:
@@ -153,6 +140,8 @@ class QuadrotorCoverageTask(CoverageTask):
         self._xyz = data.qpos[binding.qpos_adr:binding.qpos_adr + 3]
         self._vehicle_geoms = frozenset(np.flatnonzero(model.geom_bodyid == self._body).tolist())
         self._ground = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
+        self.vehicle_radius = vehicle_radius(model, self._body)
+        """Horizontal radius of the airframe's collision shapes, m (what a route's legs keep from buildings)."""
         self._loop = flight.FlightLoop.bind(model, data, self.follower, self.quad.control_period, BAD_STATE_WARNINGS)
 
     def _timing(self) -> None:
@@ -171,23 +160,13 @@ class QuadrotorCoverageTask(CoverageTask):
             self.world, self.frame, joules_per_tick=(self.energy.base_power * self.tick,
                                                      self.energy.rotor_coef * self.tick),
             unit_energy=self.unit_energy, rings_scale=self._rings_scale, max_rings=self.sensor.max_rings,
-            arrival=(quad.arrival_tolerance, quad.arrival_speed), near_ground=quad.vehicle.rest_height + NEAR_GROUND)
-
-    def _world_box(self) -> flight.WorldBox:
-        half_x, half_y = self.frame.half_extent
-        margin = self.scene.params.margin_cells * self.map.cell_size
-        tallest = float(self.map.heights.max()) if self.map.obstacle.any() else 0.0
-        return flight.WorldBox(half_x + margin, half_y + margin, -1.0, max(self.quad.ceiling, tallest) + 50.0)
+            arrival=(quad.arrival_tolerance, quad.arrival_speed), near_ground=quad.vehicle.rest_height + NEAR_GROUND,
+            tick_seconds=self.tick)
 
     # --- spaces ---------------------------------------------------------------------------------------
 
     def vehicle_space(self) -> gym.spaces.Box:
-        """Bounds of the ``vehicle`` key: the world box, unit quaternions and the divergence limits, all of
-        which end the episode before they are crossed."""
-        box, speed, rate = self.world, self.quad.divergence_speed, self.quad.divergence_rate
-        low = [-box.x, -box.y, box.z_low, -1.0, -1.0, -1.0, -1.0] + [-speed] * 3 + [-rate] * 3
-        high = [box.x, box.y, box.z_high, 1.0, 1.0, 1.0, 1.0] + [speed] * 3 + [rate] * 3
-        return gym.spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
+        return vehicle_space(self.world, self.quad)
 
     def observation_space(self) -> gym.spaces.Dict:
         spaces = dict(self.observer.shape.space().spaces)
@@ -195,9 +174,7 @@ class QuadrotorCoverageTask(CoverageTask):
         return gym.spaces.Dict(spaces)
 
     def action_space(self) -> gym.spaces.Space:
-        if self.mode is ActionMode.WAYPOINT:
-            return gym.spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
-        return gym.spaces.Discrete(self.num_actions)
+        return action_space(self.mode, self.frame, self.quad.ceiling, self.num_actions)
 
     # --- episodes -------------------------------------------------------------------------------------
 
@@ -212,6 +189,8 @@ class QuadrotorCoverageTask(CoverageTask):
         self.nfz_entries[0] = 0
         self.outcome, self.divergence = Outcome.RUNNING, ""
         self.energy_used = self.last_action_time = 0.0
+        self._loop.state[flight.F_ODOMETER] = 0.0
+        self.endurance.reset()
         self._place_vehicle(*self.map.cell_of(int(self.pos[0])))
         for hook in self.reset_hooks:
             hook(self)
@@ -248,21 +227,52 @@ class QuadrotorCoverageTask(CoverageTask):
     # --- actions --------------------------------------------------------------------------------------
 
     def budget(self) -> np.ndarray:
-        """(1,) whole grid actions the battery (or ``max_steps``) still allows."""
-        return np.minimum(np.floor(self.battery), self.max_steps - self.steps)
+        """(1,) whole grid moves the task still allows: the return rule's budget.
+
+        The least of three: the grid's budget (the battery the episode started with, in grid actions, less the
+        steps taken), the steps left before ``max_steps``, and the moves the energy left affords. The last prices a
+        move at the energy per metre and per second measured on the flight so far
+        (:class:`~hrgl_bench.envs.quadrotor.energy.EnduranceEstimate`) and keeps ``return_reserve`` times the moves
+        home from here (the flight to the nearest landing cell and the landing) in reserve. So the energy actually
+        spent can only shorten the grid's budget: a vehicle that spends more per move than the nominal one (wind, a
+        heavier airframe, weaker rotors) turns home sooner, and one that flies cheaper moves (routes) flies the
+        grid's episode and lands with energy to spare. The action masks, the planners and the hierarchy's subgoal
+        and return decisions all read it.
+        """
+        home = float(self.masker.home_dist[int(self.pos[0])]) + 1.0
+        moves = self.endurance.moves_left(float(self.battery[0]) * self.unit_energy, home, self.quad.return_reserve)
+        grid = np.minimum(self.start_battery - self.steps, self.max_steps - self.steps)
+        return np.minimum(np.floor(np.array([max(moves, 0.0)])), grid)
+
+    @property
+    def distance_flown(self) -> float:
+        """Horizontal distance flown this episode, m (the flight loop's odometer)."""
+        return float(self._loop.state[flight.F_ODOMETER])
+
+    @property
+    def sensor_footprint(self) -> tuple[float, float, float]:
+        """The camera's ground footprint as the coverage counts it now: the world (x, y) of the centre of the cell
+        below the vehicle and the half-width of its ``(2 rings + 1)^2`` square of cells, m (for drawing it)."""
+        row, col = self._cell
+        x, y = self.frame.cell_to_xy(row, col)
+        return x, y, (self._rings + 0.5) * self.frame.cell_size
 
     def action_masks(self) -> np.ndarray:
         """(1, A) bool: the grid's allowed discrete actions now (:mod:`hrgl_bench.envs.masks`)."""
         return self.masker(self.pos, self.budget())
 
     def check_action(self, action) -> int | np.ndarray:
-        """The action as an int (discrete) or a float64 (3,) array (waypoint); ValueError if it is not one."""
+        """The action as an int (discrete), a float64 (3,) array (waypoint) or a float64 (ROUTE_POINTS, 4) array
+        (route); ValueError if it is not one."""
         if self.mode is ActionMode.WAYPOINT:
             return check_waypoint_action(action)
+        if self.mode is ActionMode.ROUTE:
+            return check_route_action(action, ROUTE_POINTS)
         return check_discrete_action(action, self.num_actions)
 
     def step(self, actions, active: np.ndarray | None = None, *, checked: bool = False) -> StepResult:
-        """:meth:`GridCore.step` for the one env: ``actions`` is shape (1,) (discrete) or (1, 3) (waypoint).
+        """:meth:`GridCore.step` for the one env: ``actions`` is shape (1,) (discrete), (1, 3) (waypoint) or
+        (1, ROUTE_POINTS, 4) (route).
 
         ``checked`` is accepted for the grid core's signature; flight actions are always validated (it is
         cheap next to the flight).
@@ -272,7 +282,10 @@ class QuadrotorCoverageTask(CoverageTask):
             zero = np.zeros(1, dtype=bool)
             return StepResult(np.zeros(1), zero, zero.copy(), np.zeros(1, dtype=np.int32), zero.copy())
         action = np.asarray(actions)
-        action = action.reshape(3) if self.mode is ActionMode.WAYPOINT else action.reshape(())
+        if self.mode is ActionMode.DISCRETE:
+            action = action.reshape(())
+        elif self.mode is ActionMode.WAYPOINT:
+            action = action.reshape(3)
         before = int(self.coverage.covered[0])
         refused_before = int(self.safety_activations[0])
         reward, terminated, truncated = self.step_one(action)
@@ -287,12 +300,15 @@ class QuadrotorCoverageTask(CoverageTask):
         action = self.check_action(action)
         self.steps[0] += 1
         self._step_reward = 0.0
-        time_before = float(self.data.time)
+        time_before, energy_before, metres_before = float(self.data.time), self.energy_used, self.distance_flown
+        x_before, y_before = self._xyz[0], self._xyz[1]
         refused = False
         outcome = self._check_state()
         if outcome is None:
             if self.mode is ActionMode.WAYPOINT:
                 outcome = self._fly_waypoint(action)
+            elif self.mode is ActionMode.ROUTE:
+                outcome = self._fly_route(action)
             else:
                 outcome, refused = self._fly_discrete(action)
         if outcome is None:
@@ -300,6 +316,10 @@ class QuadrotorCoverageTask(CoverageTask):
         if outcome is not Outcome.DIVERGED:
             self._sense_position()
         self.last_action_time = float(self.data.time) - time_before if outcome is not Outcome.DIVERGED else 0.0
+        if outcome is not Outcome.DIVERGED:
+            self.endurance.record(max(self.distance_flown - metres_before, 0.0), self.last_action_time,
+                                  max(self.energy_used - energy_before, 0.0),
+                                  heading_of(self._xyz[0] - x_before, self._xyz[1] - y_before))
         return self._settle(outcome, refused)
 
     def _fly_discrete(self, index: int) -> tuple[Outcome | None, bool]:
@@ -329,13 +349,43 @@ class QuadrotorCoverageTask(CoverageTask):
         quad, cs = self.quad, self.map.cell_size
         reach = quad.waypoint_reach * cs
         target = self._xyz + self.position_error + offset * (reach, reach, quad.climb)
-        h, w = self.map.shape
-        (x_lo, y_hi), (x_hi, y_lo) = self.frame.cell_to_xy(0, 0), self.frame.cell_to_xy(h - 1, w - 1)
-        target[0] = min(max(target[0], x_lo), x_hi)
-        target[1] = min(max(target[1], y_lo), y_hi)
-        target[2] = min(max(target[2], 0.0), quad.ceiling)
-        self._steer(target)
+        self._steer(self._clamp_target(target))
         return self._fly(self.waypoint_ticks, arrive=True)
+
+    def _fly_route(self, route: np.ndarray) -> Outcome | None:
+        """Fly the leg ends of ``route`` in turn (rows equal to the one before are skipped), turning toward the
+        next one within each row's pass radius and stopping at the last (see :mod:`.routes`).
+
+        A route counts as one step per cell the vehicle enters (at least one), so ``max_steps`` and the step
+        reward count the cells flown as the grid counts moves; a route that reaches ``max_steps`` ends there. The
+        whole route may take ``timeout_factor`` step periods per cell of its length."""
+        quad = self.quad
+        points = route_points(route)
+        length = route_length(self._xyz + self.position_error, points)
+        cells = max(1.0, length / float(self.map.cell_size))
+        left = max(1, int(math.ceil(quad.timeout_factor * self.calibration.step_period * cells / self.tick)))
+        self._route_cells, self._route_cut = 0, False
+        try:
+            for k, (x, y, z, radius) in enumerate(points.tolist()):
+                corner = k < len(points) - 1 and radius > 0.0
+                if corner:
+                    self._loop.set_arrival(radius, math.inf)
+                self._steer(self._clamp_target(np.array([x, y, z])))
+                time_before = float(self.data.time)
+                outcome = self._fly(left, arrive=True)
+                if corner:
+                    self._loop.set_arrival(quad.arrival_tolerance, quad.arrival_speed)
+                left -= int(round((float(self.data.time) - time_before) / self.tick))
+                if outcome is not None or self._route_cut or left <= 0:
+                    return outcome
+            return None
+        finally:
+            extra = max(self._route_cells - 1, 0)
+            self.steps[0] += extra
+            self._step_reward += self.config.reward.step * extra
+
+    def _clamp_target(self, target: np.ndarray) -> np.ndarray:
+        return clamp_target(target, self.frame, self.map.shape, self.quad.ceiling)
 
     def _steer(self, target) -> None:
         """Fly to ``target``, given in the navigation frame (the follower gets it shifted by -position_error)."""
@@ -400,7 +450,9 @@ class QuadrotorCoverageTask(CoverageTask):
         if events & flight.EV_DIVERGED:
             return self._diverged(self._divergence_reason()), True
         if events & flight.EV_CONTACT:
-            outcome = self._contact_outcome(float(state[flight.F_CONTACT_APPROACH]))
+            outcome = contact_outcome(self.data.contact.geom[:self.data.ncon].tolist(), self._vehicle_geoms,
+                                      self._ground, float(state[flight.F_CONTACT_APPROACH]), self._cell, self.map,
+                                      self.quad.landing_speed)
             if outcome is not None:
                 return outcome, True
         if events & flight.EV_VIEW:
@@ -409,6 +461,8 @@ class QuadrotorCoverageTask(CoverageTask):
             outcome = self._enter(cell, int(state[flight.F_RINGS]), x, y, z)
             if outcome is not None:
                 return outcome, True
+            if self._route_cut:
+                return None, True
         if events & flight.EV_BATTERY:
             return Outcome.BATTERY, True
         return None, bool(events & flight.EV_ARRIVED)
@@ -418,6 +472,7 @@ class QuadrotorCoverageTask(CoverageTask):
         moved = cell != self._cell
         self._cell, self._rings = cell, rings
         if moved:
+            self._count_route_cell()
             row, col = cell
             h, w = self.map.shape
             inside = 0 <= row < h and 0 <= col < w
@@ -434,34 +489,20 @@ class QuadrotorCoverageTask(CoverageTask):
         self._sense(x, y, z)
         return None
 
+    def _count_route_cell(self) -> None:
+        """A route's step count: one per cell entered; the route stops once the steps reach ``max_steps``."""
+        if self.mode is not ActionMode.ROUTE:
+            return
+        self._route_cells += 1
+        if int(self.steps[0]) + self._route_cells - 1 >= self.max_steps:
+            self._route_cut = True
+
     def _sense(self, x: float, y: float, z: float) -> None:
         if not self._armed or self._landing:
             return
         row, col = self._cell
         newly = self.sensor.cover(self.coverage, np.array((x, y, z)), row, col, self._rings, int(self.steps[0]))
         self._step_reward += self.config.reward.coverage * newly
-
-    def _contact_outcome(self, approach: float) -> Outcome | None:
-        touchdown = False
-        for g1, g2 in self.data.contact.geom[:self.data.ncon].tolist():
-            if g1 in self._vehicle_geoms:
-                other = g2
-            elif g2 in self._vehicle_geoms:
-                other = g1
-            else:
-                continue
-            if other != self._ground:
-                return Outcome.COLLISION
-            touchdown = True
-        return self._touchdown(approach) if touchdown else None
-
-    def _touchdown(self, speed: float) -> Outcome:
-        row, col = self._cell
-        h, w = self.map.shape
-        on_pad = 0 <= row < h and 0 <= col < w and bool(self.map.landing[row, col])
-        if not on_pad:
-            return Outcome.GROUND
-        return Outcome.LANDED if speed <= self.quad.landing_speed else Outcome.HARD_LANDING
 
     def _finish_action(self) -> Outcome | None:
         """After a flight that did not end the episode: check the state, switch the camera on, take a view."""
@@ -480,24 +521,7 @@ class QuadrotorCoverageTask(CoverageTask):
         return None if not reason else self._diverged(reason)
 
     def _divergence_reason(self) -> str:
-        """Empty if the state is sound, else why not (the checks every control tick cannot afford)."""
-        counts = self._loop.warning_counts
-        if counts.any():
-            raised = [warning.name for warning in ALL_WARNINGS if counts[int(warning)]]
-            return f"MuJoCo warning(s) {', '.join(raised)}"
-        if not (np.isfinite(self._qpos).all() and np.isfinite(self._qvel).all()):
-            return "non-finite position or velocity"
-        speed = float(np.linalg.norm(self._qvel[:3]))
-        if speed > self.quad.divergence_speed:
-            return f"speed {speed:.3g} m/s exceeds divergence_speed {self.quad.divergence_speed:g}"
-        rate = float(np.abs(self._qvel[3:]).max())
-        if rate > self.quad.divergence_rate:
-            return f"body rate {rate:.3g} rad/s exceeds divergence_rate {self.quad.divergence_rate:g}"
-        x, y, z = self._xyz.tolist()
-        box = self.world
-        if not (-box.x < x < box.x and -box.y < y < box.y and box.z_low < z < box.z_high):
-            return f"left the world box at ({x:.3g}, {y:.3g}, {z:.3g})"
-        return ""
+        return divergence_reason(self._loop.warning_counts, self._qpos, self._qvel, self.quad, self.world)
 
     def _diverged(self, reason: str) -> Outcome:
         self.divergence = reason
@@ -549,10 +573,12 @@ class QuadrotorCoverageTask(CoverageTask):
         return out
 
     def _flight_metrics(self) -> dict[str, Any]:
-        """termination, divergence, nfz_entries, flight_time (s), energy (J), action_time (s of the last action)."""
+        """termination, divergence, nfz_entries, flight_time (s), energy (J), action_time (s of the last action),
+        distance (m flown horizontally) and covered_targets (the count behind ``coverage``, for energy per cell)."""
         return {"termination": self.outcome.value, "divergence": self.divergence,
                 "nfz_entries": int(self.nfz_entries[0]), "flight_time": float(self.data.time),
-                "energy": float(self.energy_used), "action_time": float(self.last_action_time)}
+                "energy": float(self.energy_used), "action_time": float(self.last_action_time),
+                "distance": self.distance_flown, "covered_targets": int(self.coverage.covered[0])}
 
     def estimated_position(self) -> np.ndarray:
         """The navigation estimate of the vehicle's position (world m): the truth plus ``position_error``. What a
@@ -565,26 +591,10 @@ class QuadrotorCoverageTask(CoverageTask):
         """The top camera's view, ``render_size`` (height, width, 3) uint8, targets coloured by coverage."""
         if not self.render_enabled:
             raise RuntimeError("this task was built without render=True: its scene has no target geoms")
-        if self._renderer is None:
-            height, width = self.quad.render_size
-            self._renderer = mujoco.Renderer(self.model, height, width)
-            self._target_ids = self.scene.target_geom_ids(self.model)
-        self._recolour_targets()
-        self._renderer.update_scene(self.data, camera=self.scene.top_camera_name)
-        return self._renderer.render()
-
-    def _recolour_targets(self) -> None:
-        ids, params = self._target_ids, self.scene.params
-        targets, uncovered = self.coverage.target_map(0), self.coverage.uncovered_map(0)
-        hidden = params.target_rgba[:3] + (0.0,)
-        set_geom_rgba(self.model, ids[~targets], hidden)
-        set_geom_rgba(self.model, ids[targets & uncovered], params.target_rgba)
-        set_geom_rgba(self.model, ids[targets & ~uncovered], params.covered_rgba)
+        return self._top_view.render(self.data, self.coverage.target_map(0), self.coverage.uncovered_map(0))
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._top_view.close()
 
     def _rings_at(self, height: float) -> int:
         return min(max(self.camera.rings(height), 0), self.sensor.max_rings)

@@ -383,6 +383,8 @@ def test_metrics_of_one_env_equal_its_row_of_the_batched_metrics():
         batched = core.metrics()
         for env in range(4):
             one = core.metrics_of(env)
+            # The one env's metrics add its start as the (row, col) pair; the batch has it as two columns.
+            assert one.pop("start_cell") == (one["start_row"], one["start_col"])
             assert one.keys() == batched.keys() and "steps_to_0.55" in one
             for key, value in one.items():
                 assert type(value) is type(batched[key][env].item()) and value == batched[key][env], key

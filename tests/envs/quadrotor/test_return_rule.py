@@ -1,0 +1,144 @@
+"""The return rule on the energy actually spent, and routes flown through the waypoint follower."""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from hrgl_bench.envs.config import Action, TaskConfig, task_config_for_map  # noqa: E402
+from hrgl_bench.envs.quadrotor.config import QuadrotorConfig  # noqa: E402
+from hrgl_bench.envs.quadrotor.disturbances import MassScale, apply_disturbances  # noqa: E402
+from hrgl_bench.envs.quadrotor.energy import EnduranceEstimate, FlightCalibration, heading_of  # noqa: E402
+from hrgl_bench.envs.quadrotor.routes import ROUTE_POINTS, Clearance, plan_route  # noqa: E402
+from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask  # noqa: E402
+from hrgl_bench.maps.graph import shortest_path  # noqa: E402
+from hrgl_bench.maps.loader import parse_map_text  # noqa: E402
+
+# A nominal vehicle in round numbers: a 10 m move in 4 s costs 600 J, a 4 s hover 500 J, so the prior's rates are
+# 10 J/m and 125 J/s and its seconds per metre 0.4.
+ROUND = FlightCalibration(step_period=4.0, move_energy=600.0, hover_energy=500.0, land_time=3.0, land_energy=300.0)
+
+
+def test_the_prior_prices_a_move_at_the_calibrated_move():
+    estimate = EnduranceEstimate(10.0, ROUND)
+    assert estimate.rates() == pytest.approx((10.0, 125.0))
+    assert estimate.seconds_per_metre == pytest.approx(0.4)
+    assert estimate.move_energy() == pytest.approx(600.0)
+    # Undisturbed: no reserve, the budget is the energy over a move.
+    assert estimate.moves_left(6000.0, moves_home=5, reserve=1.0) == pytest.approx(10.0)
+
+
+def test_a_slow_flight_prices_moves_higher_and_keeps_a_reserve_for_the_way_home():
+    estimate = EnduranceEstimate(10.0, ROUND)
+    # A move against the wind: 10 m in 8 s, at the nominal rates (100 J + 1000 J). The rates stay; the seconds per
+    # metre become (2 * 4 + 8) / (2 * 10 + 10) = 0.5333.
+    estimate.record(10.0, 8.0, 1100.0)
+    estimate.record(0.0, 4.0, 500.0)  # a hover is not a moving sample
+    assert estimate.rates() == pytest.approx((10.0, 125.0))
+    assert estimate.seconds_per_metre == pytest.approx(16.0 / 30.0)
+    cost = 100.0 + 125.0 * 16.0 / 30.0 * 10.0  # 766.67 J a move
+    assert estimate.move_energy() == pytest.approx(cost)
+    # 10 moves of energy at that cost, less the reserve: 5 moves home, each with its 166.67 J excess once more.
+    assert estimate.moves_left(7666.67, moves_home=5, reserve=1.0) == pytest.approx(
+        7666.67 / cost - 5 * (cost - 600.0) / cost)
+    assert estimate.moves_left(7666.67, moves_home=5, reserve=0.0) == pytest.approx(10.0, abs=1e-3)
+
+
+def test_a_head_wind_prices_the_way_home_at_the_slowest_sector():
+    estimate = EnduranceEstimate(10.0, ROUND)
+    # East in 12 s, west in 4 s (nominal rates): overall (8 + 16) / (20 + 20) = 0.6 s/m, east (8 + 12) / 30 = 0.667.
+    estimate.record(10.0, 12.0, 100.0 + 125.0 * 12.0, heading=heading_of(10.0, 0.0))
+    estimate.record(10.0, 4.0, 600.0, heading=heading_of(-10.0, 0.5))
+    assert estimate.seconds_per_metre == pytest.approx(0.6)
+    assert estimate.slowest_seconds_per_metre == pytest.approx(20.0 / 30.0)
+    cost = 100.0 + 125.0 * 6.0  # 850 J an average move
+    home = 100.0 + 125.0 * 20.0 / 3.0  # 933.3 J a move at the east sector's pace
+    assert estimate.move_energy() == pytest.approx(cost)
+    # Each of 4 moves home costs what it costs beyond an average move, and its excess over 600 J once more.
+    price = home + (home - 600.0)
+    assert estimate.moves_left(8500.0, moves_home=4, reserve=1.0) == pytest.approx(10.0 - 4 * (price - cost) / cost)
+
+
+def test_a_costlier_flight_is_fitted_per_metre_and_per_second():
+    estimate = EnduranceEstimate(10.0, ROUND)
+    # A heavier vehicle: 20 J/m and 160 J/s; after many samples the fit has all but forgotten the prior.
+    for _ in range(500):
+        estimate.record(10.0, 4.0, 20.0 * 10 + 160.0 * 4)
+        estimate.record(0.0, 4.0, 160.0 * 4)
+    per_metre, per_second = estimate.rates()
+    assert per_metre == pytest.approx(20.0, rel=0.01) and per_second == pytest.approx(160.0, rel=0.01)
+    with pytest.raises(ValueError, match="metres, seconds, joules >= 0, got -1.0"):
+        estimate.record(-1.0, 1.0, 1.0)
+
+
+def _flown(disturbances=()) -> QuadrotorCoverageTask:
+    task = QuadrotorCoverageTask(task_config_for_map("urban", battery_range=(60, 60)), seed=0)
+    apply_disturbances(task, disturbances, 3)
+    task.reset()
+    for action in (Action.NORTH, Action.NORTH, Action.HOVER, Action.SOUTH, Action.SOUTH) * 2:
+        task.step(np.array([int(action)]))
+    return task
+
+
+def test_the_budget_is_the_grids_in_undisturbed_flight_and_shrinks_with_the_energy_spent():
+    nominal = _flown()
+    assert nominal.budget()[0] == 60 - 10
+    heavy = _flown([MassScale(1.2)])
+    # About 28% more power (rotor power goes as mass^1.5); after 10 actions the prior's two moves and two hovers
+    # still hold the estimate back a little. The energy left affords far fewer moves than the grid's 50.
+    energy_moves = heavy.battery[0] * heavy.unit_energy / heavy.endurance.move_energy()
+    assert heavy.endurance.move_energy() > 1.15 * nominal.endurance.move_energy()
+    assert heavy.budget()[0] < energy_moves < 0.85 * 50
+    assert heavy.action_masks().shape == (1, 6)
+
+
+# An L-shaped corridor of 10 m cells between 20 m buildings, targets along it (rows 0-3, cols 0-4).
+L_MAP = "name: l\ncell_size: 10\n---\nLTTTT\n2222T\n2222T\n2222T\n"
+
+
+def _route_task() -> QuadrotorCoverageTask:
+    gmap = parse_map_text(L_MAP, validate=False)
+    task = QuadrotorCoverageTask(TaskConfig(map="l", battery_range=(40, 40), global_pool=2, sensor_half_size=0),
+                                 QuadrotorConfig(action_mode="route"), seed=0, gmap=gmap)
+    task.reset()
+    return task
+
+
+def _fly_route(pass_corners: bool) -> QuadrotorCoverageTask:
+    task = _route_task()
+    gmap = task.map
+    path = shortest_path(gmap.graph(), gmap.index_of(0, 0), gmap.index_of(3, 4))
+    route = plan_route(path, Clearance.for_map(gmap, task.vehicle_radius))
+    action = route.action(task.quad.altitude)
+    if not pass_corners:
+        action[:, 3] = 0.0
+    task.step(action[None])
+    return task
+
+
+def test_a_route_rounds_its_corner_counts_its_cells_and_sees_on_the_way():
+    rounded, stopped = _fly_route(True), _fly_route(False)
+    for task in (rounded, stopped):
+        m = task.metrics_of(0)
+        assert m["termination"] == "" and not m["crashed"]
+        assert task.map.cell_of(int(task.pos[0])) == (3, 4)
+        assert m["steps"] == 7  # the 7 cells the route entered, as the grid's 7 moves
+        assert task.coverage.covered[0] == 7  # every target of the corridor, seen on the way (footprint 1 cell)
+    # Not stopping at the corner saves time: two legs of 40 m and 30 m at up to 5 m/s.
+    assert rounded.metrics_of(0)["flight_time"] < stopped.metrics_of(0)["flight_time"] - 1.0
+    assert rounded.distance_flown < stopped.distance_flown
+
+
+def test_bad_route_actions_are_refused():
+    task = _route_task()
+    with pytest.raises(ValueError, match=r"route actions have shape \(16, 4\)"):
+        task.step(np.zeros((1, 3, 4)))
+    bad = np.zeros((1, ROUTE_POINTS, 4))
+    bad[0, 2, 3] = -1.0
+    with pytest.raises(ValueError, match="pass radii must be >= 0"):
+        task.step(bad)
+    bad[0, 2, 3] = np.nan
+    with pytest.raises(ValueError, match="NaN or inf"):
+        task.step(bad)
