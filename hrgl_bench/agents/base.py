@@ -38,6 +38,10 @@ class GridState(Protocol):
     def action_masks(self) -> np.ndarray:
         """(N, A) bool: the actions the task's ``action_mask`` rule allows now (:mod:`hrgl_bench.envs.masks`)."""
 
+    def budget(self) -> np.ndarray:
+        """(N,) whole actions the return rule budgets for: the battery, or the steps left before ``max_steps``
+        where fewer (and, in the MuJoCo task, what the energy actually spent leaves)."""
+
 
 @runtime_checkable
 class Policy(Protocol):

@@ -97,6 +97,8 @@ from hrgl_bench.agents.registry import (
     registered_spec,
 )
 from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.storage import write_checkpoint
 from hrgl_bench.typed import ConfigError, dataclass_from_dict
 
 ENTRY_POINT_GROUP = "hrgl_bench.methods"
@@ -354,9 +356,6 @@ def build_external(base: str, config: Any, task: TaskConfig, seed: int, core, de
 def probe(base: str, config: Any, task: TaskConfig) -> None:
     """Build the method and play one step on two envs of ``task`` (and, for a learner, one observe, update and
     state_dict), so that a broken method fails before a run starts, in one line, not in every job."""
-    from hrgl_bench.envs.grid.core import GridCore
-    from hrgl_bench.storage import write_checkpoint
-
     spec = method_spec(base)
     core = GridCore(task, 2, seed=0)
     step = f"{class_of(base).__name__}(context) failed"

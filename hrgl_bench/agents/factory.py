@@ -20,6 +20,7 @@ from hrgl_bench.agents.hierarchy.agent import HierarchicalAgent
 from hrgl_bench.agents.hierarchy.config import HierarchyConfig
 from hrgl_bench.agents.planners import make_reference_policy
 from hrgl_bench.agents.registry import UnknownMethodError
+from hrgl_bench.agents.sb3 import MaskablePPOAgent, SB3Config
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.typed import ConfigError, dataclass_from_dict
@@ -38,12 +39,13 @@ class LearnedKind:
 KINDS: dict[str, LearnedKind] = {
     "hierarchical": LearnedKind(HierarchyConfig, ("method", "seed"), HierarchicalAgent.for_task),
     "learned": LearnedKind(DQNConfig, ("seed",), FlatDQNAgent.for_task),
+    "sb3": LearnedKind(SB3Config, ("seed",), MaskablePPOAgent.for_task),
 }
 
 
 def method_config(base: str, params: dict[str, Any], seed: int, prefix: str = "method"):
-    """The config object of a method: HierarchyConfig, DQNConfig (flat), None (references) or an external
-    method's own ``Config`` (None without one)."""
+    """The config object of a method: HierarchyConfig, DQNConfig (flat), SB3Config (sb3), None (references) or an
+    external method's own ``Config`` (None without one)."""
     try:
         spec = method_spec(base)
     except UnknownMethodError as exc:

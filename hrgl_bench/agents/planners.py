@@ -24,8 +24,10 @@ re-plan while adding seconds per map and failing to scale: searching per decisio
 
 Return rule
 -----------
-The budget is the battery, or the steps left before ``max_steps`` truncates the episode where that is
-fewer (a truncated episode never lands). ``reserve(c) = home_dist(c) + 1 + safety_margin``: the moves to
+The budget is the task's (:meth:`GridState.budget`): the battery, or the steps left before ``max_steps``
+truncates the episode where that is fewer (a truncated episode never lands); in the MuJoCo task also the moves the
+energy left affords at the energy per metre and per second measured so far, with a reserve.
+``reserve(c) = home_dist(c) + 1 + safety_margin``: the moves to
 the nearest landing cell, the LAND action and a margin. A planner moves to cell ``n`` only while
 ``budget - 1 >= reserve(n)``; otherwise it flies home for the rest of the episode and lands. Every step
 home lowers ``home_dist`` by one, so ``budget >= reserve(pos)`` holds at every step and the UAV always
@@ -126,7 +128,6 @@ class _ReferencePlanner(ABC):
         self._prepare(state)
         for env in np.asarray(envs, dtype=np.int64).reshape(-1).tolist():
             self._homing[env] = False
-            self._steps[env] = 0
             self._begin_env(env, int(state.pos[env]))
 
     def _prepare(self, state: GridState) -> None:
@@ -140,7 +141,6 @@ class _ReferencePlanner(ABC):
     def _allocate(self, num_envs: int) -> None:
         # Envs never begun (the runner leaves envs with no episodes to play) just hold at home.
         self._homing = np.ones(num_envs, dtype=bool)
-        self._steps = np.zeros(num_envs, dtype=np.int64)
         self._allocate_plans(num_envs)
 
     def _search(self, source: int) -> np.ndarray:
@@ -155,19 +155,13 @@ class _ReferencePlanner(ABC):
         actions = np.empty(state.num_envs, dtype=np.int64)
         for env, (pos, actions_left) in enumerate(zip(state.pos.tolist(), budget.tolist(), strict=True)):
             actions[env] = self._act_one(env, pos, actions_left, uncovered[env])
-        self._steps += 1
         return actions
 
     def _budget(self, state: GridState) -> np.ndarray:
-        """Actions each env may still take: its battery, or fewer where ``max_steps`` truncates sooner.
-
-        The state carries no step counter, so the planner counts its own calls since ``begin_episodes``;
-        a truncated episode never lands, so the truncation limit is budgeted exactly like the battery.
-        """
-        max_steps = state.config.max_steps
-        if max_steps is None:
-            return state.battery
-        return np.minimum(state.battery, max_steps - self._steps)
+        """Actions each env may still take: the task's return-rule budget (:meth:`GridState.budget`): on the grid
+        its battery, or fewer where ``max_steps`` truncates sooner (a truncated episode never lands); in MuJoCo
+        also what the energy actually spent leaves."""
+        return state.budget()
 
     def _act_one(self, env: int, pos: int, budget: int, uncovered: np.ndarray) -> int:
         if not self._homing[env] and budget > 0:

@@ -25,9 +25,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-Kind = Literal["hierarchical", "learned", "reference", "external"]
+Kind = Literal["hierarchical", "learned", "sb3", "reference", "external"]
 """'hierarchical': a variant of :class:`~hrgl_bench.agents.hierarchy.agent.HierarchicalAgent` (HierarchyConfig);
-'learned': the flat Double DQN (DQNConfig); 'reference': a policy that needs no training (no config);
+'learned': the flat Double DQN (DQNConfig); 'sb3': sb3-contrib's MaskablePPO, trained in SB3's own loop
+(:mod:`hrgl_bench.agents.sb3`, SB3Config); 'reference': a policy that needs no training (no config);
 'external': a class from outside the package (:mod:`hrgl_bench.agents.external`), learning or not."""
 
 
@@ -55,7 +56,7 @@ class MethodSpec:
 
     @property
     def learns(self) -> bool:
-        return self.kind in ("hierarchical", "learned") or self.trains
+        return self.kind in ("hierarchical", "learned", "sb3") or self.trains
 
 
 METHODS: dict[str, MethodSpec] = {m.name: m for m in (
@@ -67,6 +68,8 @@ METHODS: dict[str, MethodSpec] = {m.name: m for m in (
                "(paper stage two)", "tab:blue", "hierarchical", adjacency=True, landmarks=True),
     MethodSpec("flat", "Flat DDQN", "a single Double DQN over primitive actions (reference)", "tab:purple",
                "learned"),
+    MethodSpec("sb3", "MaskablePPO (SB3)", "sb3-contrib's MaskablePPO through the SB3 adapter, one configuration "
+               "for every suite (reference; the sb3 extra)", "teal", "sb3"),
     MethodSpec("greedy", "Greedy frontier", "classical planner: fly to the cell that sees the most uncovered targets "
                "per step of travel, land before the battery runs out (reference)", "tab:brown", "reference"),
     MethodSpec("boustrophedon", "Boustrophedon", "classical lawnmower sweep with a return to land (reference)",
@@ -77,6 +80,8 @@ METHODS: dict[str, MethodSpec] = {m.name: m for m in (
 METHOD_BASES: tuple[str, ...] = tuple(METHODS)
 HIERARCHICAL: tuple[str, ...] = tuple(n for n, m in METHODS.items() if m.kind == "hierarchical")
 LEARNED: tuple[str, ...] = tuple(n for n, m in METHODS.items() if m.learns)
+DDQN: tuple[str, ...] = tuple(n for n, m in METHODS.items() if m.kind in ("hierarchical", "learned"))
+"""The methods built on the benchmark's Double DQN: the suites' ``[learner]`` table configures them (not sb3)."""
 REFERENCE_POLICIES: tuple[str, ...] = tuple(n for n, m in METHODS.items() if m.kind == "reference")
 LABELS: dict[str, str] = {n: m.label for n, m in METHODS.items()}
 COLOURS: dict[str, str] = {n: m.colour for n, m in METHODS.items()}

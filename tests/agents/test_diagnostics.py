@@ -13,7 +13,8 @@ from hrgl_bench.agents.hierarchy import adjacency as adj
 from hrgl_bench.agents.hierarchy.diagnostics import DecisionTally, LossWindow
 from hrgl_bench.agents.hierarchy.landmarks import plan_first_landmark
 from hrgl_bench.envs.config import Action
-from hrgl_bench.experiment.train import TrainConfig, train
+from hrgl_bench.experiment.budget import TrainConfig
+from hrgl_bench.experiment.train import train
 from hrgl_bench.maps.graph import bfs_distances
 from hrgl_bench.maps.loader import parse_map_text
 from tests.agents.test_hierarchy import FAST_PSI, TINY, TINY_TASK, make_agent, tiny_core

@@ -17,9 +17,10 @@ from hrgl_bench.agents.hierarchy.config import HierarchyConfig
 from hrgl_bench.agents.hierarchy.subgoals import build_subgoal_space
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.experiment.budget import TrainConfig
 from hrgl_bench.experiment.evaluate import run_episodes
 from hrgl_bench.experiment.job import CheckpointLayoutError, JobSpec, load_agent, save_agent
-from hrgl_bench.experiment.train import TrainConfig, train
+from hrgl_bench.experiment.train import train
 from hrgl_bench.maps.graph import bfs_distances
 from hrgl_bench.maps.loader import parse_map_text
 from hrgl_bench.typed import ConfigError
@@ -40,12 +41,7 @@ FAST_PSI = {"pretrain_after_steps": 500, "retrain_every_steps": 1000, "pretrain_
             "retrain_epochs": 2, "pairs_per_epoch": 1024}
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_thread")  # tests/agents/conftest.py
 
 
 def tiny_core(n: int = 1, seed: int = 0) -> GridCore:

@@ -91,21 +91,28 @@ def test_subgoals_whose_round_trip_does_not_fit_the_battery_are_masked():
 
 def test_a_pretrained_low_level_is_made_once_and_shared(tmp_path, monkeypatch):
     from hrgl_bench.experiment import job
+    from hrgl_bench.experiment.budget import TrainConfig
     from hrgl_bench.experiment.job import JobSpec, run_job
-    from hrgl_bench.experiment.train import TrainConfig
 
     calls = []
     original = job.pretrain_low_level
-    monkeypatch.setattr(job, "pretrain_low_level", lambda *a: calls.append(1) or original(*a))
+    monkeypatch.setattr(job, "pretrain_low_level", lambda *a, **k: calls.append(1) or original(*a, **k))
     task = TaskConfig(map="urban", battery_range=(30, 40), global_pool=3, action_mask="return", max_steps=40)
-    outcomes = {}
+    outcomes, heard = {}, {}
     for base in ("hrl", "hrgl"):
         params = {"subgoal_horizon": 4, "pretrain_low_steps": 240, "low": {"learning_starts": 64}}
         spec = JobSpec("s", base, base, 0, task, params=params,
                        train=TrainConfig(total_env_steps=80, num_envs=4, eval_every=80, eval_episodes=2, eval_envs=2),
                        final_episodes=2)
-        outcomes[base] = run_job(spec, tmp_path / "s" / base / "seed0" / "checkpoint.pt")
+        heard[base] = []
+        outcomes[base] = run_job(spec, tmp_path / "s" / base / "seed0" / "checkpoint.pt",
+                                 on_pretrain=lambda done, steps, b=base: heard[b].append((done, steps)))
     assert len(calls) == 1  # the second method loaded the first one's file
+    # The one that pretrained reported its progress (every 8 env steps here: 240 // 40 = 6, at least the 8 envs);
+    # the one that loaded it heard only that it was starting.
+    assert heard["hrl"][0] == (0, 240) and heard["hrl"][-1] == (240, 240) and len(heard["hrl"]) > 10
+    assert [d for d, _ in heard["hrl"]] == sorted(d for d, _ in heard["hrl"])
+    assert heard["hrgl"] == [(0, 240)]
     files = sorted(p.name for p in (tmp_path / "s" / "pretrained").glob("*.pt"))
     assert len(files) == 1 and files[0] == f"low-{outcomes['hrl'].pretrained['key']}.pt"
     assert outcomes["hrl"].pretrained == outcomes["hrgl"].pretrained

@@ -10,7 +10,8 @@ import torch
 
 from hrgl_bench.agents.dqn.networks import flatten_obs
 from hrgl_bench.agents.hierarchy.config import HierarchyConfig
-from hrgl_bench.experiment.train import TrainConfig, train
+from hrgl_bench.experiment.budget import TrainConfig
+from hrgl_bench.experiment.train import train
 from hrgl_bench.maps.loader import parse_map_text
 from tests.agents.test_hierarchy import TINY, TINY_TASK, make_agent, tiny_core
 

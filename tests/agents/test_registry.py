@@ -8,7 +8,16 @@ import pytest
 from hrgl_bench.agents.base import LearningAgent, Policy
 from hrgl_bench.agents.factory import KINDS, build_agent, method_config
 from hrgl_bench.agents.planners import make_reference_policy
-from hrgl_bench.agents.registry import COLOURS, HIERARCHICAL, LABELS, LEARNED, METHOD_BASES, METHODS, REFERENCE_POLICIES
+from hrgl_bench.agents.registry import (
+    COLOURS,
+    DDQN,
+    HIERARCHICAL,
+    LABELS,
+    LEARNED,
+    METHOD_BASES,
+    METHODS,
+    REFERENCE_POLICIES,
+)
 from hrgl_bench.typed import ConfigError
 from tests.agents.test_hierarchy import TINY_TASK, params_for, tiny_core
 
@@ -32,8 +41,9 @@ def test_every_registered_method_builds_an_agent_that_acts(name):
 
 
 def test_the_registry_s_facts_are_consistent():
-    assert METHOD_BASES == ("hrl", "achmp", "hrgl", "flat", "greedy", "boustrophedon", "random")
-    assert HIERARCHICAL == ("hrl", "achmp", "hrgl") and (*HIERARCHICAL, "flat") == LEARNED
+    assert METHOD_BASES == ("hrl", "achmp", "hrgl", "flat", "sb3", "greedy", "boustrophedon", "random")
+    assert HIERARCHICAL == ("hrl", "achmp", "hrgl") and (*HIERARCHICAL, "flat", "sb3") == LEARNED
+    assert (*HIERARCHICAL, "flat") == DDQN  # the methods the suites' [learner] table configures
     assert REFERENCE_POLICIES == ("greedy", "boustrophedon", "random")
     assert len(set(COLOURS.values())) == len(COLOURS) and len(set(LABELS.values())) == len(LABELS)
     assert all(m.description for m in METHODS.values())

@@ -49,7 +49,7 @@ from hrgl_bench.agents.hierarchy.subgoals import SubgoalSpace, build_subgoal_spa
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.grid.core import GridCore, StepResult, sensor_cells
 from hrgl_bench.envs.masks import ActionMasker
-from hrgl_bench.maps.graph import bfs_distances
+from hrgl_bench.maps.graph import UNREACHABLE, bfs_distances
 from hrgl_bench.maps.gridmap import GridMap, cell_of
 from hrgl_bench.seeding import derived_seed, stream
 
@@ -111,6 +111,7 @@ class HierarchicalAgent(Guidance):
         self._target_queue = lm.TargetLandmarkQueue(config.landmarks.queue_size) if config.uses_landmarks else None
         self._landmarks_at = -1
         self.last_metrics: dict[str, float] = {}
+        self._planned_env_steps = 0  # env steps flown by the planned low level, which has no learner to count them
         losses = LOSS_KEYS[:1 + config.uses_adjacency + config.uses_landmarks]
         self._losses = LossWindow(losses)
         self._last_losses = {f"{DIAG_PREFIX}{key}": float("nan") for key in losses}
@@ -166,7 +167,7 @@ class HierarchicalAgent(Guidance):
         # this a greedy high level would pick one subgoal per episode.
         if expire_options:
             expired = ~ctx.needs_decision & ~ctx.returning & ((state.pos == ctx.subgoal)
-                                                              | (ctx.acted >= self.config.subgoal_horizon))
+                                                              | (ctx.acted >= ctx.limit))
             self._end_options(ctx, np.flatnonzero(expired & live), state.pos, ctx.acted)
         if returns:
             # An option that reaches the return threshold ends with the flight home (and so does the episode).
@@ -183,14 +184,17 @@ class HierarchicalAgent(Guidance):
             # HRGL plans before it picks: the selection form's penalty needs the pseudo-landmark.
             pseudo = (self._pseudo_landmarks(rows, state.pos[rows], high_obs, state, ctx)
                       if self.config.uses_landmarks else None)
-            if explore and self.low.env_steps < self.config.random_subgoal_steps:
-                choice = self._random_choice(mask)
+            if explore and self.env_steps < self.config.random_subgoal_steps:
+                choice = self._random_choice(self._within_reach(mask, state.pos[rows]))
             else:
                 choice = self.high.act(high_obs, explore, mask, bias=self._selection_bias(high_obs, pseudo))
             self._start_options(ctx, rows, choice, high_obs, state.pos[rows], pseudo)
         low_obs = self._low_obs(obs, state.pos, ctx)
         low_mask = self._low_mask(state)
-        low_choice = self.low.act(low_obs, explore, low_mask)
+        if self.config.low_level == "planned":
+            low_choice = self._planned_steps(ctx, state, low_mask)
+        else:
+            low_choice = self.low.act(low_obs, explore, low_mask)
         actions = self.low_actions[low_choice]
         ctx.scripted = ctx.returning & (state.pos == ctx.subgoal)
         if self.config.scripted_return:
@@ -212,6 +216,31 @@ class HierarchicalAgent(Guidance):
             ctx.sensor = sensor_cells(state.map, state.config, state.coverage)
         seen = ctx.sensor[self.masker.next_cell[state.pos[rows]]]  # (R, A, F) padded cells
         return state.coverage.count_uncovered(rows, seen).astype(np.float64)
+
+    def _planned_steps(self, ctx: OptionState, state: GridState, low_mask: np.ndarray | None) -> np.ndarray:
+        """(N,) low-level action indices of the planned low level (``low_level = "planned"``): one allowed step
+        down the current subgoal's BFS field (the home field while returning), seeing the most on the way. A row
+        with no such step (on its subgoal, or cut off from it) takes its first allowed action, which the
+        option's end then replaces."""
+        pos = state.pos
+        subgoal = np.minimum(ctx.hl_action, self.subgoals.num_subgoals - 1)[:, None]
+        nxt = self.masker.next_cell[pos][:, self.low_actions]  # (N, A_low)
+        home = ctx.returning[:, None]
+        here = np.where(ctx.returning, self.masker.home_dist[pos], self._subgoal_dist[subgoal[:, 0], pos])
+        after = np.where(home, self.masker.home_dist[nxt], self._subgoal_dist[subgoal, nxt])
+        gains = self._view_gains(ctx, state, np.arange(len(pos)))[:, self.low_actions]
+        choice = self.masker.descend(pos, here, after, gains, self.low_actions, allowed=low_mask)
+        fallback = np.argmax(low_mask, axis=1) if low_mask is not None else np.zeros(len(pos), dtype=np.int64)
+        return np.where(choice >= 0, choice, fallback).astype(np.int64)
+
+    def _within_reach(self, mask: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """``mask`` narrowed to the subgoals within k BFS steps of ``pos`` where any is (``random_subgoal_reach``)."""
+        if not self.config.random_subgoal_reach:
+            return mask
+        near = mask.copy()
+        trip = self._subgoal_dist[:, pos].T  # (N, n) moves from pos to each subgoal
+        near[:, :self.subgoals.num_subgoals] &= trip <= self.config.subgoal_horizon
+        return np.where(near.any(axis=1, keepdims=True), near, mask)
 
     def _random_choice(self, mask: np.ndarray) -> np.ndarray:
         """A uniform pick among each row's allowed high-level actions (the prefill's exploration)."""
@@ -238,6 +267,7 @@ class HierarchicalAgent(Guidance):
         ctx.subgoal[rows] = np.where(land, self.subgoals.nearest_landing[pos], target)
         distance = self._subgoal_dist[np.minimum(choice, self.subgoals.num_subgoals - 1), pos].astype(np.int64)
         ctx.decision_distance[rows] = np.where(land, -1, distance)
+        ctx.limit[rows] = self._option_limit(np.where(land, 0, distance))
         ctx.tally.record_decisions(distance[~land])
         ctx.hl_action[rows] = choice
         ctx.returning[rows] = land
@@ -250,6 +280,13 @@ class HierarchicalAgent(Guidance):
             ctx.hl_obs[key][rows] = value
         if pseudo is not None:
             ctx.pseudo[rows] = pseudo
+
+    def _option_limit(self, distance: np.ndarray) -> np.ndarray:
+        """Steps after which options toward subgoals ``distance`` BFS steps away end unarrived (``option_limit``)."""
+        k = self.config.subgoal_horizon
+        if self.config.option_limit == "reach":  # a subgoal cut off from the UAV keeps k
+            return np.maximum(k, 2 * np.where(distance >= UNREACHABLE, 0, distance))
+        return np.full(len(distance), k, dtype=np.int64)
 
     def _return_rule(self, state: GridState) -> bool:
         """Whether the task masks by return feasibility: then subgoals must fit the battery and options end
@@ -315,6 +352,9 @@ class HierarchicalAgent(Guidance):
         arrived = pos == ctx.subgoal
         intrinsic = self._intrinsic(pos, ctx.subgoal, arrived)
         learned = ~ctx.scripted
+        if self.config.low_level == "planned":  # nothing to learn below: count the steps the schedules read
+            self._planned_env_steps += int(learned.sum())
+            learned = np.zeros_like(learned)
         next_low = self._low_obs(next_obs, pos, ctx)
         rows = np.flatnonzero(learned)
         if len(rows):
@@ -334,7 +374,7 @@ class HierarchicalAgent(Guidance):
             self._inner(ctx).record(ctx.option_steps, result.reward, next_obs)
         ctx.option_steps += 1
         episode_over = result.terminated | result.truncated
-        expired = ~ctx.returning & ~episode_over & (arrived | (ctx.option_steps >= self.config.subgoal_horizon))
+        expired = ~ctx.returning & ~episode_over & (arrived | (ctx.option_steps >= ctx.limit))
         self._end_options(ctx, np.flatnonzero(expired), pos, ctx.option_steps)
         ended = episode_over | expired
         self._record_trajectories(ctx, pos, result)
@@ -441,7 +481,7 @@ class HierarchicalAgent(Guidance):
         if low:
             metrics.update({f"low/{k}": v for k, v in low.items()})
         if self.adjacency is not None:
-            trained = self.adjacency.maybe_train(self.low.env_steps)
+            trained = self.adjacency.maybe_train(self.env_steps)
             if trained:
                 metrics.update({f"adjacency/{k}": v for k, v in trained.items()})
         if self.config.uses_landmarks:
@@ -511,7 +551,8 @@ class HierarchicalAgent(Guidance):
 
     @property
     def env_steps(self) -> int:
-        return self.low.env_steps
+        """Env steps of training flown by the low level (the scripted flight home not counted)."""
+        return self.low.env_steps + self._planned_env_steps
 
     @property
     def gradient_updates(self) -> int:
@@ -520,7 +561,7 @@ class HierarchicalAgent(Guidance):
     def state_dict(self) -> dict[str, Any]:
         state = {"high": self.high.state_dict(), "low": self.low.state_dict(),
                  "pseudo_side": self._pseudo_side.copy(), "coverage_landmarks": self._coverage_landmarks.copy(),
-                 "landmarks_at": self._landmarks_at}
+                 "landmarks_at": self._landmarks_at, "planned_env_steps": self._planned_env_steps}
         if self.adjacency is not None:
             state["adjacency"] = self.adjacency.state_dict()
         if self.rnd is not None:
@@ -535,6 +576,7 @@ class HierarchicalAgent(Guidance):
         self._pseudo_side[:] = state["pseudo_side"]
         self._coverage_landmarks = np.asarray(state["coverage_landmarks"], dtype=np.int64)
         self._landmarks_at = int(state["landmarks_at"])
+        self._planned_env_steps = int(state.get("planned_env_steps", 0))  # absent before the planned low level
         if self.adjacency is not None:
             self.adjacency.load_state_dict(state["adjacency"])
         if self.rnd is not None:

@@ -87,6 +87,10 @@ class HierarchyConfig:
     random_subgoal_steps: int = 0
     """Prefill: for this many env steps of training the high level picks uniformly among the subgoals it may
     pick (its transitions still train it), so its replay starts with options spread over the map."""
+    random_subgoal_reach: bool = False
+    """Draw the random subgoals of the prefill and of the low level's pretraining among those within k BFS steps
+    of the UAV (all where none is). On Mahan 93% of uniformly drawn subgoals lie beyond k = 10, and the low level
+    pretrained on them oscillated short of subgoals 3-5 steps away (issue 21, finding 9)."""
     voluntary_return: bool = True
     """Whether the high level may choose return-and-land while a subgoal still fits the battery. Under the
     task's ``return`` mask rule an option ends with the flight home whenever the budget demands it, so
@@ -102,6 +106,18 @@ class HierarchyConfig:
     finding 7: one transition per option gave about 12-15k high-level transitions in 150k env steps). They are not
     new experience, so the high level's update schedule does not count them; return-and-land options, which run
     to the episode's end, add none."""
+    option_limit: Literal["k", "reach"] = "k"
+    """When a subgoal option that has not arrived ends. 'k': after ``subgoal_horizon`` steps, the paper's fixed
+    decision frequency. 'reach': after max(k, 2 d) steps, d the subgoal's BFS distance when it was chosen, so a
+    subgoal beyond k can still be reached (on Mahan 61-78% of the chosen subgoals lie beyond k = 10, and those
+    options all timed out short of them: issue 21, finding 9). Hindsight and intra-option transitions still
+    keep an option's first k steps."""
+    low_level: Literal["learned", "planned"] = "learned"
+    """Who flies a subgoal option. 'learned': the paper's goal-conditioned DDQN on the local map. 'planned': a
+    step down the subgoal's BFS distance field (a shortest path; among equally short moves the one whose camera
+    sees the most uncovered targets, as the flight home does), with no low-level network trained or pretrained.
+    It reaches every subgoal in exactly its BFS distance when that fits the horizon, so its row separates what
+    the high level chooses from how well the low level flies (issue 17's grid setting; issue 21, finding 9)."""
     scripted_return: bool = True
     """Fly return-and-land down the map's home-distance field (the shortest path, as the planners do)
     instead of by the learned low level."""
@@ -112,10 +128,12 @@ class HierarchyConfig:
     """'soft' adds L_adj to the TD loss; 'hard' masks non-adjacent subgoals when acting (ablation)."""
     lambda_lm: float = 1.0
     """Weight of the landmark loss (HRGL)."""
-    loss_form: Literal["q", "selection"] = "q"
-    """Where the soft adjacency and landmark hinges act. 'q': ``L_adj`` and ``L_lm`` under ``pi = softmax(Q/T)``
-    are added to the high level's TD loss, so the hinge's gradient raises the Q of near subgoals and those raised
-    values enter the Double-DQN target. 'selection': Q stays a pure TD estimate, and the penalty
+    loss_form: Literal["q", "selection"] = "selection"
+    """Where the soft adjacency and landmark hinges act. 'q' (every table before 2026-12-18, now an ablation):
+    ``L_adj`` and ``L_lm`` under ``pi = softmax(Q/T)`` are added to the high level's TD loss, so the hinge's
+    gradient raises the Q of near subgoals and those raised values enter the Double-DQN target (on Mahan over
+    the planned low level it kept ACHMP local: 18.9% coverage against 29.2% for 'selection', separated; see the
+    README). 'selection' (the default): Q stays a pure TD estimate, and the penalty
     ``lambda_adj h_adj + lambda_lm h_lm`` is subtracted from Q where the high level picks a subgoal and in the
     target's argmax (the adjacency term there: the pseudo-landmark of s' is not known). The policy
     ``softmax((Q - lambda h) / T)`` is the Boltzmann actor that maximises ``E_pi[Q] - lambda E_pi[h] + T H(pi)``:

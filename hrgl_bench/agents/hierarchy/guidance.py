@@ -175,7 +175,7 @@ class Guidance:
         cfg = self.config.landmarks
         if not cfg.use_coverage or not self._psi_ready():
             return
-        steps = self.low.env_steps
+        steps = self.env_steps
         if self._landmarks_at >= 0 and steps - self._landmarks_at < cfg.refresh_every:
             return
         visited = np.flatnonzero(self.adjacency.memory.visited)

@@ -57,6 +57,7 @@ class OptionState:
         self.sensor: np.ndarray | None = None  # (H*W, F) camera cells per cell, for the flight home
         self.hindsight: OptionHistory | None = None
         self.decision_distance = np.zeros(n, dtype=np.int64)  # BFS steps to the subgoal when it was chosen
+        self.limit = np.zeros(n, dtype=np.int64)  # steps after which the current option ends short of its subgoal
         self.inner: InnerSteps | None = None  # the option's intermediate high-level states (intra_option)
         self.tally = DecisionTally()  # what this core's decisions and options did (diagnostics)
 

@@ -41,6 +41,10 @@ def pretrain_key(task: TaskConfig, config) -> str:
             "arrival_bonus": config.arrival_bonus, "hindsight": config.hindsight,
             "scripted_return": config.scripted_return, "steps": config.pretrain_low_steps,
             "num_envs": PRETRAIN_ENVS, "seed": PRETRAIN_SEED}
+    if config.option_limit != "k":  # added later: the default leaves the keys of earlier runs as they were
+        data["option_limit"] = config.option_limit
+    if config.random_subgoal_reach:
+        data["random_subgoal_reach"] = True
     text = json.dumps(data, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
