@@ -35,10 +35,23 @@ import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, BinaryIO, Protocol
+from typing import TYPE_CHECKING, Any, BinaryIO, Protocol
 
 import numpy as np
-import torch
+
+# torch is imported by the functions that read and write checkpoints, not here: the atomic writers are also what
+# `hrgl-bench map` and `demo` write with, and torch's import would be most of their run (2-3 s on 2 cores).
+if TYPE_CHECKING:
+    import torch
+
+
+def _torch():
+    """torch, imported at the first checkpoint read or write: the rest of this module (atomic writes, JSON, the
+    job layout) serves processes that never load torch, such as ``hrgl-bench report`` and every ``--help``."""
+    import torch
+
+    return torch
+
 
 CONTAINER = "hrgl-bench-checkpoint"
 CONTAINER_VERSION = 2
@@ -102,6 +115,29 @@ def read_json(path: str | os.PathLike[str]) -> Any:
     return json.loads(Path(path).read_text(encoding="utf-8"))
 
 
+def canonical_json(data: Any) -> str:
+    """One JSON text per value (sorted keys, no spaces): what a job's fingerprint hashes and records compare by."""
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
+
+
+def _flatten(data: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(data, dict):
+        out: dict[str, Any] = {}
+        for key in data:
+            out.update(_flatten(data[key], f"{prefix}.{key}" if prefix else str(key)))
+        return out
+    return {prefix: json.loads(canonical_json(data))}
+
+
+def first_difference(old: dict[str, Any], new: dict[str, Any]) -> str:
+    """The first key whose value differs, as 'key: X in the directory, Y now'."""
+    a, b = _flatten(old), _flatten(new)
+    for key in sorted(set(a) | set(b)):
+        if a.get(key, "<absent>") != b.get(key, "<absent>"):
+            return f"{key}: {a.get(key, '<absent>')!r} in the directory, {b.get(key, '<absent>')!r} now"
+    return "no visible difference"
+
+
 # --- the checkpoint format ------------------------------------------------------------------------------------
 
 
@@ -120,6 +156,8 @@ class _Encoder:
         return len(self.tensors) - 1
 
     def encode(self, value: Any, where: str) -> Any:
+        torch = _torch()
+
         if value is None or isinstance(value, bool | int | float | str):
             return value
         if isinstance(value, torch.Tensor):
@@ -138,6 +176,8 @@ class _Encoder:
                         "numbers, strings, None and dicts/lists/tuples of them only)")
 
     def _array(self, value: np.ndarray, where: str) -> dict[str, Any]:
+        torch = _torch()
+
         if value.dtype.kind not in _ARRAY_KINDS:
             raise TypeError(f"checkpoint payload {where}: numpy dtype {value.dtype} cannot be stored")
         raw = np.ascontiguousarray(value).reshape(-1).view(np.uint8).copy()
@@ -145,6 +185,8 @@ class _Encoder:
                 "shape": list(value.shape)}
 
     def _scalar(self, value: np.generic, where: str) -> dict[str, Any]:
+        torch = _torch()
+
         if value.dtype.kind not in _ARRAY_KINDS:
             raise TypeError(f"checkpoint payload {where}: numpy dtype {value.dtype} cannot be stored")
         return {_TAG: "ndarray", "i": self._ref(torch.from_numpy(np.asarray(value).reshape(-1).view(np.uint8)
@@ -198,6 +240,8 @@ class _Decoder:
         return items
 
     def _tensor(self, value: dict) -> torch.Tensor:
+        torch = _torch()
+
         index = value.get("i")
         if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < len(self.tensors):
             raise self._corrupt(f"tensor reference {index!r} out of range")
@@ -207,6 +251,8 @@ class _Decoder:
         return tensor
 
     def _array(self, value: dict) -> np.ndarray | np.generic:
+        torch = _torch()
+
         raw = self._tensor(value)
         try:
             dtype = np.dtype(value.get("dtype"))
@@ -228,6 +274,8 @@ class _Decoder:
 def _digest(meta: str, tensors: list[torch.Tensor]) -> str:
     """SHA-256 of the description and every tensor's dtype, shape and bytes: torch does not check the CRCs of
     its zip entries, so without this a flipped bit in the weights would load as different weights."""
+    torch = _torch()
+
     digest = hashlib.sha256(meta.encode("utf-8"))
     for tensor in tensors:
         flat = tensor.detach().cpu().contiguous().reshape(-1)
@@ -238,6 +286,8 @@ def _digest(meta: str, tensors: list[torch.Tensor]) -> str:
 
 def write_checkpoint(path: str | os.PathLike[str], kind: str, payload: dict[str, Any]) -> Path:
     """Write ``payload`` (see the module docstring for what it may hold) as a checkpoint of ``kind``."""
+    torch = _torch()
+
     encoder = _Encoder()
     skeleton = encoder.encode(payload, "payload")
     meta = json.dumps(skeleton, allow_nan=True)
@@ -268,6 +318,8 @@ def _older(source: Path, detail: str) -> CheckpointError:
 
 
 def _load_document(source: Path) -> dict[str, Any]:
+    torch = _torch()
+
     if not source.exists():
         raise CheckpointError(f"{source}: checkpoint not found")
     if not source.is_file():
@@ -296,6 +348,8 @@ def _load_document(source: Path) -> dict[str, Any]:
 
 def read_checkpoint(path: str | os.PathLike[str], kind: str) -> dict[str, Any]:
     """The payload of a checkpoint of ``kind``; :class:`CheckpointError` for anything else."""
+    torch = _torch()
+
     source = Path(path)
     document = _load_document(source)
     version = document.get("version")
@@ -468,7 +522,7 @@ def read_manifest(path: Path) -> dict:
     try:
         manifest = read_json(path)
     except (OSError, ValueError) as exc:
-        raise IncompatibleRunError(f"{path} is unreadable ({exc}); choose another --out") from None
+        raise IncompatibleRunError(f"{path} is unreadable ({exc}); choose another --run") from None
     if not isinstance(manifest, dict) or manifest.get("format") != RUN_FORMAT:
-        raise IncompatibleRunError(f"{path} is not an hrgl-bench run manifest; choose another --out")
+        raise IncompatibleRunError(f"{path} is not an hrgl-bench run manifest; choose another --run")
     return manifest

@@ -129,3 +129,13 @@ def check_fields(config) -> None:
         if isinstance(value, np.generic):
             value = value.item()
         object.__setattr__(config, name, coerce_value(value, hint, name))
+
+
+def param_value(params: dict[str, Any], dotted: str) -> Any:
+    """The value at a dotted path in nested params, or None."""
+    node: Any = params
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node

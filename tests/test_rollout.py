@@ -75,10 +75,10 @@ def test_a_quota_of_episodes_plays_each_env_its_share_then_idles_it():
 def test_run_episodes_records_the_hand_worked_metrics_and_paths():
     log = run_episodes(Scripted([TOUR, HOVER_TEN]), strip_core(), 3, record_trajectories=True)
     tour = {"env": 0.0, "coverage": 1.0, "landed": 1.0, "crashed": 0.0, "cral": 1.0, "steps": 8.0, "battery": 2.0,
-            "safety_activations": 1.0, "return": -1.2, "start_cell": 0.0, "start_battery": 10.0,
+            "safety_activations": 1.0, "return": -1.2, "start_row": 0.0, "start_col": 0.0, "start_battery": 10.0,
             "steps_to_0.30": 1.0, "steps_to_0.90": 3.0}
     hover = {"env": 1.0, "coverage": 0.0, "landed": 0.0, "crashed": 1.0, "cral": 0.0, "steps": 10.0, "battery": 0.0,
-             "safety_activations": 0.0, "return": -152.0, "start_cell": 0.0, "start_battery": 10.0,
+             "safety_activations": 0.0, "return": -152.0, "start_row": 0.0, "start_col": 0.0, "start_battery": 10.0,
              "steps_to_0.30": -1.0, "steps_to_0.90": -1.0}
     assert log.records == [pytest.approx(tour), pytest.approx(hover), pytest.approx(tour)]  # completion order
     path = [(0, 0), (0, 1), (0, 2), (0, 3), (0, 2), (0, 1), (0, 0), (0, 0), (0, 0)]

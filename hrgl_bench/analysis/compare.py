@@ -20,11 +20,12 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from hrgl_bench.agents.registry import COLOURS
 from hrgl_bench.analysis.report import STATISTIC, markdown_table
-from hrgl_bench.analysis.report import _cell as cell_text  # the report's own cell format, so the numbers read alike
+from hrgl_bench.analysis.report import metric_cell as cell_text  # the report's own format: numbers read alike
 from hrgl_bench.analysis.runs import RunResults, SuiteResults, load_run
 from hrgl_bench.analysis.tables import MethodRow, Metric, build_table, separated_pairs
-from hrgl_bench.storage import atomic_write_text
+from hrgl_bench.storage import atomic_write_text, first_difference
 
 RUN_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 """One marker per run in the figure (the colour is the method's, as in every other figure)."""
@@ -133,8 +134,6 @@ def _check_same_ground(name: str, sides: list[RunSide]) -> list[int]:
         tasks = _seed_tasks(suite)
         for seed in sorted(set(tasks) & set(base_tasks)):
             if tasks[seed] != base_tasks[seed]:
-                from hrgl_bench.runner.results import first_difference  # lazy: it imports the job (torch)
-
                 difference = first_difference(base_tasks[seed], tasks[seed]).replace(
                     "in the directory", f"in {first.label}").replace(" now", f" in {side.label}")
                 raise CompareError(f"suite '{name}', seed {seed}: the runs {first.label} and {side.label} ran on "
@@ -236,8 +235,6 @@ def comparison_csv(c: SuiteComparison) -> str:
 
 
 def _colour_of(c: SuiteComparison, row: ComparedRow, index: int) -> str:
-    from hrgl_bench.agents.registry import COLOURS
-
     for side in c.sides:
         for m in side.run.suites[c.suite].meta["methods"]:
             if m["name"] == row.row.name and (m.get("colour") or COLOURS.get(m["base"])):
@@ -247,12 +244,9 @@ def _colour_of(c: SuiteComparison, row: ComparedRow, index: int) -> str:
 
 def plot_comparison(c: SuiteComparison, path: Path) -> Path:
     """Final coverage and steps to the milestone of every row, IQM with its 95% interval: one marker per run."""
-    import matplotlib
+    from hrgl_bench.analysis import plots  # lazy: matplotlib costs a second at import; plots sets its backend
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from hrgl_bench.analysis.plots import _save  # the figures' one writer (atomic, same dpi)
+    plt = plots.plt
 
     rows = [r for r in c.rows if r.row.seeds]
     panels = [m for m in c.metrics if m.key == "coverage"] + [m for m in c.metrics if m.key.startswith("steps_to")]
@@ -270,12 +264,12 @@ def plot_comparison(c: SuiteComparison, path: Path) -> Path:
         ax.set_xlabel(f"{metric.curve_title} (IQM, 95% CI)")
         if metric.percent:
             ax.set_xlim(-0.02, 1.02)
-            ax.xaxis.set_major_formatter(matplotlib.ticker.PercentFormatter(1.0))
+            ax.xaxis.set_major_formatter(plots.matplotlib.ticker.PercentFormatter(1.0))
         ax.grid(alpha=0.3, axis="x")
     handles = [plt.Line2D([], [], color="black", marker=markers[s.label], linestyle="", label=s.label) for s in c.sides]
     axes[0][-1].legend(handles=handles, title="run", fontsize=8, loc="best")
     fig.suptitle(f"{c.suite}: {' vs '.join(s.label for s in c.sides)}", fontsize=10)
-    return _save(fig, path)
+    return plots.save_figure(fig, path)
 
 
 # --- writing ------------------------------------------------------------------------------------------------------

@@ -23,11 +23,12 @@ from hrgl_bench.agents.registry import REFERENCE_POLICIES  # noqa: E402
 from hrgl_bench.analysis.runs import JobRecord, SuiteResults  # noqa: E402
 from hrgl_bench.analysis.stats import curve_band, iqm  # noqa: E402
 from hrgl_bench.analysis.tables import DIAGNOSTICS, build_table, suite_metrics  # noqa: E402
-from hrgl_bench.envs.grid.render import render_map_rgb, save_png  # noqa: E402
+from hrgl_bench.envs.grid.render import add_legend, map_legend, render_map_rgb, save_png  # noqa: E402
 from hrgl_bench.maps.loader import load_map  # noqa: E402
 from hrgl_bench.maps.validation import MapChecks  # noqa: E402
 from hrgl_bench.maps.visibility import visible_mask  # noqa: E402
 from hrgl_bench.storage import atomic_write  # noqa: E402
+from hrgl_bench.typed import param_value  # noqa: E402
 
 COLOURS = METHOD_COLOURS  # the registry's (the paper's Fig. 9, where HRGL is blue)
 FIG_SIZE = (7.0, 4.2)
@@ -85,10 +86,11 @@ def plot_learning_curves(suite: SuiteResults, metric_key: str, title: str, path:
     ax.set_title(f"{suite.name}: {title} (IQM over seeds, 95% bootstrap band)", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig, path: Path, rect: tuple[float, float, float, float] | None = None) -> Path:
+def save_figure(fig, path: Path, rect: tuple[float, float, float, float] | None = None) -> Path:
+    """The one writer of every figure (report and compare alike): laid out, written atomically at DPI, closed."""
     fig.tight_layout(rect=rect)
     try:
         return atomic_write(path, lambda handle: fig.savefig(handle, dpi=DPI, format="png"))
@@ -97,8 +99,6 @@ def _save(fig, path: Path, rect: tuple[float, float, float, float] | None = None
 
 
 def _ablation_order(suite: SuiteResults, parameter: str | None) -> list[dict[str, Any]]:
-    from hrgl_bench.runner.suites import param_value
-
     methods = _method_meta(suite)
     if parameter is None:
         return methods
@@ -127,7 +127,7 @@ def plot_ablation(suite: SuiteResults, path: Path) -> Path:
     title = ablation.get("title") or suite.name
     ax.set_title(f"{title} ({ablation['figure']})", fontsize=10)
     ax.grid(alpha=0.3, axis="y")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _eval_map(job: JobRecord):
@@ -146,8 +146,9 @@ def uncovered_after(gmap, trajectory: list[list[int]], half_size: int, rule: str
 
 
 def plot_trajectories(suite: SuiteResults, out_dir: Path) -> list[Path]:
-    """One picture per method (its first seed's final episode) and a side-by-side montage."""
-    paths, images = [], []
+    """One picture per method (its first seed's final episode) and a side-by-side montage, each with the colour
+    legend below it (the montage's once, across all of them)."""
+    paths, images, entries = [], [], []
     for meta in _method_meta(suite):
         job = _jobs_of(suite, meta["name"])[0]
         gmap, task = _eval_map(job)
@@ -158,13 +159,15 @@ def plot_trajectories(suite: SuiteResults, out_dir: Path) -> list[Path]:
         image = render_map_rgb(gmap, uncovered=uncovered, trajectory=[tuple(p) for p in job.trajectory],
                                position=tuple(job.trajectory[-1]), cell_px=cell_px,
                                title=f"{meta['label']} seed {job.seed}: {covered:.0%}")
-        paths.append(save_png(image, out_dir / "trajectories" / f"{meta['name']}.png"))
+        drawn = map_legend(gmap, covered=True, trajectory=True, uav=True, footprint=False)
+        entries.extend(entry for entry in drawn if entry not in entries)
+        paths.append(save_png(add_legend(image, drawn), out_dir / "trajectories" / f"{meta['name']}.png"))
         images.append(image)
     if images:
         height = max(i.shape[0] for i in images)
         padded = [np.pad(i, ((0, height - i.shape[0]), (0, 8), (0, 0)), constant_values=255) for i in images]
         montage = np.concatenate(padded, axis=1)
-        paths.append(save_png(montage, out_dir / "trajectories.png"))
+        paths.append(save_png(add_legend(montage, entries), out_dir / "trajectories.png"))
     return paths
 
 
@@ -211,7 +214,7 @@ def plot_diagnostics(suite: SuiteResults, path: Path) -> Path | None:
             labelled.setdefault(line.get_label(), line)
     fig.legend(list(labelled.values()), list(labelled), fontsize=8, loc="lower center", ncol=len(labelled))
     fig.suptitle(f"{suite.name}: mechanism diagnostics at each curve point (IQM over seeds)", fontsize=10)
-    return _save(fig, path, rect=(0, 0.05, 1, 0.97))
+    return save_figure(fig, path, rect=(0, 0.05, 1, 0.97))
 
 
 def plot_suite(suite: SuiteResults, out_dir: Path) -> list[Path]:

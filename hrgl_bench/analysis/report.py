@@ -49,7 +49,7 @@ def markdown_table(header: list[str], rows: list[list[str]]) -> list[str]:
     return lines
 
 
-def _cell(metric: Metric, summary: MetricSummary) -> str:
+def metric_cell(metric: Metric, summary: MetricSummary) -> str:
     i = summary.interval
     if i.n == 0 or math.isnan(i.point):
         return "n/a"
@@ -114,7 +114,8 @@ def table_markdown(table: SuiteTable) -> str:
                   "method and seed of the run; not counted in the training steps above).", ""]
     header = ["Method", "Seeds", *(m.title for m in table.metrics)]
     lines += markdown_table(header, [[_row_label(row), str(len(row.seeds)),
-                                      *(_cell(m, row.metrics[m.key]) for m in table.metrics)] for row in table.rows])
+                                      *(metric_cell(m, row.metrics[m.key]) for m in table.metrics)]
+                                     for row in table.rows])
     milestone = table.milestone
     ceiling = (" The reference ceiling is the better of greedy and boustrophedon by final coverage."
                if any(r.ceiling for r in table.rows) else "")
@@ -152,7 +153,7 @@ def _diagnostic_cell(metric: Metric, summary: MetricSummary) -> str:
     if not summary.values:
         return "–"
     if metric.percent or math.isnan(i.point):
-        return _cell(metric, summary)
+        return metric_cell(metric, summary)
     return f"{i.point:.3g} [{i.low:.3g}, {i.high:.3g}]"
 
 
@@ -165,7 +166,8 @@ def diagnostics_markdown(diagnostics: DiagnosticsTable) -> list[str]:
             "balanced accuracy against BFS ≤ k on the true map; the high level's losses over its last training "
             "window (L_adj and L_lm under softmax(Q/T), also where they are not trained on); the chosen subgoals' "
             "BFS distance; option length; the low level's arrival rate, overall and by the subgoal's distance band "
-            "(an option lasts at most k steps), and the share of subgoals in the far bands; HRGL's dynamic goal "
+            "(an option lasts at most k steps, or max(k, 2d) under option_limit 'reach'), and the share of "
+            "subgoals in the far bands; HRGL's dynamic goal "
             "(its block's uncovered-target density, its BFS distance) and its landmark path's hops.", "",
             *markdown_table(header, rows)]
 

@@ -20,7 +20,8 @@ from hrgl_bench.agents.factory import build_agent, method_config
 from hrgl_bench.bench.timing import timed_loop
 from hrgl_bench.compute import configure_torch, resolve_device
 from hrgl_bench.envs.config import task_config_for_map
-from hrgl_bench.experiment.train import TrainConfig, train
+from hrgl_bench.experiment.budget import TrainConfig
+from hrgl_bench.experiment.train import train
 from hrgl_bench.runner.suites import UnknownNameError, load_suites
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,8 +27,9 @@ class EpisodeLog:
 
 
 def run_episodes(policy: Policy, core: SteppedTask, episodes: int, *, explore: bool = False,
-                 record_trajectories: bool = False) -> EpisodeLog:
-    """Play exactly ``episodes`` episodes over the core's N envs (each env plays its share)."""
+                 record_trajectories: bool = False, on_finished: Callable[[int], None] | None = None) -> EpisodeLog:
+    """Play exactly ``episodes`` episodes over the core's N envs (each env plays its share); ``on_finished`` hears
+    the number of episodes finished so far whenever some finish."""
     log = EpisodeLog()
     paths: list[list[tuple[int, int]]] = [[] for _ in range(core.num_envs)]
     for event in rollout(policy, core, split_episodes(episodes, core.num_envs), explore=explore):
@@ -45,6 +47,8 @@ def run_episodes(policy: Policy, core: SteppedTask, episodes: int, *, explore: b
                 log.records.append({"env": float(i), **{k: float(v[i]) for k, v in metrics.items()}})
                 if record_trajectories:
                     log.trajectories.append(paths[i])
+            if on_finished is not None:
+                on_finished(len(log.records))
     return log
 
 

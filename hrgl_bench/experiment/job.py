@@ -9,6 +9,7 @@ load with a message naming what differs.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,9 +25,9 @@ from hrgl_bench.compute import resolve_device
 from hrgl_bench.envs.config import RewardConfig, TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.task import milestone_key
+from hrgl_bench.experiment.budget import FINAL_EPISODES, TrainConfig
 from hrgl_bench.experiment.evaluate import read_diagnostics, run_episodes, summarise
-from hrgl_bench.experiment.train import CurvePoint, TrainConfig, pretrain_low_level, train
-from hrgl_bench.maps.gridmap import cell_of
+from hrgl_bench.experiment.train import CurvePoint, PretrainProgress, pretrain_low_level, train, train_sb3
 from hrgl_bench.seeding import stream
 from hrgl_bench.storage import CheckpointError, read_checkpoint, verify_checkpoint, write_checkpoint
 
@@ -45,7 +46,7 @@ class JobSpec:
     task: TaskConfig
     params: dict[str, Any] = field(default_factory=dict)
     train: TrainConfig = field(default_factory=TrainConfig)
-    final_episodes: int = 50
+    final_episodes: int = FINAL_EPISODES
     eval_task: TaskConfig | None = None
     """Task of the final evaluation when it differs from training (generalisation suites)."""
 
@@ -71,18 +72,22 @@ class JobOutcome:
 
 
 def run_job(spec: JobSpec, checkpoint_path: Path | None = None,
-            on_point=None, device: str = "cpu") -> JobOutcome:
+            on_point=None, device: str = "cpu", on_pretrain: PretrainProgress | None = None) -> JobOutcome:
     """Train and evaluate; writes the checkpoint (learned methods) to ``checkpoint_path`` if given.
-    ``device`` is the learners' torch device (``auto``, ``cpu`` or ``cuda``)."""
+    ``device`` is the learners' torch device (``auto``, ``cpu`` or ``cuda``). ``on_point`` hears of each learning-
+    curve point; ``on_pretrain`` of the shared low level's pretraining, (0, steps) first (while this job loads the
+    low level, or waits for the job that trains it) and then as it trains here."""
     torch.manual_seed(spec.seed)
     config = method_config(spec.base, spec.params, spec.seed, prefix=f"methods.{spec.method}")
     agent = build_agent(spec.base, config, spec.task, spec.seed, device=resolve_device(device))
     start = time.perf_counter()
-    pretrained = _start_from_pretrained(agent, spec, config, checkpoint_path)
+    pretrained = _start_from_pretrained(agent, spec, config, checkpoint_path, on_pretrain)
     curve: list[CurvePoint] = []
     env_steps = updates = 0
-    if method_spec(spec.base).learns:
-        result = train(agent, spec.task, dataclasses.replace(spec.train, seed=spec.seed), on_point=on_point)
+    method = method_spec(spec.base)
+    if method.learns:
+        trainer = train_sb3 if method.kind == "sb3" else train  # SB3's own loop; every other learner the shared one
+        result = trainer(agent, spec.task, dataclasses.replace(spec.train, seed=spec.seed), on_point=on_point)
         curve, env_steps, updates = result.curve, result.env_steps, result.gradient_updates
         if checkpoint_path is not None:
             save_agent(checkpoint_path, agent, spec)
@@ -96,11 +101,11 @@ def run_job(spec: JobSpec, checkpoint_path: Path | None = None,
         # Classical references do not learn: their curve is flat at their final performance.
         curve = [CurvePoint(0, 0.0, final), CurvePoint(spec.train.total_env_steps, 0.0, final)]
     return JobOutcome(final, curve, time.perf_counter() - start, env_steps, updates, log.trajectories[0],
-                      episode_rows(log.records, spec.seed, core.map.shape[1], eval_task.milestones), pretrained,
+                      episode_rows(log.records, spec.seed, eval_task.milestones), pretrained,
                       diagnostics)
 
 
-def episode_rows(records: list[dict[str, float]], seed: int, width: int,
+def episode_rows(records: list[dict[str, float]], seed: int,
                  milestones: tuple[float, ...]) -> list[dict[str, Any]]:
     """The final episodes as the rows of a job's ``episodes.csv`` (one ``steps_to_<m>`` column per milestone, -1
     where it was not reached), ordered by env and then by each env's episode order, so that row i of two
@@ -108,9 +113,9 @@ def episode_rows(records: list[dict[str, float]], seed: int, width: int,
     rows = []
     ordered = sorted(range(len(records)), key=lambda i: (int(records[i]["env"]), i))
     for index, record in enumerate(records[i] for i in ordered):
-        row, col = cell_of(int(record["start_cell"]), width)
-        out: dict[str, Any] = {"seed": seed, "episode": index, "env": int(record["env"]), "start_row": row,
-                               "start_col": col, "start_battery": int(record["start_battery"]),
+        out: dict[str, Any] = {"seed": seed, "episode": index, "env": int(record["env"]),
+                               "start_row": int(record["start_row"]), "start_col": int(record["start_col"]),
+                               "start_battery": int(record["start_battery"]),
                                "coverage": record["coverage"], "landed": bool(record["landed"]),
                                "crashed": bool(record["crashed"]), "steps": int(record["steps"]),
                                "battery": record["battery"], "safety_activations": int(record["safety_activations"]),
@@ -121,13 +126,27 @@ def episode_rows(records: list[dict[str, float]], seed: int, width: int,
     return rows
 
 
-def _start_from_pretrained(agent, spec: JobSpec, config, checkpoint_path: Path | None) -> dict[str, Any] | None:
+def starts_from_pretrained(spec: JobSpec, config) -> bool:
+    """Whether a job (with its method's ``config``) starts from the suite run's shared pretrained low level."""
+    return spec.base in HIERARCHICAL and config.pretrain_low_steps > 0 and config.low_level != "planned"
+
+
+def pretrained_dir(job_dir: Path) -> Path:
+    """Where the shared low level of a job's suite run is cached: ``<out>/<suite>/<method>/seed<S>`` ->
+    ``<out>/<suite>/pretrained/``."""
+    return Path(job_dir).parents[1] / "pretrained"
+
+
+def _start_from_pretrained(agent, spec: JobSpec, config, checkpoint_path: Path | None,
+                           on_pretrain: PretrainProgress | None = None) -> dict[str, Any] | None:
     """Load the suite run's shared pretrained low level into a hierarchical agent that asks for one."""
-    if spec.base not in HIERARCHICAL or config.pretrain_low_steps == 0:
+    if not starts_from_pretrained(spec, config):
         return None
-    # <out>/<suite>/<method>/seed<S>/checkpoint.pt -> <out>/<suite>/pretrained/
-    cache = None if checkpoint_path is None else Path(checkpoint_path).parents[2] / "pretrained"
-    weights, key = pretrained_low_level(spec.task, config, cache, pretrain_low_level)
+    cache = None if checkpoint_path is None else pretrained_dir(Path(checkpoint_path).parent)
+    if on_pretrain is not None:
+        on_pretrain(0, config.pretrain_low_steps)
+    weights, key = pretrained_low_level(spec.task, config, cache,
+                                        functools.partial(pretrain_low_level, on_progress=on_pretrain))
     agent.low.load_weights(weights)
     return {"key": key, "env_steps": int(weights["env_steps"]), "updates": int(weights["updates"])}
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -15,6 +15,7 @@ from hrgl_bench.agents.factory import build_agent
 from hrgl_bench.agents.hierarchy.pretrain import PRETRAIN_ENVS, PRETRAIN_SEED
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore, StepResult
+from hrgl_bench.experiment.budget import TrainConfig
 from hrgl_bench.experiment.evaluate import read_diagnostics, run_episodes, summarise
 from hrgl_bench.maps.gridmap import GridMap
 from hrgl_bench.rollout import Began, rollout
@@ -34,29 +35,6 @@ class LearningAgent(Protocol):
     def env_steps(self) -> int: ...
     @property
     def gradient_updates(self) -> int: ...
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """How long and how wide one training job runs, and how often it is evaluated."""
-
-    total_env_steps: int = 20_000
-    """Environment transitions over all N envs."""
-    num_envs: int = 8
-    """Environments stepped in lockstep."""
-    eval_every: int = 2_000
-    """Env steps between learning-curve evaluations."""
-    eval_episodes: int = 10
-    """Greedy episodes per learning-curve point."""
-    eval_envs: int = 10
-    """Envs of the evaluation core."""
-    seed: int = 0
-    """The job's seed: its training envs and learning-curve episodes draw from this seed's streams."""
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            if f.name != "seed" and getattr(self, f.name) < 1:
-                raise ValueError(f"{f.name} must be >= 1, got {getattr(self, f.name)}")
 
 
 @dataclass
@@ -124,16 +102,23 @@ def train(agent: LearningAgent, config: TaskConfig, train_config: TrainConfig,
     return result
 
 
-def pretrain_low_level(task: TaskConfig, config) -> dict[str, Any]:
+PretrainProgress = Callable[[int, int], None]
+"""Called with (env steps done, env steps in all) as the shared low level pretrains."""
+
+PRETRAIN_REPORTS = 40
+"""How many times a pretraining reports its progress (about every 2.5% of it)."""
+
+
+def pretrain_low_level(task: TaskConfig, config, on_progress: PretrainProgress | None = None) -> dict[str, Any]:
     """Train a hierarchy's low level for ``config.pretrain_low_steps`` env steps on random subgoals (see
     :mod:`hrgl_bench.agents.hierarchy.pretrain`); returns its weights (online and target networks and the
-    optimiser state) and counters."""
+    optimiser state) and counters. ``on_progress`` hears of it :data:`PRETRAIN_REPORTS` times, and at the end."""
     steps = config.pretrain_low_steps
     own = dataclasses.replace(config, method="hrl", seed=PRETRAIN_SEED, random_subgoal_steps=steps + 1,
                               pretrain_low_steps=0)
     core = GridCore(task, PRETRAIN_ENVS, seed=stream(PRETRAIN_SEED, "pretrain"))
     agent = build_agent("hrl", own, task, PRETRAIN_SEED, core=core)
-    done_steps = 0
+    done_steps, every = 0, max(core.num_envs, steps // PRETRAIN_REPORTS)
     if steps > 0:
         for event in rollout(agent, core, explore=True, copy_obs=True):
             if isinstance(event, Began):
@@ -141,9 +126,80 @@ def pretrain_low_level(task: TaskConfig, config) -> dict[str, Any]:
             agent.observe(event.obs, event.actions, event.result, event.next_obs, core)
             agent.low.maybe_update()  # the low level only: the high level here just explores
             done_steps += core.num_envs
+            if on_progress is not None and done_steps % every < core.num_envs and done_steps < steps:
+                on_progress(done_steps, steps)
             if done_steps >= steps:
                 break
+    if on_progress is not None:
+        on_progress(done_steps, steps)
     state = agent.low.state_dict()
     return {"online": state["online"], "target": state["target"], "optimizer": state["optimizer"],
             "env_steps": done_steps, "updates": agent.low.updates}
 
+
+
+def train_sb3(agent, config: TaskConfig, train_config: TrainConfig,
+              on_point: Callable[[CurvePoint], None] | None = None, gmap: GridMap | None = None) -> TrainResult:
+    """:func:`train` for the ``sb3`` method (:class:`~hrgl_bench.agents.sb3.MaskablePPOAgent`): SB3's own loop,
+    ``learn``, on the SB3 adapter of the task, with what :func:`train` gives every other learner: the same
+    budget (stopped at exactly ``total_env_steps``; the unfinished last rollout is not trained on), the seed's
+    training-env stream and the same learning-curve episodes at the same env steps."""
+    from hrgl_bench.integrations.sb3 import GridCoverageSB3VecEnv  # the sb3 extra: only when this method runs
+
+    env = GridCoverageSB3VecEnv(train_config.num_envs, config, seed=stream(train_config.seed, "train-envs"),
+                                gmap=gmap)
+    model = agent.attach(env)
+    eval_seed = stream(train_config.seed, "curve-eval")
+    result = TrainResult()
+    start = time.perf_counter()
+
+    def checkpoint_curve(steps: int) -> None:
+        metrics = evaluate(agent, config, train_config.eval_episodes, train_config.eval_envs, eval_seed, gmap)
+        point = CurvePoint(steps, time.perf_counter() - start, metrics)
+        result.curve.append(point)
+        if on_point is not None:
+            on_point(point)
+
+    checkpoint_curve(0)
+    schedule = _CurveSchedule(train_config, checkpoint_curve)
+    model.learn(total_timesteps=train_config.total_env_steps, callback=_sb3_callback(schedule))
+    result.env_steps = agent.env_steps
+    checkpoint_curve(result.env_steps)
+    result.wall_time = time.perf_counter() - start
+    result.gradient_updates = agent.gradient_updates
+    result.train_episodes = schedule.episodes
+    return result
+
+
+@dataclass
+class _CurveSchedule:
+    """When SB3's loop stops and evaluates: called after each of its vector steps with the env steps so far."""
+
+    train_config: TrainConfig
+    evaluate: Callable[[int], None]
+    episodes: int = 0
+    next_eval: int = 0
+
+    def __post_init__(self) -> None:
+        self.next_eval = self.train_config.eval_every
+
+    def after_step(self, steps: int, dones: np.ndarray) -> bool:
+        """Whether to go on (False stops ``learn`` at once, as :func:`train` stops at its budget)."""
+        self.episodes += int(np.count_nonzero(dones))
+        if steps >= self.train_config.total_env_steps:
+            return False
+        if steps >= self.next_eval:
+            self.evaluate(steps)
+            self.next_eval += self.train_config.eval_every
+        return True
+
+
+def _sb3_callback(schedule: _CurveSchedule):
+    """An SB3 callback that hands every step to ``schedule`` (SB3's class, imported only when the method runs)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class CurveCallback(BaseCallback):
+        def _on_step(self) -> bool:
+            return schedule.after_step(int(self.num_timesteps), self.locals["dones"])
+
+    return CurveCallback()

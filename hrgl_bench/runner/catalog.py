@@ -72,9 +72,25 @@ def _eval_tasks(suite: Suite):
     return [suite.task.with_overrides(map=m) for m in suite.generalisation.eval_maps]
 
 
+def _episode_lines(progress: TextIO | None, what: str, episodes: int):
+    """A ``run_episodes`` callback printing ``what: k/N episodes`` to ``progress`` each time another tenth is done."""
+    if progress is None:
+        return None
+    step, shown = max(1, episodes // 10), [0]
+
+    def show(finished: int) -> None:
+        if finished // step > shown[0] // step or finished == episodes > shown[0]:
+            shown[0] = finished
+            print(f"hrgl-bench eval: {what}: {finished}/{episodes} episodes", file=progress, flush=True)
+
+    return show
+
+
 def evaluate_checkpoint(checkpoint: Path | None, suite: Suite, episodes: int, seed: int, stream: TextIO,
-                        json_out: Path | None = None, method: str | None = None) -> dict:
-    """Play ``episodes`` greedy episodes of the saved agent on each of the suite's evaluation tasks.
+                        json_out: Path | None = None, method: str | None = None,
+                        progress: TextIO | None = None) -> dict:
+    """Play ``episodes`` greedy episodes of the saved agent on each of the suite's evaluation tasks; ``progress``
+    (stderr for the command) gets a line at every tenth of them.
 
     ``method``, a ``--method`` value, names an external class: scored as it is when it does not learn (no
     checkpoint), or the class whose ``checkpoint`` this is (a checkpoint never imports code by itself)."""
@@ -96,7 +112,8 @@ def evaluate_checkpoint(checkpoint: Path | None, suite: Suite, episodes: int, se
                                  f"--method {method}")
             who = f"{payload['method']} (seed {payload['seed']})"
         core = GridCore(task, min(10, episodes), seed=seed)
-        log = run_episodes(agent, core, episodes)
+        log = run_episodes(agent, core, episodes, on_finished=_episode_lines(progress, f"{who} on {task.map}",
+                                                                             episodes))
         metrics = summarise(log, task.milestones, task.max_episode_steps)
         results[task.map] = metrics
         m = suite.milestone

@@ -28,7 +28,10 @@ from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import Any, Protocol
 
+import torch
+
 from hrgl_bench import storage
+from hrgl_bench.compute import configure_torch, machine_record
 from hrgl_bench.experiment.job import JobSpec
 from hrgl_bench.runner import results as res
 
@@ -66,6 +69,9 @@ class JobProgress:
     env_steps: int
     total_env_steps: int
     metrics: dict[str, float]
+    phase: str = "training"
+    """``training`` (a learning-curve point), or ``pretraining``: the suite's shared low level, trained once by the
+    first hierarchical job that needs it (the others wait for it and load it)."""
 
 
 @dataclass(frozen=True)
@@ -94,10 +100,6 @@ def _resolve(dotted: str) -> Callable:
 
 def _set_up_torch(threads: int, device: str) -> dict[str, str]:
     """torch's threads and pinned kernels for this worker; returns where the job runs (for its final.json)."""
-    import torch
-
-    from hrgl_bench.compute import configure_torch, machine_record
-
     configure_torch(threads, device)
     # A reused worker has set it already; the first setting stays.
     with contextlib.suppress(RuntimeError):
@@ -124,8 +126,11 @@ def execute_job(task: JobTask, emit: Emit) -> JobResult:
         def on_point(point) -> None:
             emit(JobProgress(task.job_id, point.env_steps, total, dict(point.metrics)))
 
+        def on_pretrain(done: int, steps: int) -> None:
+            emit(JobProgress(task.job_id, done, steps, {}, phase="pretraining"))
+
         checkpoint = paths.checkpoint
-        outcome = job(spec, checkpoint, on_point, device=task.device)
+        outcome = job(spec, checkpoint, on_point, device=task.device, on_pretrain=on_pretrain)
         res.write_job_outcome(paths, spec, outcome, machine)
     except Exception as exc:  # a job's failure is data: record it and let the other jobs go on
         trace = traceback.format_exc()

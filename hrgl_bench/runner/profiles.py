@@ -6,8 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from hrgl_bench.experiment.job import JobSpec
-from hrgl_bench.experiment.train import TrainConfig
+from hrgl_bench.experiment.budget import FINAL_EPISODES, TrainConfig
 
 
 @dataclass(frozen=True)
@@ -37,24 +36,19 @@ DEFAULT_PROFILE = "quick"
 TRAIN_FIELDS = tuple(f.name for f in fields(TrainConfig) if f.name != "seed")
 
 
-def _job_default(name: str) -> Any:
-    """The default of a :class:`JobSpec` field: what a job does where no profile says otherwise."""
-    return next(f.default for f in fields(JobSpec) if f.name == name)
-
-
 @dataclass(frozen=True)
 class ProfileBudget:
     """One profile's budget in the suite files (``[profiles.<name>]``), applied identically to every method.
 
     The table's training keys (``total_env_steps``, ``num_envs``, ``eval_every``, ``eval_episodes``,
-    ``eval_envs``) are :class:`~hrgl_bench.experiment.train.TrainConfig`'s fields, with its defaults and
+    ``eval_envs``) are :class:`~hrgl_bench.experiment.budget.TrainConfig`'s fields, with its defaults and
     checks; the other keys are these fields."""
 
     train: TrainConfig = field(default_factory=TrainConfig)
     """The training budget of each learned job, written as TrainConfig's fields in the profile's table (its
     ``seed`` is the job's, set by the runner)."""
-    final_episodes: int = _job_default("final_episodes")
-    """Episodes of the final evaluation of each job (default: :class:`~hrgl_bench.experiment.job.JobSpec`'s)."""
+    final_episodes: int = FINAL_EPISODES
+    """Episodes of the final evaluation of each job."""
     learner: dict[str, Any] = field(default_factory=dict)
     """Budget-dependent DDQN settings for every learner (e.g. ``learning_starts``), on top of ``[learner]``."""
     hierarchy: dict[str, Any] = field(default_factory=dict)

@@ -30,7 +30,6 @@ import datetime as dt
 import enum
 import hashlib
 import io
-import json
 import os
 import platform
 import shutil
@@ -51,8 +50,10 @@ from hrgl_bench.storage import (
     IncompatibleRunError,
     JobPaths,
     OutputError,
+    canonical_json,
     changed_files,
     file_sha256,
+    first_difference,
     read_manifest,
     write_or_raise,
 )
@@ -109,31 +110,9 @@ def spec_to_dict(spec: JobSpec) -> dict[str, Any]:
             "eval_task": None if spec.eval_task is None else task_to_dict(spec.eval_task)}
 
 
-def _canonical(data: Any) -> str:
-    return json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
-
-
 def fingerprint(spec: JobSpec) -> str:
     """A hash of everything that determines a job's results."""
-    return hashlib.sha256(_canonical(spec_to_dict(spec)).encode("utf-8")).hexdigest()
-
-
-def _flatten(data: Any, prefix: str = "") -> dict[str, Any]:
-    if isinstance(data, dict):
-        out: dict[str, Any] = {}
-        for key in data:
-            out.update(_flatten(data[key], f"{prefix}.{key}" if prefix else str(key)))
-        return out
-    return {prefix: json.loads(_canonical(data))}
-
-
-def first_difference(old: dict[str, Any], new: dict[str, Any]) -> str:
-    """The first key whose value differs, as 'key: X in the directory, Y now'."""
-    a, b = _flatten(old), _flatten(new)
-    for key in sorted(set(a) | set(b)):
-        if a.get(key, "<absent>") != b.get(key, "<absent>"):
-            return f"{key}: {a.get(key, '<absent>')!r} in the directory, {b.get(key, '<absent>')!r} now"
-    return "no visible difference"
+    return hashlib.sha256(canonical_json(spec_to_dict(spec)).encode("utf-8")).hexdigest()
 
 
 # --- one job's directory --------------------------------------------------------------------------------------
@@ -159,7 +138,7 @@ def job_state(paths: JobPaths, spec: JobSpec) -> tuple[JobState, str]:
         if saved.get("fingerprint") != fingerprint(spec):
             difference = first_difference(saved.get("job", {}), spec_to_dict(spec))
             raise IncompatibleRunError(
-                f"{paths.root} holds a job with another configuration ({difference}); use another --out, "
+                f"{paths.root} holds a job with another configuration ({difference}); use another --run, "
                 "or the same suite files, profile and options as the run that made it")
     if paths.marker.exists():
         return _verify_marker(paths, spec)
@@ -254,13 +233,13 @@ def check_run_dir(out: Path, *, resume: bool, profile: str, origin: dict[str, An
     if manifest_path.exists():
         if not resume:
             raise IncompatibleRunError(f"{out} already holds a run; pass --resume to finish it, or choose "
-                                       "another --out")
+                                       "another --run")
         manifest = read_manifest(manifest_path)
         _check_manifest(out, manifest, profile, origin)
         return manifest
     if out.is_dir() and any(p.name not in (".gitkeep", LOCK) for p in out.iterdir()):
         raise IncompatibleRunError(f"{out} is not empty and holds no {MANIFEST}: not an hrgl-bench run "
-                                   "directory; choose another --out")
+                                   "directory; choose another --run")
     return {"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "profile": profile, "created": _now(),
             "suites": []}
 
@@ -279,14 +258,14 @@ def write_manifest(out: Path, manifest: dict[str, Any], suites: list[str], origi
 def _check_manifest(out: Path, manifest: dict, profile: str, origin: dict[str, Any]) -> None:
     if manifest.get("format_version") != RUN_FORMAT_VERSION:
         raise IncompatibleRunError(f"{out} was written in run format {manifest.get('format_version')}, this "
-                                   f"hrgl-bench writes format {RUN_FORMAT_VERSION}; choose another --out")
+                                   f"hrgl-bench writes format {RUN_FORMAT_VERSION}; choose another --run")
     if manifest.get("hrgl_bench_version") != origin["hrgl_bench_version"]:
         raise IncompatibleRunError(
             f"{out} was made by hrgl-bench {manifest.get('hrgl_bench_version')}, this is "
-            f"{origin['hrgl_bench_version']}; results of two versions are not mixed: choose another --out")
+            f"{origin['hrgl_bench_version']}; results of two versions are not mixed: choose another --run")
     if manifest.get("profile") != profile:
         raise IncompatibleRunError(f"{out} was run with --profile {manifest.get('profile')}, not {profile}; "
-                                   "resume it with the same profile or choose another --out")
+                                   "resume it with the same profile or choose another --run")
 
 
 class RunLockedError(IncompatibleRunError):
@@ -317,7 +296,7 @@ class RunLock:
             holder = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip() or "another process"
             os.close(fd)
             raise RunLockedError(f"{self.path.parent} is in use by {holder}; wait for it to finish, or choose "
-                                 "another --out") from None
+                                 "another --run") from None
         except OSError:
             os.close(fd)
             raise

@@ -18,12 +18,13 @@ from pathlib import Path
 from typing import TextIO
 
 from hrgl_bench.agents.external import method_spec
+from hrgl_bench.analysis.report import table_markdown, write_report
 from hrgl_bench.compute import resolve_device
 from hrgl_bench.exit_codes import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_OUTPUT, EXIT_USAGE
 from hrgl_bench.runner import results as res
 from hrgl_bench.runner.executor import DEFAULT_JOB_FUNCTION, Executor, JobFinished, JobTask, make_executor
 from hrgl_bench.runner.profiles import DEFAULT_PROFILE, check_profile
-from hrgl_bench.runner.progress import RunTracker, make_display
+from hrgl_bench.runner.progress import RunTracker, format_duration, make_display
 from hrgl_bench.runner.suites import (
     Suite,
     SuiteError,
@@ -175,8 +176,10 @@ def _execute(options: RunOptions, suites: list[Suite], out: Path, plan: Plan, ou
         runner = executor or make_executor(options.executor, options.workers, options.threads)
     except (RuntimeError, ValueError) as exc:
         return _fail(str(exc), EXIT_USAGE, err)
-    print(f"hrgl-bench run: {len(plan.todo)} jobs to run, {len(plan.skipped)} already complete, output {out}",
-          file=err, flush=True)
+    workers = max(1, options.workers)
+    print(f"hrgl-bench run: {len(plan.todo)} jobs to run, {len(plan.skipped)} already complete, output {out}; "
+          f"about {format_duration(tracker.estimate(workers))} with {workers} worker{'s' if workers > 1 else ''} "
+          f"(at the main job's pace on 2 cores; the ETA follows the run)", file=err, flush=True)
     try:
         with _sigterm_as_interrupt(), display:
             events = runner.run(plan.todo)
@@ -212,8 +215,6 @@ def _execute(options: RunOptions, suites: list[Suite], out: Path, plan: Plan, ou
 
 
 def _report(options: RunOptions, suites: list[Suite], out: Path, out_stream: TextIO, err: TextIO) -> int:
-    from hrgl_bench.analysis.report import table_markdown, write_report
-
     try:
         report = write_report(out, plots=options.plots)
     except res.OutputError as exc:

@@ -21,5 +21,5 @@ class SmokeRun:
 def smoke_run(tmp_path_factory) -> SmokeRun:
     out = tmp_path_factory.mktemp("smoke") / "run"
     proc = cli("run", "--suite", "urban,mahan", "--profile", "smoke", "--seeds", "2", "--workers", "2", "--quiet",
-               "--out", str(out))
+               "--run", str(out))
     return SmokeRun(out, proc)

@@ -11,13 +11,13 @@ class InjectedFault(RuntimeError):
     """The failure a test asked for."""
 
 
-def run_job_raising_for_flat(spec, checkpoint_path=None, on_point=None, device="cpu"):
+def run_job_raising_for_flat(spec, checkpoint_path=None, on_point=None, device="cpu", on_pretrain=None):
     if spec.method == "flat":
         raise InjectedFault(f"injected failure in {spec.job_id}")
-    return run_job(spec, checkpoint_path, on_point)
+    return run_job(spec, checkpoint_path, on_point, on_pretrain=on_pretrain)
 
 
-def run_job_exiting_for_flat(spec, checkpoint_path=None, on_point=None, device="cpu"):
+def run_job_exiting_for_flat(spec, checkpoint_path=None, on_point=None, device="cpu", on_pretrain=None):
     if spec.method == "flat":
         os._exit(3)  # the worker process dies without a word, as after an OOM kill
-    return run_job(spec, checkpoint_path, on_point)
+    return run_job(spec, checkpoint_path, on_point, on_pretrain=on_pretrain)

@@ -49,7 +49,8 @@ def diagnostics_rows(text: str, suite: str) -> list[str]:
 
 def test_run_succeeds(smoke_run):
     assert smoke_run.proc.returncode == 0, smoke_run.proc.stderr[-3000:]
-    assert "28 jobs to run, 0 already complete" in smoke_run.proc.stderr
+    jobs = 2 * sum(len(methods_of(suite)) for suite in SUITES)  # 2 seeds of every method: 32 with sb3
+    assert f"{jobs} jobs to run, 0 already complete" in smoke_run.proc.stderr
 
 
 @pytest.mark.parametrize("suite,milestone,max_steps", [("urban", "65%", 100), ("mahan", "55%", 350)])
@@ -59,7 +60,7 @@ def test_printed_table(smoke_run, suite, milestone, max_steps):
             in table)
     assert "With fewer than 4 seeds the interquartile mean trims nothing and is the plain mean" in table
     rows = [line for line in table.splitlines() if line.startswith("| ") and not line.startswith("| Method")]
-    assert len(rows) == 7
+    assert len(rows) == len(methods_of(suite)) == 8  # 7 and the sb3 row
     for label in methods_of(suite).values():
         assert any(row.startswith(f"| {label}") for row in rows), label
     # Hierarchical methods first, then the reference rows.
@@ -143,7 +144,7 @@ def test_report_files(smoke_run):
     for suite in SUITES:
         data = json.loads((report / f"{suite}.json").read_text())
         assert data["suite"] == suite and data["profile"] == "smoke"
-        assert len(data["rows"]) == 7
+        assert len(data["rows"]) == len(methods_of(suite))
         for row in data["rows"]:
             for metric in row["metrics"].values():
                 assert metric["ci_low"] <= metric["iqm"] <= metric["ci_high"]
@@ -181,20 +182,21 @@ def test_report_command_rebuilds_the_same_tables_from_anywhere(smoke_run, tmp_pa
 
 def test_resume_of_a_complete_run_runs_nothing(smoke_run):
     proc = cli("run", "--suite", "urban,mahan", "--profile", "smoke", "--seeds", "2", "--quiet", "--no-plots",
-               "--out", str(smoke_run.out), "--resume")
+               "--run", str(smoke_run.out), "--resume")
     assert proc.returncode == 0, proc.stderr
-    assert "0 jobs to run, 28 already complete" in proc.stderr
+    jobs = 2 * sum(len(methods_of(suite)) for suite in SUITES)
+    assert f"0 jobs to run, {jobs} already complete" in proc.stderr
     assert proc.stdout == smoke_run.proc.stdout
 
 
 def test_existing_output_needs_resume(smoke_run):
-    proc = cli("run", "--suite", "urban", "--profile", "smoke", "--seeds", "2", "--out", str(smoke_run.out))
+    proc = cli("run", "--suite", "urban", "--profile", "smoke", "--seeds", "2", "--run", str(smoke_run.out))
     assert proc.returncode == 2
     assert "already holds a run; pass --resume" in proc.stderr
 
 
 def test_resume_with_another_profile_is_refused(smoke_run):
-    proc = cli("run", "--suite", "urban", "--profile", "quick", "--out", str(smoke_run.out), "--resume")
+    proc = cli("run", "--suite", "urban", "--profile", "quick", "--run", str(smoke_run.out), "--resume")
     assert proc.returncode == 2
     assert "was run with --profile smoke, not quick" in proc.stderr
 
@@ -206,7 +208,7 @@ def test_resume_with_another_configuration_is_refused(smoke_run, tmp_path):
     (tmp_path / "_shared.toml").write_text(shared.replace("total_env_steps = 400\n", "total_env_steps = 500\n", 1))
     changed = tmp_path / "urban.toml"
     changed.write_text((ROOT / "suites" / "urban.toml").read_text())
-    proc = cli("run", "--suite", str(changed), "--profile", "smoke", "--seeds", "2", "--out", str(smoke_run.out),
+    proc = cli("run", "--suite", str(changed), "--profile", "smoke", "--seeds", "2", "--run", str(smoke_run.out),
                "--resume")
     assert proc.returncode == 2
     assert "holds a job with another configuration (train.total_env_steps: 400 in the directory, 500 now)" \
@@ -245,7 +247,7 @@ def test_help_documents_every_option():
     parser = build_parser()
     commands = parser._subparsers._group_actions[0].choices
     run_help = commands["run"].format_help()
-    for option in ("--suite", "--methods", "--seeds", "--profile", "--workers", "--threads", "--out", "--resume",
+    for option in ("--suite", "--methods", "--seeds", "--profile", "--workers", "--threads", "--run", "--resume",
                    "--executor", "--quiet", "--no-plots"):
         assert option in run_help
     for name in ("run", "report", "list", "eval", "demo", "bench"):

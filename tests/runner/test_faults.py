@@ -31,7 +31,7 @@ def test_sigkill_then_resume_runs_only_the_missing_jobs_and_gives_the_same_table
     out = tmp_path / "run"
     log = tmp_path / "first.log"
     methods = ("--methods", "hrl,flat,greedy")
-    proc = start_cli("run", "--suite", "urban", *methods, "--workers", "1", "--out", str(out), *SMOKE, stderr_path=log)
+    proc = start_cli("run", "--suite", "urban", *methods, "--workers", "1", "--run", str(out), *SMOKE, stderr_path=log)
     try:
         wait_for(lambda: len(complete_markers(out)) >= 2, 120, "two complete jobs")
     finally:
@@ -43,7 +43,7 @@ def test_sigkill_then_resume_runs_only_the_missing_jobs_and_gives_the_same_table
     before = complete_markers(out)
     assert 2 <= len(before) < 6, "the kill should land mid-run"
 
-    resumed = cli("run", "--suite", "urban", *methods, "--workers", "2", "--out", str(out), "--resume", *SMOKE)
+    resumed = cli("run", "--suite", "urban", *methods, "--workers", "2", "--run", str(out), "--resume", *SMOKE)
     assert resumed.returncode == EXIT_OK, resumed.stderr
     assert f"{6 - len(before)} jobs to run, {len(before)} already complete" in resumed.stderr
     after = complete_markers(out)
@@ -66,7 +66,7 @@ def test_sigint_stops_the_run_cleanly_and_resume_finishes_it(smoke_run, tmp_path
     log = tmp_path / "first.log"
     methods = ("--methods", "hrl,flat,greedy")
     # A new session stands for a terminal's foreground group: Ctrl-C signals the driver and its workers.
-    proc = start_cli("run", "--suite", "urban", *methods, "--workers", "2", "--out", str(out), *SMOKE,
+    proc = start_cli("run", "--suite", "urban", *methods, "--workers", "2", "--run", str(out), *SMOKE,
                      stderr_path=log, new_session=True)
     try:
         # Smoke jobs take about a second, so interrupt as soon as the first job has started, not finished:
@@ -83,7 +83,7 @@ def test_sigint_stops_the_run_cleanly_and_resume_finishes_it(smoke_run, tmp_path
     pids = worker_pids(text)
     wait_for(lambda: all(pid_gone(p) for p in pids), 15, "the workers to stop")
     before = complete_markers(out)
-    resumed = cli("run", "--suite", "urban", *methods, "--workers", "2", "--out", str(out), "--resume", *SMOKE)
+    resumed = cli("run", "--suite", "urban", *methods, "--workers", "2", "--run", str(out), "--resume", *SMOKE)
     assert resumed.returncode == EXIT_OK, resumed.stderr
     assert f"{len(before)} already complete" in resumed.stderr
     after = complete_markers(out)
@@ -186,7 +186,7 @@ def test_foreign_manifest_is_refused(tmp_path, content):
     (tmp_path / "run").mkdir()
     (tmp_path / "run" / "run.json").write_text(content)
     code, _, err = run_in_process(tmp_path, resume=True)
-    assert code == 2 and "choose another --out" in err
+    assert code == 2 and "choose another --run" in err
 
 
 def test_another_package_version_is_refused(tmp_path):

@@ -15,8 +15,10 @@ pytest.importorskip("ray")
 
 def test_ray_executor_gives_the_local_results(smoke_run, tmp_path):
     out = tmp_path / "ray-run"
+    # A hang guard, not a speed bound: Ray starts its workers niced, so on a machine whose cores other processes
+    # keep busy they wait for all of them (beside a 2-worker run its 4 smoke jobs took 287 s once, over 300 s next).
     proc = cli("run", "--suite", "urban", "--methods", "hrgl,greedy", "--profile", "smoke", "--seeds", "2",
-               "--executor", "ray", "--workers", "2", "--quiet", "--no-plots", "--out", str(out), timeout=300)
+               "--executor", "ray", "--workers", "2", "--quiet", "--no-plots", "--run", str(out), timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "4 jobs to run" in proc.stderr
     assert len(complete_markers(out)) == 4

@@ -149,7 +149,8 @@ def test_loss_form_suites_differ_from_their_parent_only_in_loss_form(name, paren
     assert (a.task, a.subgoal_horizon, a.learner, a.hierarchy) == (p.task, p.subgoal_horizon, p.learner, p.hierarchy)
     assert a.profiles == p.profiles and a.header.seeds == p.header.seeds
     forms = {m.name: (m.base, m.params) for m in a.methods.values()}
-    assert forms == {"hrl": ("hrl", {}), "achmp": ("achmp", {}), "hrgl": ("hrgl", {}),
+    assert forms == {"hrl": ("hrl", {}), "achmp-q": ("achmp", {"loss_form": "q"}),
+                     "hrgl-q": ("hrgl", {"loss_form": "q"}),
                      "achmp-selection": ("achmp", {"loss_form": "selection"}),
                      "hrgl-selection": ("hrgl", {"loss_form": "selection"})}
 
@@ -329,7 +330,7 @@ def test_cli_reports_a_bad_suite_with_file_line_and_key(tmp_path):
     text = MINIMAL.replace("global_pool = 3", "global_pool = 3.5")
     path = write_suite(tmp_path, text)
     proc = subprocess.run([sys.executable, "-m", "hrgl_bench.cli", "run", "--suite", str(path), "--profile", "smoke",
-                           "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
+                           "--run", str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert f"{path}:{line_of(text, 'global_pool')}: env.global_pool: expected an integer" in proc.stderr
     assert not (tmp_path / "out").exists()
@@ -340,7 +341,7 @@ def test_cli_unknown_suite_and_method(tmp_path):
                            "smoke"], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert proc.returncode == 2 and "unknown suite 'atlantis' (valid: " in proc.stderr and "urban" in proc.stderr
     proc = subprocess.run([sys.executable, "-m", "hrgl_bench.cli", "run", "--suite", "urban", "--methods", "hrgl9",
-                           "--profile", "smoke", "--out", str(tmp_path / "o")], capture_output=True, text=True,
+                           "--profile", "smoke", "--run", str(tmp_path / "o")], capture_output=True, text=True,
                           timeout=120, cwd=ROOT)
     assert proc.returncode == 2 and "unknown method 'hrgl9'" in proc.stderr and "boustrophedon" in proc.stderr
 
@@ -538,7 +539,7 @@ def test_the_readmes_custom_suite_snippet_runs_as_printed(tmp_path):
     jobs = suite.jobs("smoke")
     assert {j.base for j in jobs} == {"hrl", "greedy"}
     proc = subprocess.run([sys.executable, "-m", "hrgl_bench.cli", "run", "--suite", str(path), "--profile", "smoke",
-                           "--seeds", "1", "--methods", "greedy", "--out", str(tmp_path / "run"), "--quiet"],
+                           "--seeds", "1", "--methods", "greedy", "--run", str(tmp_path / "run"), "--quiet"],
                           capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "| Greedy frontier" in proc.stdout

@@ -117,7 +117,7 @@ def test_a_second_run_on_one_directory_names_the_holder(tmp_path):
         err = io.StringIO()
         assert run_benchmark(options, io.StringIO(), err) == EXIT_USAGE
         line = err.getvalue().strip()
-        assert line.count("\n") == 0 and f"is in use by process {os.getpid()}" in line and "--out" in line
+        assert line.count("\n") == 0 and f"is in use by process {os.getpid()}" in line and "--run" in line
         assert not (out / res.MANIFEST).exists()
     # Released: the same run now goes ahead, and the lock file does not make the directory "not empty".
     err = io.StringIO()
