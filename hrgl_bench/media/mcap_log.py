@@ -187,15 +187,7 @@ class RolloutLogger:
         layer of remaining targets, logged when it changed. ``subgoal_cell`` and ``landmarks_cells`` are grid
         cells, logged to ``/plan`` when they changed. ``image`` is an ``(H, W, 3)`` uint8 frame or encoded bytes.
         """
-        self._check_open()
-        t_ns = self._advance_time(t_ns)
-        if not self._static_done:
-            self._log_static(t_ns)
-        pos = np.asarray(position, dtype=np.float64).reshape(-1)
-        if pos.shape != (3,) or not np.isfinite(pos).all():
-            raise ValueError(f"position must be 3 finite numbers (x, y, z), got {np.asarray(position).tolist()}")
-        q = quaternion_wxyz(orientation)
-        self._log_pose(t_ns, pos, q)
+        t_ns = self.log_pose(t_ns, position, orientation)
         if action is not None:
             self._add(TOPIC_ACTION, fs.ACTION, t_ns, action_message(t_ns, self.steps, action, action_label))
         if metrics is not None:
@@ -205,10 +197,37 @@ class RolloutLogger:
             self._log_coverage(t_ns, _checked_layer(uncovered, self.gmap.shape, "uncovered"))
         self._log_plan(t_ns, subgoal_cell, landmarks_cells)
         if image is not None:
-            data, kind = encode_image(image, self.image_format)
-            self._add(TOPIC_IMAGE, fs.COMPRESSED_IMAGE, t_ns,
-                      {"timestamp": stamp(t_ns), "frame_id": UAV_FRAME, "data": b64(data), "format": kind})
+            self._log_image(t_ns, image)
         self.steps += 1
+
+    def log_pose(self, t_ns: int, position: Sequence[float] | np.ndarray,
+                 orientation: float | Sequence[float] | np.ndarray = 0.0) -> int:
+        """Log the vehicle's pose alone (``/tf`` and ``/uav/pose``) at time ``t_ns``, as :meth:`log_step` does: a
+        flight logs these between its steps, so a player shows it moving (a step of a MuJoCo rollout lasts seconds).
+        Returns the time logged."""
+        self._check_open()
+        t_ns = self._advance_time(t_ns)
+        if not self._static_done:
+            self._log_static(t_ns)
+        pos = np.asarray(position, dtype=np.float64).reshape(-1)
+        if pos.shape != (3,) or not np.isfinite(pos).all():
+            raise ValueError(f"position must be 3 finite numbers (x, y, z), got {np.asarray(position).tolist()}")
+        self._log_pose(t_ns, pos, quaternion_wxyz(orientation))
+        return t_ns
+
+    def log_image(self, t_ns: int, image: np.ndarray | bytes) -> None:
+        """Log a camera frame alone on ``/camera/image`` at time ``t_ns`` (an ``(H, W, 3)`` uint8 array or encoded
+        bytes, as :meth:`log_step`'s ``image``)."""
+        self._check_open()
+        t_ns = self._advance_time(t_ns)
+        if not self._static_done:
+            self._log_static(t_ns)
+        self._log_image(t_ns, image)
+
+    def _log_image(self, t_ns: int, image: np.ndarray | bytes) -> None:
+        data, kind = encode_image(image, self.image_format)
+        self._add(TOPIC_IMAGE, fs.COMPRESSED_IMAGE, t_ns,
+                  {"timestamp": stamp(t_ns), "frame_id": UAV_FRAME, "data": b64(data), "format": kind})
 
     def log_episode_summary(self, metrics: Mapping[str, Any], t_ns: int | None = None) -> None:
         """Log an episode's final metrics on ``/episode/summary`` (at the last step's time by default)."""

@@ -175,6 +175,41 @@ MARKER_EXTENT_FRACTION = 0.025
 TRAIL_WIDTH_PX = 3.0
 # Markers glow a little so they keep their colour on the shaded side, where plain lighting turns them near black.
 MARKER_EMISSION = 0.6
+# The sensor's footprint: the outline of the square of cells the camera sees now, just above the ground (above the
+# flat target boxes); a filled sheet hid the coverage under it in the chase view.
+FOOTPRINT_RGBA = (0.0, 0.9, 1.0, 1.0)
+FOOTPRINT_Z = 0.4
+FOOTPRINT_WIDTH_PX = 3.0
+# In a view that follows the vehicle from tens of metres (the chase camera) the airframe is a few pixels: a ball of
+# this radius marks it there (the top view's ball scales with the map instead).
+CLOSE_VEHICLE_RADIUS = 0.6
+LEGEND_HEIGHT = 16
+"""Pixels of the legend strip under the views."""
+
+
+def legend_entries(target_rgba: Sequence[float], covered_rgba: Sequence[float]) -> tuple[tuple[str, tuple], ...]:
+    """What the colours of a MuJoCo frame mean, in the legend's order: (label, RGBA in [0, 1])."""
+    return (("target", tuple(target_rgba)), ("covered", tuple(covered_rgba)), ("sensor view", FOOTPRINT_RGBA),
+            ("trail", TRAIL_RGBA), ("subgoal", SUBGOAL_RGBA), ("landmark", LANDMARK_RGBA),
+            ("vehicle", VEHICLE_RGBA))
+
+
+def legend_strip(width: int, entries: Sequence[tuple[str, Sequence[float]]], height: int = LEGEND_HEIGHT) -> Frame:
+    """A ``(height, width, 3)`` strip: a swatch and a label per entry, left to right (cut at the right edge)."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    img = Image.new("RGB", (int(width), int(height)), (24, 24, 24))
+    draw, font = ImageDraw.Draw(img), ImageFont.load_default()
+    x, side = 4, max(4, height - 8)
+    for label, rgba in entries:
+        # Opaque swatches: a translucent colour is shown as it looks over the ground, mixed with white.
+        alpha = float(rgba[3])
+        colour = tuple(int(round(255 * (alpha * c + (1.0 - alpha) * 0.9))) for c in rgba[:3])
+        top = (height - side) // 2
+        draw.rectangle([x, top, x + side, top + side], fill=colour)
+        draw.text((x + side + 3, top - 2), label, fill=(235, 235, 235), font=font)
+        x += side + 3 + int(draw.textlength(label, font=font)) + 10
+    return np.asarray(img, dtype=np.uint8).copy()
 
 
 class MujocoFrameRenderer:
@@ -200,7 +235,10 @@ class MujocoFrameRenderer:
             top view); landmark cubes and the trail scale with it.
         max_trail_segments: longer trails are thinned evenly to this many segments.
         vehicle_body: body drawn as an orange ball in the ``vehicle_cameras`` views, where the real vehicle is a few
-            pixels (the top view); default: the scene's airframe when the model has it, else none.
+            pixels (the top view, and the chase view from its distance); default: the scene's airframe when the
+            model has it, else none.
+        legend: a strip under the views saying what each colour means (:func:`legend_entries`); :attr:`size`
+            counts it.
     """
 
     def __init__(self, model, width: int = 640, height: int = 480, cameras: Sequence[str] = DEFAULT_CAMERAS, *,
@@ -208,7 +246,7 @@ class MujocoFrameRenderer:
                  target_geom_ids: np.ndarray | None = None, target_rgba: Sequence[float] = (0.95, 0.78, 0.1, 1.0),
                  covered_rgba: Sequence[float] = (0.2, 0.75, 0.3, 1.0), marker_size: float | None = None,
                  max_trail_segments: int = 300, vehicle_body: str | None = VEHICLE_BODY,
-                 vehicle_cameras: Sequence[str] = ("top",)):
+                 vehicle_cameras: Sequence[str] = ("top", "quadrotor/chase"), legend: bool = True):
         if not cameras:
             raise ValueError("at least one camera is needed")
         missing = [c for c in cameras if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, c) < 0]
@@ -230,6 +268,8 @@ class MujocoFrameRenderer:
         self.max_trail_segments = int(max_trail_segments)
         self._vehicle_id = _vehicle_body_id(model, vehicle_body)
         self.vehicle_cameras = frozenset(vehicle_cameras)
+        self.legend = bool(legend)
+        self._legend: Frame | None = None
         self._renderer = None
         self._gl_renderer: str | None = None
         self._last_uncovered: np.ndarray | None = None
@@ -237,8 +277,8 @@ class MujocoFrameRenderer:
 
     @property
     def size(self) -> tuple[int, int]:
-        """(width, height) of the side-by-side frame."""
-        return self.width * len(self.cameras), self.height
+        """(width, height) of the side-by-side frame, the legend strip included when there is one."""
+        return self.width * len(self.cameras), self.height + (LEGEND_HEIGHT if self.legend else 0)
 
     @property
     def gl_renderer(self) -> str:
@@ -265,12 +305,14 @@ class MujocoFrameRenderer:
 
     def render_views(self, data, *, uncovered: np.ndarray | None = None, trail: np.ndarray | None = None,
                      subgoal: Sequence[float] | None = None, landmarks: Sequence[Sequence[float]] | None = None,
+                     footprint: tuple[float, float, float] | None = None,
                      cameras: Sequence[str] | None = None) -> list[Frame]:
         """One ``(height, width, 3)`` uint8 image per camera (``cameras``, default all) of the state in ``data``.
 
         ``uncovered`` recolours the target cells (needs ``target_geom_ids``); ``trail`` ``(N, 3)`` world points are
         drawn as a tube, ``subgoal`` as a sphere and ``landmarks`` as cubes, all in world coordinates (a grid cell's
-        centre is ``MapFrame.cell_to_xy`` at the flight altitude).
+        centre is ``MapFrame.cell_to_xy`` at the flight altitude). ``footprint`` ``(x, y, half_width)`` is the
+        sensor's ground footprint, drawn as a translucent square sheet on the ground.
         """
         renderer = self._ensure()
         if uncovered is not None:
@@ -282,16 +324,25 @@ class MujocoFrameRenderer:
                 for centre, half, colour in self._target_boxes:
                     _add_shape(renderer.scene, mujoco.mjtGeom.mjGEOM_BOX, half, centre, colour, emission=0.0)
             self._add_markers(renderer.scene, trail, subgoal, landmarks)
+            if footprint is not None:
+                _add_square_outline(renderer.scene, footprint)
             if self._vehicle_id >= 0 and camera in self.vehicle_cameras:
-                _add_shape(renderer.scene, mujoco.mjtGeom.mjGEOM_SPHERE, [0.8 * self.marker_size] * 3,
-                           data.xpos[self._vehicle_id], VEHICLE_RGBA)
+                radius = 0.8 * self.marker_size if camera == "top" else CLOSE_VEHICLE_RADIUS
+                _add_shape(renderer.scene, mujoco.mjtGeom.mjGEOM_SPHERE, [radius] * 3, data.xpos[self._vehicle_id],
+                           VEHICLE_RGBA)
             views.append(renderer.render())
         return views
 
     def render(self, data, *, caption: str | None = None, **markers: Any) -> Frame:
-        """The views of :meth:`render_views` side by side, with ``caption`` written top-left if given."""
+        """The views of :meth:`render_views` side by side, with ``caption`` written top-left if given, over the
+        legend strip."""
         frame = side_by_side(*self.render_views(data, **markers))
-        return overlay_text(frame, caption) if caption else frame
+        frame = overlay_text(frame, caption) if caption else frame
+        if not self.legend:
+            return frame
+        if self._legend is None:
+            self._legend = legend_strip(frame.shape[1], legend_entries(self.target_rgba, self.covered_rgba))
+        return np.concatenate([frame, self._legend], axis=0)
 
     def _update_scene(self, renderer, data, camera: str, *, hide_targets: bool) -> None:
         if not hide_targets:
@@ -329,15 +380,8 @@ class MujocoFrameRenderer:
         if trail is not None:
             points = _thin_trail(np.asarray(trail, dtype=np.float64).reshape(-1, 3), self.max_trail_segments)
             for a, b in zip(points[:-1], points[1:], strict=True):
-                geom = _next_geom(scene)
-                if geom is None:
+                if not _add_line(scene, a, b, TRAIL_RGBA, TRAIL_WIDTH_PX):
                     break
-                # The slot still holds last frame's geom (maybe a textured mesh); mjv_connector sets only the
-                # shape and pose, so everything else is reset first.
-                mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
-                                    np.asarray(TRAIL_RGBA, dtype=np.float32))
-                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, TRAIL_WIDTH_PX, a, b)
-                geom.emission = MARKER_EMISSION
         for point in landmarks or ():
             _add_shape(scene, mujoco.mjtGeom.mjGEOM_BOX, [0.6 * size] * 3, point, LANDMARK_RGBA)
         if subgoal is not None:
@@ -395,6 +439,31 @@ def _next_geom(scene):
     geom = scene.geoms[scene.ngeom]
     scene.ngeom += 1
     return geom
+
+
+def _add_line(scene, a: Sequence[float], b: Sequence[float], colour: Sequence[float], width_px: float) -> bool:
+    """A GL line from ``a`` to ``b``; False when the scene has no geom left."""
+    geom = _next_geom(scene)
+    if geom is None:
+        return False
+    # The slot still holds last frame's geom (maybe a textured mesh); mjv_connector sets only the shape and pose,
+    # so everything else is reset first.
+    mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
+                        np.asarray(colour, dtype=np.float32))
+    mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width_px, np.asarray(a, dtype=np.float64),
+                         np.asarray(b, dtype=np.float64))
+    geom.emission = MARKER_EMISSION
+    return True
+
+
+def _add_square_outline(scene, footprint: tuple[float, float, float]) -> None:
+    """The outline of the square ``(x, y, half_width)`` on the ground."""
+    x, y, half = (float(v) for v in footprint)
+    corners = [(x - half, y - half, FOOTPRINT_Z), (x + half, y - half, FOOTPRINT_Z),
+               (x + half, y + half, FOOTPRINT_Z), (x - half, y + half, FOOTPRINT_Z)]
+    for a, b in zip(corners, corners[1:] + corners[:1], strict=True):
+        if not _add_line(scene, a, b, FOOTPRINT_RGBA, FOOTPRINT_WIDTH_PX):
+            return
 
 
 def _add_shape(scene, geom_type, size: Sequence[float], pos: Sequence[float], colour: Sequence[float], *,

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from hrgl_bench.envs.grid.render import TITLE_PX, render_map_rgb
+from hrgl_bench.envs.grid.render import TITLE_PX, LegendEntry, render_map_rgb
 from hrgl_bench.media.mcap_log import grid_core_for, iter_grid_steps
 
 Frame = np.ndarray
@@ -66,6 +66,20 @@ def even_size(width: int, height: int) -> tuple[int, int]:
     return width + width % 2, height + height % 2
 
 
+class VideoExtraMissing(ImportError):
+    """An MP4 was asked for without imageio-ffmpeg (the ``video`` extra); the message is one line saying so."""
+
+
+def imageio_ffmpeg():
+    """imageio-ffmpeg, or :class:`VideoExtraMissing` (a video is the only thing that needs it)."""
+    try:
+        import imageio_ffmpeg as module
+    except ModuleNotFoundError:
+        raise VideoExtraMissing("writing or reading an MP4 needs imageio-ffmpeg, the video extra: "
+                                "pip install 'hrgl-bench[video]'") from None
+    return module
+
+
 class VideoWriter:
     """Write RGB frames of one fixed ``size = (width, height)`` to an H.264 MP4 at ``fps``.
 
@@ -77,7 +91,7 @@ class VideoWriter:
 
     def __init__(self, path: str | Path, fps: float, size: tuple[int, int], *, crf: int = 23,
                  preset: str = "superfast"):
-        import imageio_ffmpeg  # optional (the `video` extra), and only a video needs it
+        ffmpeg = imageio_ffmpeg()
 
         width, height = (int(v) for v in size)
         if width < 1 or height < 1:
@@ -94,7 +108,7 @@ class VideoWriter:
         # interrupted render never leaves a torn MP4 under the real name (as every other file the project writes).
         self._partial = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix}")
         # macro_block_size=1: ffmpeg must not rescale frames; sizes are made even above instead.
-        self._gen = imageio_ffmpeg.write_frames(
+        self._gen = ffmpeg.write_frames(
             str(self._partial), self.encoded_size, fps=self.fps, codec="libx264", pix_fmt_in="rgb24",
             pix_fmt_out="yuv420p", macro_block_size=1, quality=None, ffmpeg_log_level="error",
             output_params=["-crf", str(int(crf)), "-preset", preset, "-movflags", "+faststart"])
@@ -138,9 +152,7 @@ class VideoWriter:
 
 def read_video(path: str | Path) -> tuple[dict[str, Any], list[Frame]]:
     """Decode an MP4 back into ``(metadata, frames)`` with the bundled ffmpeg (for checks and tests)."""
-    import imageio_ffmpeg  # optional (the `video` extra), and only a video needs it
-
-    reader = imageio_ffmpeg.read_frames(str(path))
+    reader = imageio_ffmpeg().read_frames(str(path))
     meta = reader.__next__()
     width, height = meta["size"]
     frames = [np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 3) for buf in reader]
@@ -189,6 +201,8 @@ def overlay_text(frame: Frame, text: str, xy: tuple[int, int] = (4, 4), *,
 SUBGOAL_RGB = (0, 200, 255)
 LANDMARK_RGB = (150, 20, 190)
 PLAN_LINE_RGB = (0, 200, 255)
+PLAN_LEGEND = (LegendEntry("subgoal", SUBGOAL_RGB, "ring"), LegendEntry("landmark", LANDMARK_RGB, "diamond"))
+"""The legend entries of what :func:`draw_plan` adds."""
 
 
 def _cell_centre_px(cell: Cell, cell_px: int, top: int) -> tuple[float, float]:
@@ -217,16 +231,17 @@ def draw_plan(frame: Frame, *, cell_px: int, top: int, position: Cell | None = N
 
 
 def grid_step_frame(step, *, cell_px: int = 16, trail: int | None = None,
-                    overlay: Mapping[str, Any] | None = None, title: bool = True) -> Frame:
+                    overlay: Mapping[str, Any] | None = None, title: bool = True, legend: bool = True) -> Frame:
     """One video frame of a :class:`~hrgl_bench.media.mcap_log.GridStep`: the map with coverage, the last
-    ``trail`` cells of the path (all when None), the UAV and its footprint, and the overlay's plan."""
+    ``trail`` cells of the path (all when None), the UAV and its footprint, the overlay's plan, and a colour
+    legend below (the plan's entries whenever an overlay is given, so every frame of a video has one size)."""
     core = step.core
     path = step.trajectory if trail is None else step.trajectory[-(trail + 1):]
     caption = (f"{core.map.name} ep {step.episode} step {step.step} "
                f"cov {step.metrics['coverage']:.0%}") if title else None
     frame = render_map_rgb(core.map, uncovered=step.uncovered, position=step.cell, trajectory=path,
                            footprint_half_size=core.config.sensor_half_size, cell_px=cell_px, title=caption,
-                           targets=step.targets)
+                           targets=step.targets, legend=legend, legend_extra=PLAN_LEGEND if overlay is not None else ())
     if overlay:
         frame = draw_plan(frame, cell_px=cell_px, top=TITLE_PX if title else 0, position=step.cell,
                           subgoal=overlay.get("subgoal_cell"), landmarks=overlay.get("landmarks") or ())

@@ -13,8 +13,10 @@ evaluation task (``eval_task``, else ``task``, from its ``config.json``):
 
   - ``discrete``: the agent runs unchanged; its discrete actions become the waypoints the controller flies (the
     env's discrete action mode);
-  - ``subgoal`` (hierarchical agents only): the high level picks grid subgoals as on the grid, and the vehicle flies
-    each subgoal directly (the low level is bypassed), see :class:`~hrgl_bench.transfer.policy.SubgoalWaypointPolicy`.
+  - ``subgoal`` (hierarchical agents only): the high level picks grid subgoals as on the grid, and the waypoint low
+    level flies each as one route of straight legs round the buildings, along the agent's own low-level path where
+    it reaches the subgoal and a shortest path otherwise (the env's ``route`` action mode), see
+    :class:`~hrgl_bench.transfer.lowlevel.SubgoalRoutePolicy`.
 
   Learned agents are rebuilt from ``checkpoint.pt``; classical references (which have none) are built directly and
   flown too, as references.
@@ -32,13 +34,16 @@ What can differ in discrete mode: each grid move is flown to the next cell's cen
 matches the grid's, so undisturbed flights visit the grid's cells and see the grid's targets. The battery is
 counted in grid action units from the flown energy (a hover costs about 0.92 of a move, a landing 0.7), so a
 policy that watches its battery may act differently, and a move that times out (gusts, model errors) costs more.
+The return rule's budget is priced on the energy the flight has actually spent (see
+:mod:`hrgl_bench.envs.quadrotor.energy`), so a disturbed flight turns home sooner than the grid's.
 
 Output: Markdown printed, and under ``OUT/transfer/``: ``<suite>_transfer.{md,csv}``, ``<suite>_robustness.{md,csv}``,
 ``episodes.csv`` (every episode) and ``transfer.json`` (everything, with the settings); videos in ``OUT/videos/``.
 
 Modules
 -------
-``jobs`` (the run directory's complete jobs), ``policy`` (the policies flown: subgoal waypoints, checkpoints),
+``jobs`` (the run directory's complete jobs), ``policy`` (the policies flown, from checkpoints), ``lowlevel`` (the
+waypoint low level of subgoal mode),
 ``evaluate`` (the episodes on the grid and in MuJoCo, in worker processes), ``tables`` (aggregation, Markdown,
 CSV and JSON), ``render`` (rollout videos and MCAP logs), ``run`` (the transfer evaluation end to end) and ``cli``
 (the ``transfer`` and ``render`` commands and ``run``'s transfer switches).

@@ -1,31 +1,23 @@
-"""The ``transfer`` and ``render`` commands and ``run``'s ``--transfer`` / ``--video`` switches.
+"""The ``transfer`` and ``render`` commands' arguments and ``run``'s ``--transfer`` / ``--video`` switches.
 
 :data:`TRANSFER_COMMANDS` are the subcommand adders the ``hrgl-bench`` parser calls; :func:`add_run_transfer_arguments`
-and :func:`run_after_benchmark` are what the ``run`` command adds and does after a complete run.
+is what the ``run`` command adds. What they do is in :mod:`hrgl_bench.transfer.cli_handlers`: this module imports
+nothing costly, so every ``--help`` stays cheap.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
-from typing import TextIO
 
 from hrgl_bench.envs.quadrotor.disturbances import VARIANTS
-from hrgl_bench.exit_codes import EXIT_OK, EXIT_OUTPUT, EXIT_USAGE
 from hrgl_bench.runner.profiles import DEFAULT_PROFILE, PROFILES
-from hrgl_bench.runner.results import OutputError
-from hrgl_bench.storage import CheckpointError
-from hrgl_bench.transfer.jobs import MODES, NOMINAL, TransferError
-from hrgl_bench.transfer.render import VIDEO_DIR, RenderRequest, VideoSettings, render_request
-from hrgl_bench.transfer.run import (
-    DEFAULT_EPISODES,
-    TransferOptions,
-    print_tables,
-    render_run_videos,
-    run_transfer,
-)
-from hrgl_bench.transfer.tables import TRANSFER_DIR
+from hrgl_bench.transfer.terms import DEFAULT_EPISODES, MCAP_IMAGE_HZ, MCAP_POSE_HZ, MODES, NOMINAL
+
+HANDLERS = "hrgl_bench.transfer.cli_handlers"
+"""The handlers, which load the evaluation (torch, MuJoCo), imported once the arguments parsed."""
+DEFAULT_MODES = ("discrete",)
+DEFAULT_VARIANTS = tuple(v for v in VARIANTS if v != NOMINAL)
 
 
 def _names(text: str) -> tuple[str, ...]:
@@ -63,23 +55,17 @@ def add_video_arguments(parser: argparse.ArgumentParser, width: int, height: int
                         help="simulated seconds per video second (default: %(default)s)")
 
 
-def video_settings(args: argparse.Namespace) -> VideoSettings:
-    try:
-        return VideoSettings(args.width, args.height, args.fps, args.speed)
-    except ValueError as exc:
-        raise TransferError(str(exc)) from None
-
-
 def add_transfer_arguments(parser: argparse.ArgumentParser, *, standalone: bool) -> None:
-    """The transfer options; ``standalone`` adds those ``run`` already has (--suite, --out, --profile...)."""
+    """The transfer options; ``standalone`` adds those ``run`` already has (--suite, --run, --profile...)."""
     prefix = "" if standalone else "transfer-"
     if standalone:
         parser.add_argument("--suite", required=True, type=_names, metavar="NAMES",
                             help="comma-separated suites whose run directory to evaluate")
-        parser.add_argument("--out", type=Path, default=None, metavar="DIR",
-                            help="the run directory (default: the one `hrgl-bench run` uses, runs/<suites>-<profile>)")
+        parser.add_argument("--run", "--out", dest="run", type=Path, default=None, metavar="DIR",
+                            help="the run directory (default: the one `hrgl-bench run` uses, runs/<suites>-<profile>); "
+                                 "--out: the former name, still accepted")
         parser.add_argument("--profile", choices=list(PROFILES), default=DEFAULT_PROFILE,
-                            help="profile of the run, for the default --out (default: %(default)s)")
+                            help="profile of the run, for the default --run (default: %(default)s)")
         parser.add_argument("--methods", type=_names, default=None, metavar="NAMES",
                             help="evaluate only these methods (default: all)")
         parser.add_argument("--workers", type=int, default=2, metavar="N",
@@ -89,15 +75,17 @@ def add_transfer_arguments(parser: argparse.ArgumentParser, *, standalone: bool)
         add_video_arguments(parser, 480, 360)
     parser.add_argument(f"--{prefix}episodes", dest="transfer_episodes", type=_positive, default=DEFAULT_EPISODES,
                         metavar="N", help="episodes per job and variant (default: %(default)s)")
-    parser.add_argument(f"--{prefix}mode", dest="transfer_mode", type=_modes, default=("discrete",),
+    parser.add_argument(f"--{prefix}mode", dest="transfer_mode", type=_modes, default=DEFAULT_MODES,
                         metavar="MODE", help="discrete (the agent unchanged), subgoal (the high level's subgoals "
-                                             "flown as waypoints) or both (default: discrete)")
+                                             "flown as routes round the buildings) or both (default: discrete)")
     parser.add_argument(f"--{prefix}variants", dest="transfer_variants", type=_variants,
-                        default=tuple(v for v in VARIANTS if v != NOMINAL), metavar="NAMES",
-                        help="robustness variants, or none (default: " + ",".join(v for v in VARIANTS
-                                                                                  if v != NOMINAL) + ")")
+                        default=DEFAULT_VARIANTS, metavar="NAMES",
+                        help="robustness variants, or none (default: " + ",".join(DEFAULT_VARIANTS) + ")")
     parser.add_argument(f"--{prefix}mcap", dest="transfer_mcap", action="store_true",
                         help="log one rollout per (suite, method) to DIR/transfer/mcap/ for Foxglove")
+    parser.add_argument(f"--{prefix}mcap-images", dest="transfer_mcap_images", action="store_true",
+                        help=f"with --{prefix}mcap: chase-camera frames in those logs too ({MCAP_IMAGE_HZ:g} per "
+                             "simulated second)")
 
 
 def add_transfer_parser(sub) -> None:
@@ -110,40 +98,7 @@ def add_transfer_parser(sub) -> None:
                     "noise), mean over seeds with 95% bootstrap CIs, and write them to DIR/transfer/.",
         epilog="example: hrgl-bench transfer --suite urban --profile quick --mode both --video")
     add_transfer_arguments(parser, standalone=True)
-    parser.set_defaults(handler=_transfer_command)
-
-
-def options_from_args(args: argparse.Namespace, *, video: bool, out: Path | None = None) -> TransferOptions:
-    return TransferOptions(suites=tuple(args.suite), out=out if out is not None else args.out, profile=args.profile,
-                           episodes=args.transfer_episodes, modes=tuple(args.transfer_mode),
-                           variants=tuple(args.transfer_variants), methods=args.methods,
-                           workers=args.workers, video=video, mcap=args.transfer_mcap,
-                           video_settings=video_settings(args) if hasattr(args, "width") else None)
-
-
-def transfer_command(options: TransferOptions, out_stream: TextIO, err: TextIO) -> int:
-    """Run the transfer evaluation and print its tables; returns an exit status."""
-    try:
-        report = run_transfer(options, err)
-    except (TransferError, CheckpointError, FileNotFoundError) as exc:
-        print(f"hrgl-bench transfer: {exc}", file=err)
-        return EXIT_USAGE
-    except (OutputError, OSError) as exc:
-        print(f"hrgl-bench transfer: cannot write the results: {exc}", file=err)
-        return EXIT_OUTPUT
-    print_tables(report, out_stream)
-    print(f"hrgl-bench transfer: tables in {report.out / TRANSFER_DIR}"
-          + (f", videos in {report.out / VIDEO_DIR}" if options.video else ""), file=err)
-    return EXIT_OK
-
-
-def _transfer_command(args: argparse.Namespace) -> int:
-    try:
-        options = options_from_args(args, video=args.video)
-    except TransferError as exc:
-        print(f"hrgl-bench transfer: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    return transfer_command(options, sys.stdout, sys.stderr)
+    parser.set_defaults(handler=f"{HANDLERS}:transfer")
 
 
 def add_render_parser(sub) -> None:
@@ -154,7 +109,8 @@ def add_render_parser(sub) -> None:
                     "subgoal and landmarks), or with --grid the grid rollout. Learned methods load the job's "
                     "checkpoint.pt from the run directory, or --checkpoint; classical references need none. The GL "
                     "renderer in use is logged to stderr.",
-        epilog="example: hrgl-bench render --suite urban --method hrgl --out hrgl.mp4")
+        epilog="examples: hrgl-bench render --suite urban --method hrgl --out hrgl.mp4; "
+               "hrgl-bench render --suite urban --method greedy --mcap greedy.mcap --mcap-images")
     parser.add_argument("--suite", required=True, metavar="NAME", help="suite whose task to fly")
     parser.add_argument("--method", required=True, metavar="NAME", help="a method of the suite")
     parser.add_argument("--checkpoint", type=Path, default=None, metavar="PATH",
@@ -168,46 +124,41 @@ def add_render_parser(sub) -> None:
     parser.add_argument("--mode", choices=list(MODES), default="discrete", help="MuJoCo mode (default: discrete)")
     parser.add_argument("--variant", default=NOMINAL, help="robustness variant to fly in (default: nominal)")
     parser.add_argument("--grid", action="store_true", help="render the grid rollout instead")
-    parser.add_argument("--out", type=Path, required=True, metavar="FILE", help="the MP4 to write")
-    parser.add_argument("--mcap", type=Path, default=None, metavar="FILE", help="also log the rollout to MCAP")
+    parser.add_argument("--out", type=Path, default=None, metavar="FILE",
+                        help="the MP4 to write (needs the video extra); --out, --mcap or both")
+    parser.add_argument("--mcap", type=Path, default=None, metavar="FILE",
+                        help="log the rollout to MCAP for Foxglove (needs no video extra)")
+    parser.add_argument("--mcap-pose-hz", type=float, default=MCAP_POSE_HZ, metavar="HZ",
+                        help="MuJoCo: vehicle poses per simulated second in the MCAP log (default: %(default)s; "
+                             "at most the 50 Hz control rate)")
+    parser.add_argument("--mcap-images", action="store_true",
+                        help="MuJoCo: also log chase-camera frames (at --mcap-image-hz) to /camera/image")
+    parser.add_argument("--mcap-image-hz", type=float, default=MCAP_IMAGE_HZ, metavar="HZ",
+                        help="camera frames per simulated second with --mcap-images (default: %(default)s)")
     add_video_arguments(parser, 640, 480)
-    parser.set_defaults(handler=_render_command)
+    parser.set_defaults(handler=f"{HANDLERS}:render")
 
 
-GRID_IGNORES = {"mode": "discrete", "variant": NOMINAL, "width": 640, "height": 480, "fps": 10.0, "speed": 10.0}
+GRID_IGNORES = {"mode": "discrete", "variant": NOMINAL, "width": 640, "height": 480, "fps": 10.0, "speed": 10.0,
+                "mcap_pose_hz": MCAP_POSE_HZ, "mcap_images": False, "mcap_image_hz": MCAP_IMAGE_HZ}
 """The MuJoCo-only options of ``render`` and their defaults: ``--grid`` draws the grid's own frames at their own
 size and rate, so it refuses them rather than ignore them."""
 
 
-def _grid_conflicts(args: argparse.Namespace) -> list[str]:
-    return [f"--{key}" for key, default in GRID_IGNORES.items() if getattr(args, key) != default] if args.grid else []
-
-
-def _render_command(args: argparse.Namespace) -> int:
-    conflicts = _grid_conflicts(args)
-    if conflicts:
-        print(f"hrgl-bench render: --grid draws the grid rollout at its own size and frame rate and does not use "
-              f"{', '.join(conflicts)}; leave them out, or drop --grid to fly it in MuJoCo", file=sys.stderr)
-        return EXIT_USAGE
-    try:
-        request = RenderRequest(args.suite, args.method, args.out, args.checkpoint, args.seed, args.run,
-                                args.profile, args.mode, args.variant, args.grid, args.mcap, video_settings(args))
-        report = render_request(request, sys.stderr)
-    except (TransferError, CheckpointError, FileNotFoundError) as exc:
-        print(f"hrgl-bench render: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    metrics = report.metrics
-    outcome = metrics.get("termination") or next(
-        (word for word in ("landed", "crashed") if metrics.get(word)), "ended")
-    print(f"wrote {report.video} ({report.frames} frames, {report.size[0]}x{report.size[1]}, {report.fps:g} fps)"
-          + (f" and {report.mcap}" if report.mcap else "")
-          + f": coverage {metrics.get('coverage', float('nan')):.1%}, {outcome}, {metrics.get('steps', 0)} steps, "
-            f"{report.wall_time:.1f} s")
-    return EXIT_OK
-
-
 TRANSFER_COMMANDS = (add_transfer_parser, add_render_parser)
 """Subcommand adders for the ``hrgl-bench`` parser."""
+
+
+def unused_run_transfer_options(args: argparse.Namespace) -> list[str]:
+    """``run``'s ``--transfer-*`` options given where nothing reads them: the episodes, modes and variants without
+    ``--transfer``, the MCAP switch without ``--transfer`` or ``--video``."""
+    given = {"--transfer-episodes": args.transfer_episodes != DEFAULT_EPISODES,
+             "--transfer-mode": tuple(args.transfer_mode) != DEFAULT_MODES,
+             "--transfer-variants": tuple(args.transfer_variants) != DEFAULT_VARIANTS}
+    unused = [] if args.transfer else [option for option, set_ in given.items() if set_]
+    if args.transfer_mcap and not (args.transfer or args.video):
+        unused.append("--transfer-mcap")
+    return unused
 
 
 def add_run_transfer_arguments(parser: argparse.ArgumentParser) -> None:
@@ -220,16 +171,3 @@ def add_run_transfer_arguments(parser: argparse.ArgumentParser) -> None:
     add_transfer_arguments(group, standalone=False)
 
 
-def run_after_benchmark(args: argparse.Namespace, out_stream: TextIO | None = None,
-                        err: TextIO | None = None) -> int:
-    """What ``run --transfer`` / ``run --video`` do once every job is complete; returns an exit status."""
-    out_stream, err = out_stream or sys.stdout, err or sys.stderr
-    options = options_from_args(args, video=args.video)
-    if args.transfer:
-        return transfer_command(options, out_stream, err)
-    try:
-        render_run_videos(options, err)
-    except (TransferError, CheckpointError, FileNotFoundError) as exc:
-        print(f"hrgl-bench run --video: {exc}", file=err)
-        return EXIT_USAGE
-    return EXIT_OK

@@ -19,12 +19,9 @@ from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask
 from hrgl_bench.rollout import Began, rollout, split_episodes
 from hrgl_bench.runner.executor import map_in_workers
 from hrgl_bench.seeding import EVAL_SEED_BASE
-from hrgl_bench.transfer.jobs import GRID, MODES, MUJOCO, NOMINAL, TransferError, TransferJob
+from hrgl_bench.transfer.jobs import TransferJob
 from hrgl_bench.transfer.policy import build_policy
-
-SUBGOAL_REACH_CELLS = 1.0
-"""Subgoal mode's horizontal reach per waypoint action, cells: one grid move, so steps and the battery's action
-units compare with the grid's."""
+from hrgl_bench.transfer.terms import GRID, MODES, MUJOCO, NOMINAL, TransferError
 
 
 def quadrotor_config(mode: str, render_size: tuple[int, int] | None = None) -> QuadrotorConfig:
@@ -33,7 +30,7 @@ def quadrotor_config(mode: str, render_size: tuple[int, int] | None = None) -> Q
         raise TransferError(f"unknown mode '{mode}' (valid: {', '.join(MODES)})")
     quad = QuadrotorConfig()
     if mode == "subgoal":
-        quad = replace(quad, action_mode="waypoint", waypoint_reach=SUBGOAL_REACH_CELLS)
+        quad = replace(quad, action_mode="route")
     if render_size is not None:
         quad = replace(quad, render_size=render_size)
     return quad
@@ -113,7 +110,7 @@ def evaluate_unit(unit: EvalUnit) -> UnitResult:
     """Play one unit's episodes (in whichever process runs it)."""
     start = time.perf_counter()
     job = unit.job
-    policy = build_policy(job.base, job.seed, job.task, job.checkpoint, unit.mode, job.method)
+    policy = build_policy(job.base, job.seed, job.task, job.checkpoint, unit.mode, job.method, job.params)
     task = make_task(unit.env, job.task, unit.mode, unit.variant, unit.episode_seed)
     records = play_episodes(policy, task, unit.episodes)
     return UnitResult(unit, records, time.perf_counter() - start)

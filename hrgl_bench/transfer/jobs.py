@@ -4,23 +4,15 @@ and checkpoint; and the names every transfer module shares (modes, the two simul
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from hrgl_bench.agents.registry import LEARNED
+from hrgl_bench.agents.external import method_spec
 from hrgl_bench.analysis.runs import load_run
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.experiment.job import task_from_dict
 from hrgl_bench.runner import results as res
-
-MODES = ("discrete", "subgoal")
-GRID = "grid"
-MUJOCO = "mujoco"
-NOMINAL = "nominal"
-
-
-class TransferError(ValueError):
-    """Bad input to the transfer or render commands (unknown suite or method, missing or unfitting checkpoint)."""
+from hrgl_bench.transfer.terms import TransferError
 
 
 @dataclass(frozen=True)
@@ -34,6 +26,8 @@ class TransferJob:
     seed: int
     task: TaskConfig
     checkpoint: Path | None
+    params: dict = field(default_factory=dict)
+    """The method's parameters in its suite (what a method from outside the package is built with)."""
 
     @property
     def job_id(self) -> str:
@@ -63,7 +57,7 @@ def load_suite_jobs(out: Path, suites: Sequence[str], methods: Sequence[str] | N
         if name not in run.suites:
             raise TransferError(f"{out} holds no results for suite '{name}' (it has: "
                                 f"{', '.join(run.manifest.get('suites', [])) or 'none'}); run `hrgl-bench run "
-                                f"--suite {name}` first, or pass --out")
+                                f"--suite {name}` first, or pass --run")
         chosen.append(_suite_jobs(out, run.suites[name], methods))
     return chosen
 
@@ -88,8 +82,8 @@ def _transfer_job(suite: str, record: res.JobRecord, labels: dict[str, str]) -> 
     job = record.config["job"]
     task = task_from_dict(job["eval_task"] or job["task"])
     checkpoint = record.root / res.CHECKPOINT
-    learned = job["base"] in LEARNED
+    learned = method_spec(job["base"]).learns  # loads a method from outside the package (run --method) again
     if learned and not checkpoint.exists():
         raise TransferError(f"{record.root}: complete job without {res.CHECKPOINT}")
     return TransferJob(suite, record.method, labels.get(record.method, record.method), job["base"],
-                       int(job["seed"]), task, checkpoint if learned else None)
+                       int(job["seed"]), task, checkpoint if learned else None, dict(job.get("params") or {}))

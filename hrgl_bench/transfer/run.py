@@ -14,9 +14,10 @@ from hrgl_bench.runner.profiles import check_profile
 from hrgl_bench.runner.run import default_out
 from hrgl_bench.runner.suites import SuiteError, UnknownNameError, load_suites
 from hrgl_bench.seeding import EVAL_SEED_BASE
-from hrgl_bench.transfer.evaluate import SUBGOAL_REACH_CELLS, UnitResult, evaluate_units, plan_units
-from hrgl_bench.transfer.jobs import MODES, SuiteJobs, TransferError, load_suite_jobs
-from hrgl_bench.transfer.render import RolloutReport, VideoSettings, render_showcases
+from hrgl_bench.transfer.evaluate import UnitResult, evaluate_units, plan_units
+from hrgl_bench.transfer.jobs import SuiteJobs, load_suite_jobs
+from hrgl_bench.transfer.merge import check_paired, kept_results, merged_axes, read_earlier, with_results_only
+from hrgl_bench.transfer.render import McapSettings, RolloutReport, VideoSettings, render_showcases
 from hrgl_bench.transfer.tables import (
     SuiteTables,
     build_tables,
@@ -26,8 +27,7 @@ from hrgl_bench.transfer.tables import (
     transfer_markdown,
     write_outputs,
 )
-
-DEFAULT_EPISODES = 10
+from hrgl_bench.transfer.terms import DEFAULT_EPISODES, MODES, TransferError
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,8 @@ class TransferOptions:
     workers: int = 2
     video: bool = False
     mcap: bool = False
+    mcap_images: bool = False
+    """Chase-camera frames in the MCAP logs (``--mcap-images``)."""
     video_settings: VideoSettings | None = None
     suite_dirs: tuple[Path, ...] | None = None
 
@@ -56,7 +58,7 @@ class TransferReport:
 
 
 def resolve_run_dir(options: TransferOptions) -> Path:
-    """``--out``, else the run directory ``hrgl-bench run`` uses for these suites and profile."""
+    """``--run``, else the run directory ``hrgl-bench run`` uses for these suites and profile."""
     try:
         check_profile(options.profile)
         suites = load_suites(list(options.suites), list(options.suite_dirs) if options.suite_dirs else None)
@@ -89,24 +91,61 @@ def run_transfer(options: TransferOptions, err: TextIO | None = None) -> Transfe
     units = plan_units(suites, options.episodes, options.modes, options.variants)
     if not units:
         raise TransferError(f"nothing to evaluate: mode(s) {', '.join(options.modes)} fit none of the jobs")
+    settings = {"run": str(out), "episodes": options.episodes, "modes": list(options.modes),
+                "variants": list(options.variants), "eval_seed_base": EVAL_SEED_BASE,
+                "subgoal_flight": "route", "statistic": STATISTIC}
+    added = _earlier_rows(out, suites, options, settings, err)  # checked before any flight: it may refuse
     print(f"hrgl-bench transfer: {len(units)} evaluations of {options.episodes} episodes, {options.workers} "
           f"workers, run {out}", file=err, flush=True)
     results = evaluate_units(units, options.workers, err)
-    by_suite = {s.name: s for s in suites}
+    modes, variants, table_suites = options.modes, options.variants, suites
+    if added is not None:
+        results = added.kept + results
+        modes, variants, table_suites = added.modes, added.variants, with_results_only(added.suites, results)
+        settings.update(modes=list(modes), variants=list(variants))
+    by_suite = {s.name: s for s in table_suites}
     metrics = {r.unit.key: job_metrics(r.records, by_suite[r.unit.job.suite].milestone,
                                        by_suite[r.unit.job.suite].max_steps) for r in results}
-    tables = build_tables(metrics, suites, options.modes, options.variants)
-    settings = {"run": str(out), "episodes": options.episodes, "modes": list(options.modes),
-                "variants": list(options.variants), "eval_seed_base": EVAL_SEED_BASE,
-                "subgoal_reach_cells": SUBGOAL_REACH_CELLS, "statistic": STATISTIC}
+    tables = build_tables(metrics, table_suites, modes, variants)
     files = write_outputs(out, tables, results, settings)
     videos = _showcases(out, suites, options, err) if options.video or options.mcap else []
     return TransferReport(out, tuple(tables), tuple(results), tuple(files), tuple(videos))
 
 
+@dataclass(frozen=True)
+class EarlierRows:
+    """The earlier transfer's results this one adds to, and the suites, modes and variants of the merged tables."""
+
+    kept: list[UnitResult]
+    suites: list[SuiteJobs]
+    modes: tuple[str, ...]
+    variants: tuple[str, ...]
+
+
+def _earlier_rows(out: Path, suites: list[SuiteJobs], options: TransferOptions, settings: dict,
+                  err: TextIO) -> EarlierRows | None:
+    """What the run's earlier transfer keeps: the units of every method not evaluated now (None if nothing)."""
+    earlier = read_earlier(out)
+    if earlier is None:
+        return None
+    everything = load_suite_jobs(out, list(dict.fromkeys([*options.suites, *earlier.suites])))
+    kept, gone = kept_results(earlier, everything, {(s.name, j.method) for s in suites for j in s.jobs})
+    for job_id in gone:
+        print(f"hrgl-bench transfer: dropping the earlier result of {job_id}: the run no longer holds it complete",
+              file=err)
+    if not kept:
+        return None
+    check_paired(earlier, settings)
+    names = sorted({f"{r.unit.job.suite}/{r.unit.job.method}" for r in kept})
+    print(f"hrgl-bench transfer: adding to the earlier results in {earlier.path} ({', '.join(names)} kept)",
+          file=err)
+    modes, variants = merged_axes(earlier, options.modes, options.variants)
+    return EarlierRows(kept, everything, modes, variants)
+
+
 def _showcases(out: Path, suites: list[SuiteJobs], options: TransferOptions, err: TextIO) -> list[RolloutReport]:
     return render_showcases(out, suites, options.video_settings, video=options.video, mcap=options.mcap,
-                            workers=options.workers, err=err)
+                            workers=options.workers, err=err, mcap_settings=McapSettings(images=options.mcap_images))
 
 
 def render_run_videos(options: TransferOptions, err: TextIO | None = None) -> list[RolloutReport]:

@@ -22,7 +22,8 @@ from hrgl_bench.envs.quadrotor.disturbances import VARIANTS
 from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.runner.results import atomic_write_json, atomic_write_text
 from hrgl_bench.transfer.evaluate import UnitResult
-from hrgl_bench.transfer.jobs import GRID, MUJOCO, NOMINAL, SuiteJobs, TransferError
+from hrgl_bench.transfer.jobs import SuiteJobs
+from hrgl_bench.transfer.terms import GRID, MUJOCO, NOMINAL, TransferError
 
 GAP_GOAL_PP = 2.0
 """The issue's goal: the discrete-mode transfer gap of the hierarchical methods within this many points."""
@@ -56,6 +57,9 @@ def job_metrics(records: Sequence[Mapping[str, Any]], milestone: float, max_step
         out.update({
             "flight_time": average(r["flight_time"] for r in records),
             "energy_kj": average(r["energy"] / 1000.0 for r in records),
+            # A ratio of the means: an episode that covers nothing still spends its energy on the job's cells.
+            "energy_per_cell": average(r["energy"] for r in records) / max(average(r["covered_targets"]
+                                                                                  for r in records), 1e-9),
             "nfz_entries": average(r["nfz_entries"] for r in records),
             "collision": average(r["termination"] == "collision" for r in records),
             "diverged": average(r["termination"] == "diverged" for r in records),
@@ -90,6 +94,7 @@ TRANSFER_COLUMNS = (
     Column("steps_mujoco", "steps to milestone MuJoCo", "value"),
     Column("flight_time", "flight time s", "value"),
     Column("energy_kj", "energy kJ", "value"),
+    Column("energy_per_cell", "energy per covered cell J", "value"),
     Column("crashed", "crashes %", "rate"),
     Column("collision", "collisions %", "rate"),
     Column("nfz_entries", "NFZ entries", "value"),
@@ -148,7 +153,7 @@ def transfer_row(results: Mapping[tuple, dict[str, float]], suite: SuiteJobs, me
         "landed_grid": interval(_column(grid, "landed")),
         "landed_mujoco": interval(_column(flown, "landed")),
     }
-    for key in ("flight_time", "energy_kj", "crashed", "collision", "nfz_entries"):
+    for key in ("flight_time", "energy_kj", "energy_per_cell", "crashed", "collision", "nfz_entries"):
         cells[key] = interval(_column(flown, key))
     return TableRow(method, suite.labels[method], mode, len(flown), cells)
 
@@ -233,7 +238,8 @@ def robustness_markdown(table: SuiteTables) -> str:
     legend = "; ".join(f"{v}: {VARIANTS[v].label}" for v in table.variants if v != NOMINAL)
     title = (f"### {table.suite}: robustness in MuJoCo, {table.robust_mode} mode (interquartile mean over seeds [95% "
              "stratified-bootstrap CI]; change = variant - nominal coverage, per seed)")
-    return f"{title}\n\n{_markdown(headers, rows)}\n\nVariants: {legend}.{_few_seeds(table.robustness)}\n"
+    note = f"Variants: {legend}." if legend else "No robustness variant was flown (--variants none): nominal only."
+    return f"{title}\n\n{_markdown(headers, rows)}\n\n{note}{_few_seeds(table.robustness)}\n"
 
 
 def _robustness_cell(row: TableRow, variant_name: str) -> str:

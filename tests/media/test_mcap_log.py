@@ -89,7 +89,7 @@ def test_schemas_are_object_schemas(name):
 
 
 def test_foxglove_schemas_have_the_documented_fields():
-    fields = {name: set(json.loads(fs.schema_bytes(name))["properties"]) for name in fs.SCHEMA_BUILDERS}
+    fields = {name: set(json.loads(fs.schema_bytes(name))["properties"]) for name in fs.SCHEMA_NAMES}
     assert fields[fs.FRAME_TRANSFORM] == {"timestamp", "parent_frame_id", "child_frame_id", "translation",
                                           "rotation"}
     assert fields[fs.POSE_IN_FRAME] == {"timestamp", "frame_id", "pose"}
@@ -140,7 +140,10 @@ def test_actions_metrics_and_summary_round_trip(rollout):
     metrics = contents.on(TOPIC_METRICS)
     assert [m.data["coverage"] for m in metrics] == pytest.approx([s.metrics["coverage"] for s in steps])
     summary = contents.on(TOPIC_SUMMARY)[0].data
-    assert summary["metrics"] == pytest.approx(steps[-1].metrics)
+    expected = dict(steps[-1].metrics)
+    # The start as a (row, col) pair, which JSON keeps as a list; the rest are numbers.
+    assert summary["metrics"].pop("start_cell") == list(expected.pop("start_cell"))
+    assert summary["metrics"] == pytest.approx(expected)
     assert [m.log_time for m in contents.on(TOPIC_TF)] == [s.t_ns for s in steps]
 
 

@@ -12,9 +12,17 @@ import pytest  # noqa: E402
 from hrgl_bench.agents.planners import make_reference_policy  # noqa: E402
 from hrgl_bench.envs.config import task_config_for_map  # noqa: E402
 from hrgl_bench.envs.grid.core import GridCore  # noqa: E402
-from hrgl_bench.envs.grid.render import TITLE_PX  # noqa: E402
+from hrgl_bench.envs.grid.render import TITLE_PX, add_legend, map_legend  # noqa: E402
 from hrgl_bench.maps.loader import load_map  # noqa: E402
-from hrgl_bench.media.video import VideoWriter, draw_plan, overlay_text, read_video, render_grid_rollout, side_by_side
+from hrgl_bench.media.video import (
+    PLAN_LEGEND,
+    VideoWriter,
+    draw_plan,
+    overlay_text,
+    read_video,
+    render_grid_rollout,
+    side_by_side,
+)
 
 BATTERY = 12
 
@@ -83,7 +91,10 @@ def test_render_grid_rollout_to_mp4(tmp_path):
     steps = int(report.episodes[0]["steps"])
     assert report.frames == steps + 1 == len(calls)
     gmap = load_map("urban")
-    assert report.size == (gmap.shape[1] * 8, gmap.shape[0] * 8 + TITLE_PX)
+    # The map, its title band and the colour legend below it, which names the plan's marks too.
+    entries = [*map_legend(gmap, covered=True, trajectory=True, uav=True, footprint=True), *PLAN_LEGEND]
+    legend_px = add_legend(np.zeros((1, gmap.shape[1] * 8, 3), dtype=np.uint8), entries).shape[0] - 1
+    assert report.size == (gmap.shape[1] * 8, gmap.shape[0] * 8 + TITLE_PX + legend_px) and legend_px > 0
     meta, frames = read_video(path)
     assert len(frames) == report.frames
     assert (frames[0].shape[1], frames[0].shape[0]) == report.size

@@ -1,48 +1,62 @@
-"""Subgoal mode: the high level's subgoals flown as waypoints, and what it refuses."""
+"""Subgoal mode: the high level's subgoals flown as routes by the waypoint low level, and what it refuses."""
 
 import numpy as np
 import pytest
 
 from hrgl_bench.agents.factory import build_agent, method_config
 from hrgl_bench.envs.config import task_config_for_map
+from hrgl_bench.envs.quadrotor.routes import ROUTE_POINTS
 from hrgl_bench.transfer.evaluate import make_task, play_episodes
-from hrgl_bench.transfer.jobs import TransferError
-from hrgl_bench.transfer.policy import SubgoalWaypointPolicy
+from hrgl_bench.transfer.lowlevel import LEARNED, SHORTEST, SubgoalRoutePolicy
+from hrgl_bench.transfer.terms import TransferError
 
 
-def test_subgoal_mode_flies_to_a_subgoal_and_lands():
-    config = task_config_for_map("urban", battery_range=(40, 40))
-    agent = build_agent("hrl", method_config("hrl", {}, 0), config, 0)
-    policy = SubgoalWaypointPolicy(agent, horizon=40)  # no re-decision on the way: the subgoal is 16 cells off
-    task = make_task("mujoco", config, "subgoal", "nominal", 7)
-    start = task.reset()
-    assert start is not None
-    goal_index = 0
-    choices = iter([goal_index])
+def scripted_high_level(agent, goals):
+    """A high level that picks ``goals`` (subgoal indices) in turn and then returns to land (a trained one decides
+    the same way, by Q)."""
+    choices = iter(goals)
     land = agent.subgoals.land_action
 
-    # A high level that picks one subgoal and then returns to land (a trained one decides the same way, by Q).
-    def scripted(obs, explore, mask=None, bias=None):
+    def act(obs, explore, mask=None, bias=None):
         return np.full(len(obs["battery"]), next(choices, land), dtype=np.int64)
 
-    agent.high.act = scripted
-    cells = []
-    play_episodes(policy, task, 1, on_step=lambda t, a, s: cells.append(int(t.pos[0])))
+    agent.high.act = act
+
+
+def test_subgoal_mode_flies_round_the_buildings_to_a_subgoal_and_lands():
+    config = task_config_for_map("urban", battery_range=(60, 60))
+    agent = build_agent("hrl", method_config("hrl", {"low_level": "planned"}, 0), config, 0)
+    policy = SubgoalRoutePolicy(agent, horizon=40)  # one route to the subgoal, 16 cells off
+    task = make_task("mujoco", config, "subgoal", "nominal", 7)
+    scripted_high_level(agent, [0])
+    cells, actions = [], []
+
+    def record(t, a, s):
+        cells.append(int(t.pos[0]))
+        actions.append(a)
+
+    play_episodes(policy, task, 1, on_step=record)
     metrics = task.metrics_of(0)
-    subgoal = int(agent.subgoals.cells[goal_index])
+    subgoal = int(agent.subgoals.cells[0])
     assert subgoal in cells, "the vehicle flew to the subgoal"
-    assert metrics["termination"] == "landed" and metrics["landed"]
+    assert metrics["termination"] == "landed" and metrics["landed"] and not metrics["crashed"]
     assert bool(task.map.landing.flat[cells[-1]])
+    # After the reset's entry (None), three actions: the route out, the route home, the descent; each route counts
+    # the cells it entered.
+    assert actions[0] is None and len(actions) == 4
+    assert actions[-1][0].shape == (ROUTE_POINTS, 4) and (actions[-1][0][:, 2] == 0).all()
+    assert metrics["steps"] > 16 + 3
+    # The planned low level reaches its subgoal on the grid copy, so both routes came from it.
+    assert policy.sources[LEARNED] == 2 and policy.sources[SHORTEST] == 0
 
 
-def test_subgoal_mode_needs_a_waypoint_task_and_a_hierarchy():
+def test_subgoal_mode_needs_a_route_task_and_a_hierarchy():
     config = task_config_for_map("urban")
     agent = build_agent("hrl", method_config("hrl", {}, 0), config, 0)
     discrete = make_task("mujoco", config, "discrete", "nominal", 0)
-    obs = discrete.reset()
-    policy = SubgoalWaypointPolicy(agent)
-    policy.begin_episodes(discrete, np.array([0]))
-    with pytest.raises(TransferError, match="action_mode='waypoint'"):
-        policy.act(obs, discrete)
+    discrete.reset()
+    policy = SubgoalRoutePolicy(agent)
+    with pytest.raises(TransferError, match="action_mode='route'"):
+        policy.begin_episodes(discrete, np.array([0]))
     with pytest.raises(TransferError, match="needs a hierarchical agent"):
-        SubgoalWaypointPolicy(build_agent("flat", method_config("flat", {}, 0), config, 0))
+        SubgoalRoutePolicy(build_agent("flat", method_config("flat", {}, 0), config, 0))

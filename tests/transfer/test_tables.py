@@ -1,6 +1,7 @@
 """The transfer tables of the tiny run: rows, columns, intervals, the paired gap and changes, and the files."""
 
 import csv
+import dataclasses
 import io
 import json
 
@@ -10,7 +11,13 @@ import pytest
 from hrgl_bench.analysis.stats import bootstrap_interval, iqm
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.transfer.jobs import SuiteJobs, TransferJob
-from hrgl_bench.transfer.tables import TRANSFER_COLUMNS, build_tables, transfer_markdown
+from hrgl_bench.transfer.tables import (
+    TRANSFER_COLUMNS,
+    build_tables,
+    job_metrics,
+    robustness_markdown,
+    transfer_markdown,
+)
 from tests.transfer.helpers import EPISODES
 
 
@@ -28,6 +35,7 @@ def test_transfer_table_rows_columns_and_intervals(report):
         gap = row.cells["gap"].point
         assert gap == pytest.approx(row.cells["coverage_mujoco"].point - row.cells["coverage_grid"].point)
         assert row.cells["flight_time"].point > 0 and row.cells["energy_kj"].point > 0
+        assert row.cells["energy_per_cell"].point > 0
 
 
 def test_robustness_table_has_every_variant(report):
@@ -87,3 +95,22 @@ def test_tables_take_the_interquartile_mean_over_seeds_as_the_suite_tables_do():
     assert row.cells["gap"] == bootstrap_interval(np.array([0.0, 0.0, 0.0, -0.8]), iqm)
     markdown = transfer_markdown(table)
     assert "| Greedy | discrete | 4 | 25.0 [" in markdown and "trims nothing" not in markdown
+
+
+def test_a_robustness_table_without_variants_says_so(report):
+    (table,) = report.tables
+    nominal_only = dataclasses.replace(table, variants=("nominal",))
+    text = robustness_markdown(nominal_only)
+    assert "Variants: ." not in text and "No robustness variant was flown (--variants none)" in text
+    assert "Variants: wind: " in robustness_markdown(table)
+
+
+def test_energy_per_covered_cell_is_the_jobs_energy_over_its_covered_cells():
+    def episode(energy: float, covered: int) -> dict:
+        return {"coverage": covered / 10, "landed": True, "crashed": False, "cral": covered / 10, "steps": 5,
+                "steps_to_0.30": -1, "flight_time": 10.0, "energy": energy, "nfz_entries": 0, "termination": "landed",
+                "covered_targets": covered}
+
+    # An episode that covers nothing still spent its 3 kJ: (1000 + 3000) J over (2 + 0) cells.
+    metrics = job_metrics([episode(1000.0, 2), episode(3000.0, 0)], 0.3, 20)
+    assert metrics["energy_per_cell"] == pytest.approx(2000.0)
