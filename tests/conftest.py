@@ -1,5 +1,9 @@
 """Fixtures for the whole suite."""
 
+# hrgl_bench first: it pins the CPU kernels (hrgl_bench/cpu_kernels.py) before numpy and torch choose theirs, as a
+# user's script must. Imported after them, the in-process jobs stop with KernelPinError on an AVX-512 machine.
+import hrgl_bench  # noqa: F401, I001
+
 import pytest
 import torch
 

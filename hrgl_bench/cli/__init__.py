@@ -2,8 +2,9 @@
 
 A command's module is imported only when that command runs (or shows its ``--help``), and its handler, named
 as ``"module:function"``, only once its arguments parsed; so ``hrgl-bench --help`` and ``hrgl-bench run --help``
-import neither torch nor MuJoCo. A command's arguments and its handler share one module unless the handler
-needs a costly import (torch): then the handler sits in ``<command>_handlers.py``.
+import neither torch nor MuJoCo (nor scipy, numba or matplotlib: ``tests/cli/test_help.py``). A command's arguments
+and its handler share one module unless the handler needs a costly import (torch, MuJoCo): then the handler sits
+in ``<command>_handlers.py``, or, for a short handler, imports it in its body.
 """
 
 from __future__ import annotations
@@ -82,7 +83,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         elif command.makes_parser:
             resolve(command.arguments)(sub)
         else:
-            resolve(command.arguments)(sub.add_parser(name, help=command.help))
+            # The help line is the description too, unless the command writes a longer one.
+            resolve(command.arguments)(sub.add_parser(name, help=command.help, description=command.help))
     return parser
 
 

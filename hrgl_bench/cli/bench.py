@@ -49,7 +49,10 @@ def _train(train: argparse.ArgumentParser) -> None:
     train.add_argument("--env-steps", type=positive_int, default=20_000,
                        help="env steps per method (default: 20000)")
     _seconds(train, "seconds of each update floor measurement, at least 1")
-    train.add_argument("--profile", default=None, metavar="METHOD", help="also profile one short run")
+    # --profile is the former name: everywhere else --profile is a training budget (smoke, quick, ...).
+    train.add_argument("--cprofile", "--profile", dest="cprofile", default=None, metavar="METHOD",
+                       help="also run cProfile over one short run of METHOD and print where its time goes "
+                            "(--profile: the former name, still accepted)")
     # Checked when training starts (a choices= list would import torch's module for --help).
     train.add_argument("--device", default="auto", metavar="DEVICE",
                        help="torch device of the learners: auto, cpu or cuda (default: %(default)s)")

@@ -49,8 +49,8 @@ def run_train(args: argparse.Namespace) -> int:
     rates = training_rates(args.methods, map_name, args.env_steps, device=args.device,
                            floor_seconds=max(args.seconds, 1.0))
     print(format_training_rates(rates))
-    if args.profile:
-        print(profile_training(args.profile, map_name))
+    if args.cprofile:
+        print(profile_training(args.cprofile, map_name))
     return EXIT_OK
 
 

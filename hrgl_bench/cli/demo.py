@@ -5,15 +5,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hrgl_bench.agents.planners import make_reference_policy
 from hrgl_bench.agents.registry import REFERENCE_POLICIES
 from hrgl_bench.cli.args import MAP_HELP, add_map_options, map_task, non_negative_int
-from hrgl_bench.envs.grid.core import GridCore
-from hrgl_bench.envs.grid.render import render_map_rgb, save_png
-from hrgl_bench.experiment.evaluate import run_episodes
 
 
 def add_arguments(demo: argparse.ArgumentParser) -> None:
+    demo.description = (
+        "Fly one episode of a classical reference policy (no training, a second or two) on a map, print its "
+        "coverage, landing, steps and milestone steps, and write a picture of the map with the trajectory.")
+    demo.epilog = "examples: hrgl-bench demo; hrgl-bench demo --map mahan --policy boustrophedon --out mahan.png"
     demo.add_argument("--map", default="urban", help=MAP_HELP + " (default: urban)")
     demo.add_argument("--policy", default=REFERENCE_POLICIES[0],
                       help=f"{', '.join(REFERENCE_POLICIES)} (default: {REFERENCE_POLICIES[0]})")
@@ -24,6 +24,12 @@ def add_arguments(demo: argparse.ArgumentParser) -> None:
 
 
 def demo_command(args: argparse.Namespace) -> int:
+    # Imported here, not above: the planners, the core and the renderer are what ``demo --help`` need not load.
+    from hrgl_bench.agents.planners import make_reference_policy
+    from hrgl_bench.envs.grid.core import GridCore
+    from hrgl_bench.envs.grid.render import render_map_rgb, save_png
+    from hrgl_bench.experiment.evaluate import run_episodes
+
     policy = make_reference_policy(args.policy, seed=args.seed)
     config = map_task(args, args.map)
     core = GridCore(config, 1, seed=args.seed)
@@ -38,7 +44,7 @@ def demo_command(args: argparse.Namespace) -> int:
     out = Path(args.out if args.out is not None else f"demo-output/{core.map.name}.png")
     image = render_map_rgb(core.map, uncovered=core.coverage.uncovered_map(0), position=core.cell_of(0),
                            trajectory=log.trajectories[0], footprint_half_size=config.sensor_half_size,
-                           title=f"{core.map.name}: {args.policy}, coverage {record['coverage']:.1%}")
+                           title=f"{core.map.name}: {args.policy}, coverage {record['coverage']:.1%}", legend=True)
     save_png(image, out)
     print(f"wrote {out}")
     return 0

@@ -4,14 +4,20 @@ from __future__ import annotations
 
 import argparse
 
-from hrgl_bench.media.inspect import format_summary, summarise_mcap
-
 
 def add_arguments(inspect: argparse.ArgumentParser) -> None:
+    inspect.description = (
+        "Summarise a rollout MCAP log (written by `render --mcap` or `transfer --mcap`): its topics and their "
+        "message counts and schemas, the duration, and the episode's final metrics. A file cut short (a killed "
+        "writer) is summarised as far as it can be read. Open the same file in Foxglove to see it.")
+    inspect.epilog = "example: hrgl-bench inspect runs/urban-quick/transfer/mcap/urban_hrgl.mcap"
     inspect.add_argument("file", help="the .mcap file")
     inspect.set_defaults(handler=inspect_command)
 
 
 def inspect_command(args: argparse.Namespace) -> int:
+    # Imported here, not above: the MCAP reader loads MuJoCo, which ``inspect --help`` does not need.
+    from hrgl_bench.media.inspect import format_summary, summarise_mcap
+
     print(format_summary(summarise_mcap(args.file)))
     return 0

@@ -48,13 +48,14 @@ def add_run(run: argparse.ArgumentParser) -> None:
     run.add_argument("--device", default="auto", metavar="DEVICE",
                      help="torch device of the learners: auto, cpu or cuda; auto uses a CUDA GPU where torch sees "
                           "one (default: %(default)s)")
-    run.add_argument("--out", type=Path, default=None, metavar="DIR",
-                     help="output directory (default: runs/<suites>-<profile>)")
+    run.add_argument("--run", "--out", dest="run", type=Path, default=None, metavar="DIR",
+                     help="the run directory it writes (default: runs/<suites>-<profile>); --out: the former name, "
+                          "still accepted")
     run.add_argument("--resume", action="store_true",
-                     help="continue the run in --out: complete jobs are kept, partial, corrupt or failed ones rerun")
+                     help="continue the run in --run: complete jobs are kept, partial, corrupt or failed ones rerun")
     run.add_argument("--executor", choices=["local", "ray"], default="local",
                      help="local process pool, or Ray: joins the cluster in RAY_ADDRESS, else starts a local "
-                          "instance; --out must be visible to every node (default: %(default)s)")
+                          "instance; --run must be visible to every node (default: %(default)s)")
     run.add_argument("--quiet", action="store_true",
                      help="plain log lines instead of the live progress display (also used when stderr is not a "
                           "terminal)")

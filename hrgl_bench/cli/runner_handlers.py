@@ -12,12 +12,19 @@ from hrgl_bench.runner import results as res
 from hrgl_bench.runner.catalog import evaluate_checkpoint, list_everything
 from hrgl_bench.runner.run import RunOptions, run_benchmark
 from hrgl_bench.runner.suites import SuiteError, UnknownNameError, find_suite, load_suite
-from hrgl_bench.transfer.cli import run_after_benchmark
+from hrgl_bench.transfer.cli import unused_run_transfer_options
+from hrgl_bench.transfer.cli_handlers import run_after_benchmark
 
 
 def run(args: argparse.Namespace) -> int:
+    unused = unused_run_transfer_options(args)
+    if unused:
+        print(f"hrgl-bench run: {', '.join(unused)} {'is' if len(unused) == 1 else 'are'} read only by the transfer "
+              "after the run; add --transfer (--video for --transfer-mcap), or leave "
+              f"{'it' if len(unused) == 1 else 'them'} out", file=sys.stderr)
+        return EXIT_USAGE
     options = RunOptions(suites=args.suite, methods=args.methods, seeds=args.seeds, profile=args.profile,
-                         workers=args.workers, out=args.out, resume=args.resume, executor=args.executor,
+                         workers=args.workers, out=args.run, resume=args.resume, executor=args.executor,
                          quiet=args.quiet, threads=args.threads, device=args.device, plots=args.plots,
                          extra_methods=tuple(args.extra_methods or ()))
     code = run_benchmark(options)
@@ -56,7 +63,8 @@ def listing(args: argparse.Namespace) -> int:
 def evaluate(args: argparse.Namespace) -> int:
     try:
         suite = load_suite(find_suite(args.suite))
-        evaluate_checkpoint(args.checkpoint, suite, args.episodes, args.seed, sys.stdout, args.json, args.method)
+        evaluate_checkpoint(args.checkpoint, suite, args.episodes, args.seed, sys.stdout, args.json, args.method,
+                            progress=sys.stderr)
     except (SuiteError, UnknownNameError, CheckpointLayoutError, FileNotFoundError, ValueError) as exc:
         print(f"hrgl-bench eval: {exc}", file=sys.stderr)
         return EXIT_USAGE

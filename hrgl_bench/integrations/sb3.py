@@ -5,8 +5,9 @@ SB3's algorithms take a ``VecEnv`` as they find it, so no other wrapper is neede
 
     from sb3_contrib import MaskablePPO
     from hrgl_bench.integrations.sb3 import GridCoverageSB3VecEnv
+    from hrgl_bench.runner.suites import suite_task
 
-    env = GridCoverageSB3VecEnv.from_suite("urban", num_envs=64, seed=0)   # exactly the suite's task
+    env = GridCoverageSB3VecEnv(64, suite_task("urban"), seed=0)   # exactly the suite's task
     MaskablePPO("MultiInputPolicy", env, n_steps=64, batch_size=1024, seed=0).learn(40_960)
 
 The ``VecEnv`` contract, as SB3's own ``DummyVecEnv`` keeps it:
@@ -30,7 +31,8 @@ it before writing to it.
 Action masks: :meth:`~GridCoverageSB3VecEnv.action_masks` is the (N, A) batch, and ``env_method("action_masks")``
 its rows, the path sb3-contrib's ``MaskablePPO`` takes. Which actions they allow is the task's ``action_mask``
 rule: every suite uses ``"return"`` (no action after which the UAV cannot get home), while ``TaskConfig``'s
-default is ``"refused"``; :meth:`~GridCoverageSB3VecEnv.from_suite` takes the suite's own task.
+default is ``"refused"``; :func:`hrgl_bench.runner.suites.suite_task` gives a suite's own task (this module sits
+below the runner and does not read suites itself).
 """
 
 from __future__ import annotations
@@ -60,26 +62,6 @@ from hrgl_bench.maps.gridmap import GridMap
 
 MASK_METHOD = "action_masks"
 """The one per-env method: sb3-contrib's name for the mask (``sb3_contrib.common.maskable.utils``)."""
-
-
-def suite_task(suite: str, seed_index: int = 0) -> TaskConfig:
-    """The training task of a suite (its name, or a path to its ``.toml``): the map's preset under the suite's
-    ``[env]``, exactly what the runner trains its methods on. ``seed_index`` matters only on a generalisation
-    suite, whose i-th seed trains on its i-th training map."""
-    from hrgl_bench.runner.suites import load_suites  # the runner imports torch and the agents: only when asked
-
-    if isinstance(seed_index, bool) or not isinstance(seed_index, int) or seed_index < 0:
-        raise ValueError(f"seed_index must be an integer >= 0, got {seed_index!r}")
-    train_task, _ = load_suites([suite])[0].tasks_for(seed_index)
-    return train_task
-
-
-def profile_num_envs(suite: str, profile: str) -> int:
-    """The number of training envs a suite's profile runs (its ``[profiles.<name>]`` ``num_envs``)."""
-    from hrgl_bench.runner.profiles import check_profile
-    from hrgl_bench.runner.suites import load_suites
-
-    return load_suites([suite])[0].profiles[check_profile(profile)].train.num_envs
 
 
 # Without the GIL (a free-threaded build) reference counts may be deferred, so no set is reused there.
@@ -147,17 +129,6 @@ class GridCoverageSB3VecEnv(VecEnv):
         self._started = time.perf_counter()  # the origin of "episode"["t"], as Monitor's
         self._buffers = ObservationSets(self.core.observer, self.num_envs)
 
-    @classmethod
-    def from_suite(cls, suite: str, num_envs: int | None = None, *, profile: str = "quick", seed_index: int = 0,
-                   seed: int | Sequence[int] | None = None, episode_metrics: bool = False,
-                   render_mode: str | None = None) -> GridCoverageSB3VecEnv:
-        """The suite's training task (:func:`suite_task`), with ``num_envs`` envs (default: what the suite's
-        ``profile`` trains with). The profile sets budgets, never the task."""
-        if num_envs is None:
-            num_envs = profile_num_envs(suite, profile)
-        return cls(num_envs, suite_task(suite, seed_index), seed=seed, episode_metrics=episode_metrics,
-                   render_mode=render_mode)
-
     # --- the VecEnv interface -----------------------------------------------------------------------------
 
     def reset(self) -> VecEnvObs:
@@ -193,16 +164,20 @@ class GridCoverageSB3VecEnv(VecEnv):
 
     def _final_infos(self, step: AutoresetStep, infos: list[dict[str, Any]]) -> None:
         """Fill the finished envs' infos: one loop over the few envs that ended, never over all N, over columns
-        turned into Python lists at once (``tolist`` runs in C; reading numpy scalars one by one would not)."""
+        turned into Python lists at once (``tolist`` runs in C; reading numpy scalars one by one would not) and
+        the last observations' rows taken as views by iterating the arrays (in C, not one index at a time)."""
         local_key, global_key, battery_key, position_key = OBS_KEYS  # named once: a dict display is fastest
-        local, glob, battery, position = (step.final_obs[key] for key in OBS_KEYS)
-        truncated = step.result.truncated.take(step.finished).tolist()  # the core's truncation excludes termination
-        returns, lengths = step.final_return.tolist(), step.final_steps.tolist()
+        final = step.final_obs
+        rows = zip(final[local_key], final[global_key], final[battery_key], final[position_key],
+                   step.result.truncated.take(step.finished).tolist(),  # the core's truncation excludes termination
+                   step.final_return.tolist(), step.final_steps.tolist(), strict=True)
         elapsed = round(time.perf_counter() - self._started, 6)
-        for j, env in enumerate(step.finished.tolist()):
-            last = {local_key: local[j], global_key: glob[j], battery_key: battery[j], position_key: position[j]}
-            infos[env] = {"terminal_observation": last, "TimeLimit.truncated": truncated[j],
-                          "episode": {"r": round(returns[j], 6), "l": lengths[j], "t": elapsed}}  # Monitor's
+        for env, (local, glob, battery, position, truncated, ret, length) in zip(step.finished.tolist(), rows,
+                                                                                  strict=True):
+            infos[env] = {"terminal_observation": {local_key: local, global_key: glob, battery_key: battery,
+                                                   position_key: position},
+                          "TimeLimit.truncated": truncated,
+                          "episode": {"r": round(ret, 6), "l": length, "t": elapsed}}  # Monitor's
         if step.final_metrics is not None:
             keys = list(step.final_metrics)
             rows = zip(*(column.tolist() for column in step.final_metrics.values()), strict=True)

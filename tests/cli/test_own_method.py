@@ -37,10 +37,10 @@ def runs(tmp_path_factory) -> Runs:
     mine, other = root / "mine", root / "other"
     # One worker process: the classes are loaded again there, from the jobs' bases, as on any run.
     proc = cli("run", "--suite", "urban", "--profile", "smoke", "--seeds", "2", "--methods", "greedy", "--method",
-               WALKER, "--method", f"lq={LINEAR}", "--workers", "1", "--quiet", "--no-plots", "--out", str(mine))
+               WALKER, "--method", f"lq={LINEAR}", "--workers", "1", "--quiet", "--no-plots", "--run", str(mine))
     assert proc.returncode == 0, proc.stderr[-3000:]
     second = cli("run", "--suite", "urban", "--profile", "smoke", "--seeds", "2", "--methods", "random", "--method",
-                 WALKER, "--workers", "0", "--quiet", "--no-plots", "--out", str(other))
+                 WALKER, "--workers", "0", "--quiet", "--no-plots", "--run", str(other))
     assert second.returncode == 0, second.stderr[-3000:]
     return Runs(mine, other, proc)
 
@@ -79,6 +79,14 @@ def test_own_methods_play_the_same_final_episodes_as_the_built_in_ones(runs):
 def test_eval_scores_a_scripted_class_and_loads_a_learner_s_checkpoint_only_with_its_class(runs):
     code, out, err = run_main("eval", "--method", WALKER, "--suite", "urban", "--episodes", "2")
     assert code == 0 and out.startswith("Nearest target (example) on urban, 2 episodes: coverage "), err
+    # Its progress on stderr, a line a tenth of the episodes (here each one), ending with all of them.
+    assert err.splitlines()[-1] == "hrgl-bench eval: Nearest target (example) on urban: 2/2 episodes", err
+    code, _, err = run_main("eval", "--method", WALKER, "--suite", "urban", "--episodes", "30")
+    counts = [int(line.rsplit(": ", 1)[1].split("/")[0]) for line in err.splitlines()
+              if line.startswith("hrgl-bench eval:")]
+    # At most one line per tenth (episodes finish in lockstep batches, so a tenth may be skipped), all of them last.
+    assert code == 0 and 5 <= len(counts) <= 10 and counts == sorted(set(counts)) and counts[-1] == 30, err
+    assert len({k // 3 for k in counts}) == len(counts)
     checkpoint = str(runs.mine / "urban" / "lq" / "seed0" / "checkpoint.pt")
     code, out, err = run_main("eval", checkpoint, "--method", LINEAR, "--suite", "urban", "--episodes", "2")
     assert code == 0 and out.startswith("lq (seed 0) on urban, 2 episodes"), err
@@ -119,7 +127,7 @@ def test_compare_refuses_runs_on_different_tasks(runs, tmp_path):
                                                                                             "max_steps = 60"))
     third = tmp_path / "third"
     code, _, err = run_main("run", "--suite", str(suites / "urban.toml"), "--profile", "smoke", "--seeds", "1",
-                            "--methods", "random", "--workers", "0", "--quiet", "--no-plots", "--out", str(third))
+                            "--methods", "random", "--workers", "0", "--quiet", "--no-plots", "--run", str(third))
     assert code == 0, err
     code, _, err = run_main("compare", str(runs.other), str(third), "--out", str(tmp_path / "x"))
     assert code == 2 and len(err.strip().splitlines()) == 1
@@ -175,3 +183,15 @@ def test_a_bad_method_through_a_fresh_interpreter_has_no_traceback():
     proc = cli("run", "--suite", "urban", "--profile", "smoke", "--method", "examples/nosuch.py:Mine")
     assert proc.returncode == 2 and proc.stderr.strip() == (
         f"hrgl-bench run: --method examples/nosuch.py:Mine: no such file {ROOT}/examples/nosuch.py")
+
+
+def test_transfer_flies_your_own_methods_beside_the_built_in_ones(runs, tmp_path):
+    import shutil
+
+    run = shutil.copytree(runs.mine, tmp_path / "mine")  # the transfer's files stay out of the shared run
+    code, out, err = run_main("transfer", "--suite", "urban", "--run", str(run), "--episodes", "1", "--variants",
+                              "none", "--workers", "1")
+    assert code == 0, err
+    labels = {line.split("|")[1].strip() for line in out.splitlines() if line.startswith("| ")}
+    # The scripted class is built again from its file, the learner loaded from its checkpoint with its class.
+    assert {"Greedy frontier", "Nearest target (example)", "Linear Q (example)"} <= labels, out

@@ -23,8 +23,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecCheckNan, VecMonito
 from hrgl_bench.envs.config import task_config_for_map  # noqa: E402
 from hrgl_bench.envs.grid.core import GridCore  # noqa: E402
 from hrgl_bench.envs.grid.env import GridCoverageEnv  # noqa: E402
-from hrgl_bench.integrations.sb3 import GridCoverageSB3VecEnv, suite_task  # noqa: E402
-from hrgl_bench.runner.suites import UnknownNameError, load_suites  # noqa: E402
+from hrgl_bench.integrations.sb3 import GridCoverageSB3VecEnv  # noqa: E402
+from hrgl_bench.runner.suites import UnknownNameError, load_suites, suite_task  # noqa: E402
 
 # Short batteries and a step cap, so a few hundred steps end episodes by landing, crash and truncation alike.
 SHORT = task_config_for_map("urban", battery_range=(5, 14), max_steps=10, action_mask="return")
@@ -164,16 +164,25 @@ def test_masks_and_sb3_wrappers():
 
 # --- the suite's task -------------------------------------------------------------------------------------
 
-def test_from_suite_faces_exactly_the_suites_task():
+def test_suite_task_is_exactly_the_task_the_runner_trains_on():
     suite = load_suites(["urban"])[0]
-    env = GridCoverageSB3VecEnv.from_suite("urban", num_envs=4, seed=0)
-    assert env.config == suite.task == suite_task("urban")
+    env = GridCoverageSB3VecEnv(4, suite_task("urban"), seed=0)
+    assert env.config == suite.task == suite.jobs("smoke", ["hrl"], seeds=1)[0].task
     assert env.config.action_mask == "return"  # every suite's rule, not TaskConfig's default "refused"
-    assert GridCoverageSB3VecEnv.from_suite("urban", profile="smoke").num_envs == suite.profiles["smoke"].train.num_envs
+    generalisation = load_suites(["generalisation"])[0]
+    assert suite_task("generalisation", 1) == generalisation.tasks_for(1)[0] != suite_task("generalisation", 0)
     with pytest.raises(UnknownNameError, match="unknown suite 'atlantis'"):
-        GridCoverageSB3VecEnv.from_suite("atlantis", 4)
-    with pytest.raises(ValueError, match="unknown profile 'huge'"):
-        GridCoverageSB3VecEnv.from_suite("urban", profile="huge")
+        suite_task("atlantis")
+    with pytest.raises(ValueError, match="seed_index must be an integer >= 0, got -1"):
+        suite_task("urban", -1)
+
+
+def test_the_adapter_sits_below_the_runner():
+    # The runner imports the agents, and the sb3 agent this adapter: importing the runner from here closed a circle.
+    script = ("import sys, hrgl_bench.integrations.sb3\n"
+              "print(any(m.startswith('hrgl_bench.runner') for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip() == "False"
 
 
 # --- bad input ----------------------------------------------------------------------------------------------
@@ -216,7 +225,7 @@ SMALL_NET = {"net_arch": [32]}
 
 
 def test_dqn_trains_on_64_envs_through_the_adapter_alone():
-    env = GridCoverageSB3VecEnv.from_suite("urban", num_envs=64)
+    env = GridCoverageSB3VecEnv(64, suite_task("urban"))
     model = DQN("MultiInputPolicy", env, buffer_size=20_000, learning_starts=1_024, batch_size=32, train_freq=1,
                 gradient_steps=1, target_update_interval=500, policy_kwargs=SMALL_NET, seed=0, device="cpu")
     assert model.get_env() is env  # no wrapper added
@@ -227,7 +236,7 @@ def test_dqn_trains_on_64_envs_through_the_adapter_alone():
 
 
 def test_maskable_ppo_trains_on_64_envs_through_the_adapter_alone():
-    env = GridCoverageSB3VecEnv.from_suite("urban", num_envs=64)
+    env = GridCoverageSB3VecEnv(64, suite_task("urban"))
     model = MaskablePPO("MultiInputPolicy", env, n_steps=32, batch_size=512, n_epochs=2, policy_kwargs=SMALL_NET,
                         seed=0, device="cpu")
     assert model.get_env() is env

@@ -66,7 +66,7 @@ def _run_job(tmp_path: Path, name: str, kernels: str, machine: dict[str, str]) -
     out = tmp_path / name
     done = subprocess.run(
         [sys.executable, "-m", "hrgl_bench.cli", "run", "--suite", str(tmp_path / "pin.toml"), "--profile", "smoke",
-         "--workers", "0", "--quiet", "--no-plots", "--out", str(out)],
+         "--workers", "0", "--quiet", "--no-plots", "--run", str(out)],
         env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     (episodes,) = out.glob("*/flat/seed0/episodes.csv")
