@@ -3,8 +3,8 @@
 A command's module is imported only when that command runs (or shows its ``--help``), and its handler, named
 as ``"module:function"``, only once its arguments parsed; so ``hrgl-bench --help`` and ``hrgl-bench run --help``
 import neither torch nor MuJoCo (nor scipy, numba or matplotlib: ``tests/cli/test_help.py``). A command's arguments
-and its handler share one module unless the handler needs a costly import (torch, MuJoCo): then the handler sits
-in ``<command>_handlers.py``, or, for a short handler, imports it in its body.
+and its handler share one module unless the handler needs a costly import (torch, MuJoCo, scipy, matplotlib):
+then the handler sits in ``<command>_handlers.py`` and imports at its top, like every module of the package.
 """
 
 from __future__ import annotations

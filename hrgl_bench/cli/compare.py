@@ -1,16 +1,15 @@
 """``hrgl-bench compare RUN_A RUN_B``: several runs' rows of one suite in one table and one plot.
 
-Its arguments import nothing costly (``--help`` stays cheap); the handler imports the analysis once they parsed.
+Its arguments import nothing costly (``--help`` stays cheap); the handler, in :mod:`hrgl_bench.cli.compare_handlers`,
+loads the analysis once they parsed.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from hrgl_bench.cli.args import comma_list
-from hrgl_bench.exit_codes import EXIT_OK
 
 
 def add_arguments(compare: argparse.ArgumentParser) -> None:
@@ -27,17 +26,4 @@ def add_arguments(compare: argparse.ArgumentParser) -> None:
     compare.add_argument("--out", type=Path, default=None, metavar="DIR",
                          help="where the tables and the plot go (default: runs/compare/<A>-vs-<B>)")
     compare.add_argument("--no-plots", dest="plots", action="store_false", help="skip the PNG plot")
-    compare.set_defaults(handler=compare_runs)
-
-
-def compare_runs(args: argparse.Namespace) -> int:
-    from hrgl_bench.analysis.compare import compare_runs, comparison_markdown, default_out, write_comparison
-
-    comparisons = compare_runs(list(args.runs), list(args.labels) if args.labels else None,
-                               list(args.suite) if args.suite else None)
-    out = args.out or default_out([side.label for side in comparisons[0].sides])
-    files = write_comparison(comparisons, out, plots=args.plots)
-    for comparison in comparisons:
-        print(comparison_markdown(comparison))
-    print(f"hrgl-bench compare: wrote {len(files)} files under {out}", file=sys.stderr)
-    return EXIT_OK
+    compare.set_defaults(handler="hrgl_bench.cli.compare_handlers:compare_command")

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from hrgl_bench.agents.registry import REFERENCE_POLICIES
-from hrgl_bench.cli.args import MAP_HELP, add_map_options, map_task, non_negative_int
+from hrgl_bench.cli.args import MAP_HELP, add_map_options, non_negative_int
 
 
 def add_arguments(demo: argparse.ArgumentParser) -> None:
@@ -20,31 +19,4 @@ def add_arguments(demo: argparse.ArgumentParser) -> None:
     demo.add_argument("--seed", type=non_negative_int, default=0, help="episode seed (default: 0)")
     demo.add_argument("--out", default=None, help="PNG to write (default: demo-output/<map name>.png)")
     add_map_options(demo)
-    demo.set_defaults(handler=demo_command)
-
-
-def demo_command(args: argparse.Namespace) -> int:
-    # Imported here, not above: the planners, the core and the renderer are what ``demo --help`` need not load.
-    from hrgl_bench.agents.planners import make_reference_policy
-    from hrgl_bench.envs.grid.core import GridCore
-    from hrgl_bench.envs.grid.render import render_map_rgb, save_png
-    from hrgl_bench.experiment.evaluate import run_episodes
-
-    policy = make_reference_policy(args.policy, seed=args.seed)
-    config = map_task(args, args.map)
-    core = GridCore(config, 1, seed=args.seed)
-    log = run_episodes(policy, core, 1, record_trajectories=True)
-    record = log.records[0]
-    print(f"map {core.map.name} {core.map.shape[0]}x{core.map.shape[1]}, policy {args.policy}, seed {args.seed}")
-    print(f"coverage {record['coverage']:.1%}  landed {bool(record['landed'])}  steps {int(record['steps'])}  "
-          f"battery left {int(record['battery'])}  safety activations {int(record['safety_activations'])}")
-    for key in (k for k in record if k.startswith("steps_to_")):
-        step = int(record[key])
-        print(f"{key.replace('steps_to_', 'steps to ')}: {step if step >= 0 else 'not reached'}")
-    out = Path(args.out if args.out is not None else f"demo-output/{core.map.name}.png")
-    image = render_map_rgb(core.map, uncovered=core.coverage.uncovered_map(0), position=core.cell_of(0),
-                           trajectory=log.trajectories[0], footprint_half_size=config.sensor_half_size,
-                           title=f"{core.map.name}: {args.policy}, coverage {record['coverage']:.1%}", legend=True)
-    save_png(image, out)
-    print(f"wrote {out}")
-    return 0
+    demo.set_defaults(handler="hrgl_bench.cli.demo_handlers:demo_command")

@@ -12,12 +12,4 @@ def add_arguments(inspect: argparse.ArgumentParser) -> None:
         "writer) is summarised as far as it can be read. Open the same file in Foxglove to see it.")
     inspect.epilog = "example: hrgl-bench inspect runs/urban-quick/transfer/mcap/urban_hrgl.mcap"
     inspect.add_argument("file", help="the .mcap file")
-    inspect.set_defaults(handler=inspect_command)
-
-
-def inspect_command(args: argparse.Namespace) -> int:
-    # Imported here, not above: the MCAP reader loads MuJoCo, which ``inspect --help`` does not need.
-    from hrgl_bench.media.inspect import format_summary, summarise_mcap
-
-    print(format_summary(summarise_mcap(args.file)))
-    return 0
+    inspect.set_defaults(handler="hrgl_bench.cli.inspect_handlers:inspect_command")
