@@ -75,6 +75,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import importlib
+import importlib.metadata
 import importlib.util
 import inspect
 import re
@@ -96,9 +97,9 @@ from hrgl_bench.agents.registry import (
     register_method,
     registered_spec,
 )
+from hrgl_bench.checkpoint import write_checkpoint
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
-from hrgl_bench.storage import write_checkpoint
 from hrgl_bench.typed import ConfigError, dataclass_from_dict
 
 ENTRY_POINT_GROUP = "hrgl_bench.methods"
@@ -195,9 +196,7 @@ def canonical_target(target: str, relative_to: Path | None = None) -> str:
 
 def entry_points() -> dict[str, str]:
     """The installed ``hrgl_bench.methods`` entry points: name -> ``module:Class``."""
-    from importlib.metadata import entry_points as installed
-
-    return {ep.name: ep.value for ep in installed(group=ENTRY_POINT_GROUP)}
+    return {ep.name: ep.value for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
 
 
 # --- importing and checking a class -----------------------------------------------------------------------------

@@ -21,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from hrgl_bench.agents.registry import COLOURS
+from hrgl_bench.analysis import plots
+from hrgl_bench.analysis.plots import plt
 from hrgl_bench.analysis.report import STATISTIC, markdown_table
 from hrgl_bench.analysis.report import metric_cell as cell_text  # the report's own format: numbers read alike
 from hrgl_bench.analysis.runs import RunResults, SuiteResults, load_run
@@ -244,9 +246,6 @@ def _colour_of(c: SuiteComparison, row: ComparedRow, index: int) -> str:
 
 def plot_comparison(c: SuiteComparison, path: Path) -> Path:
     """Final coverage and steps to the milestone of every row, IQM with its 95% interval: one marker per run."""
-    from hrgl_bench.analysis import plots  # lazy: matplotlib costs a second at import; plots sets its backend
-
-    plt = plots.plt
 
     rows = [r for r in c.rows if r.row.seeds]
     panels = [m for m in c.metrics if m.key == "coverage"] + [m for m in c.metrics if m.key.startswith("steps_to")]

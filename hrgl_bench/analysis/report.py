@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hrgl_bench.analysis.plots import plot_suite
 from hrgl_bench.analysis.runs import load_run
 from hrgl_bench.analysis.tables import (
     MIN_TRIMMED_RUNS,
@@ -242,8 +243,6 @@ def write_report(out: Path, suites: list[str] | None = None, *, plots: bool = Tr
         write_or_raise(lambda: atomic_write_text(path, markdown), out)
         files.append(path)
     if plots:
-        from hrgl_bench.analysis.plots import plot_suite  # lazy: matplotlib costs a second at import
-
         for name, suite in run.suites.items():
             write_or_raise(lambda s=suite, n=name: files.extend(plot_suite(s, out / PLOTS_DIR / n)), out)
     return ReportOutput(markdown, files, tables)

@@ -22,6 +22,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
 
 from hrgl_bench.envs.quadrotor.scene import merge_obstacle_rectangles
 from hrgl_bench.gl import default_headless_gl
@@ -196,8 +197,6 @@ def legend_entries(target_rgba: Sequence[float], covered_rgba: Sequence[float]) 
 
 def legend_strip(width: int, entries: Sequence[tuple[str, Sequence[float]]], height: int = LEGEND_HEIGHT) -> Frame:
     """A ``(height, width, 3)`` strip: a swatch and a label per entry, left to right (cut at the right edge)."""
-    from PIL import Image, ImageDraw, ImageFont
-
     img = Image.new("RGB", (int(width), int(height)), (24, 24, 24))
     draw, font = ImageDraw.Draw(img), ImageFont.load_default()
     x, side = 4, max(4, height - 8)
