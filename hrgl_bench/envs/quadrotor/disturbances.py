@@ -51,7 +51,6 @@ from typing import TYPE_CHECKING, ClassVar, Protocol
 import numpy as np
 
 if TYPE_CHECKING:
-    import mujoco
 
     from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask
 
@@ -185,15 +184,6 @@ def _vehicle_bodies(task: QuadrotorCoverageTask) -> np.ndarray:
     return np.flatnonzero(model.body_rootid == root)
 
 
-def _refresh_constants(model: mujoco.MjModel) -> None:
-    # Derived model constants (subtree masses, inverse weights the contact solver uses) follow the change; a
-    # scratch MjData takes the computation, so the task's own state is untouched. MuJoCo is imported here so the
-    # variant names can be listed (the command line's help) without loading it.
-    import mujoco
-
-    mujoco.mj_setConst(model, mujoco.MjData(model))
-
-
 @dataclass(frozen=True)
 class MassScale:
     """The vehicle's mass and inertia are ``factor`` times what its controller assumes."""
@@ -211,7 +201,7 @@ class MassScale:
         bodies = _vehicle_bodies(task)
         task.model.body_mass[bodies] *= self.factor
         task.model.body_inertia[bodies] *= self.factor
-        _refresh_constants(task.model)
+        task.refresh_model_constants()
 
 
 @dataclass(frozen=True)
@@ -230,7 +220,7 @@ class ThrustScale:
     def attach(self, task: QuadrotorCoverageTask, rng: np.random.Generator) -> None:
         rotors = task.follower.binding.actuator_ids
         task.model.actuator_gear[rotors] *= self.factor
-        _refresh_constants(task.model)
+        task.refresh_model_constants()
 
 
 @dataclass(frozen=True)

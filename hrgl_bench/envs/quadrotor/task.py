@@ -155,13 +155,12 @@ class QuadrotorCoverageTask(CoverageTask):
         self._rings_scale = self.camera.rings_scale()
 
     def _set_loop_limits(self) -> None:
-        quad = self.quad
+        quad, tick = self.quad, self.tick
         self._loop.set_limits(
-            self.world, self.frame, joules_per_tick=(self.energy.base_power * self.tick,
-                                                     self.energy.rotor_coef * self.tick),
+            self.world, self.frame, joules_per_tick=(self.energy.base_power * tick, self.energy.rotor_coef * tick),
             unit_energy=self.unit_energy, rings_scale=self._rings_scale, max_rings=self.sensor.max_rings,
             arrival=(quad.arrival_tolerance, quad.arrival_speed), near_ground=quad.vehicle.rest_height + NEAR_GROUND,
-            tick_seconds=self.tick)
+            tick_seconds=tick)
 
     # --- spaces ---------------------------------------------------------------------------------------
 
@@ -197,6 +196,10 @@ class QuadrotorCoverageTask(CoverageTask):
         self._sense_position()
         return self.observe() if observe else None
 
+    def refresh_model_constants(self) -> None:
+        """The model's derived constants (subtree masses, solver weights) again, after a disturbance changed it."""
+        mujoco.mj_setConst(self.model, mujoco.MjData(self.model))
+
     def _place_vehicle(self, row: int, col: int) -> None:
         mujoco.mj_resetData(self.model, self.data)
         x, y = self.frame.cell_to_xy(row, col)
@@ -205,12 +208,9 @@ class QuadrotorCoverageTask(CoverageTask):
         mujoco.mj_forward(self.model, self.data)
         self.follower.reset()
         self._nav_target = tuple(self._xyz.tolist())
-        self._start_cell = (row, col)
-        self._cell = (row, col)
+        self._start_cell = self._cell = (row, col)
         self._rings = self._rings_at(self.quad.altitude)
-        self._armed = False
-        self._landing = False
-        self._in_nfz = False
+        self._armed = self._landing = self._in_nfz = False
         self._step_reward = 0.0
         self._vehicle_state = self._read_vehicle_state()
 
