@@ -21,12 +21,13 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hrgl_bench import storage
+from hrgl_bench import checkpoint
+from hrgl_bench.checkpoint import read_checkpoint, write_checkpoint
 from hrgl_bench.envs.actions import check_discrete_action, check_discrete_actions
 from hrgl_bench.envs.config import TaskConfig, TaskConfigError
 from hrgl_bench.envs.grid.env import GridCoverageEnv, GridCoverageVectorEnv
 from hrgl_bench.runner.suites import SuiteError, load_suite
-from hrgl_bench.storage import CheckpointError, read_checkpoint, write_checkpoint
+from hrgl_bench.storage import CheckpointError
 
 ROOT = Path(__file__).resolve().parents[1]
 DTYPES = [np.dtype(c) for c in np.typecodes["AllInteger"] + np.typecodes["Float"]]
@@ -287,7 +288,7 @@ def test_fuzz_corrupted_checkpoint_structure(checkpoint_bytes, tmp_path_factory,
     text = json.dumps(meta)
     # A correct checksum, as a forger would write: the structure checks behind it are what is fuzzed here.
     document = {"container": "hrgl-bench-checkpoint", "version": 2, "kind": "fuzz", "meta": text,
-                "tensors": tensors, "sha256": storage._digest(text, tensors)}
+                "tensors": tensors, "sha256": checkpoint._digest(text, tensors)}
     path = tmp_path_factory.mktemp("bad") / "c.pt"
     torch.save(document, path)
     if not refused("checkpoint structure", read_checkpoint, path, "fuzz", errors=(CheckpointError,)):

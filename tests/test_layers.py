@@ -15,7 +15,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "hrgl_bench"
 
 LAYERS = (
     ("cpu_kernels", "typed", "seeding", "exit_codes", "gl", "storage", "assets"),
-    ("compute",),         # torch's set-up, over the kernel pin
+    ("compute", "checkpoint"),  # torch's set-up, over the kernel pin; the one agent format, over torch
     ("maps",),
     ("envs",),
     ("hrgl_bench",),      # the package itself: it pins the kernels and registers the envs

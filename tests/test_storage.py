@@ -13,17 +13,12 @@ import numpy as np
 import pytest
 import torch
 
-from hrgl_bench import storage
+from hrgl_bench import checkpoint
 from hrgl_bench.agents.factory import build_agent, method_config
+from hrgl_bench.checkpoint import read_checkpoint, write_checkpoint
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.experiment.job import JobSpec, load_agent, save_agent
-from hrgl_bench.storage import (
-    CheckpointError,
-    atomic_write,
-    atomic_write_json,
-    read_checkpoint,
-    write_checkpoint,
-)
+from hrgl_bench.storage import CheckpointError, atomic_write, atomic_write_json
 
 
 class Payload:
@@ -143,7 +138,7 @@ def test_damaged_checkpoints_give_one_line_naming_the_file(tmp_path):
     }
     def forged(doc: dict) -> dict:
         """``doc`` with a checksum that matches it, as a careful forger writes: the checks behind it are tested."""
-        return {**doc, "sha256": storage._digest(doc["meta"], doc["tensors"])}
+        return {**doc, "sha256": checkpoint._digest(doc["meta"], doc["tensors"])}
 
     variants = {
         "foreign": ({"weights": torch.zeros(2)}, "not an hrgl-bench checkpoint"),

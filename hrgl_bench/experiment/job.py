@@ -21,6 +21,7 @@ from hrgl_bench.agents.external import method_spec
 from hrgl_bench.agents.factory import build_agent, method_config
 from hrgl_bench.agents.hierarchy.pretrain import pretrained_low_level
 from hrgl_bench.agents.registry import HIERARCHICAL, registered_spec
+from hrgl_bench.checkpoint import read_checkpoint, write_checkpoint
 from hrgl_bench.compute import resolve_device
 from hrgl_bench.envs.config import RewardConfig, TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
@@ -29,7 +30,7 @@ from hrgl_bench.experiment.budget import FINAL_EPISODES, TrainConfig
 from hrgl_bench.experiment.evaluate import read_diagnostics, run_episodes, summarise
 from hrgl_bench.experiment.train import CurvePoint, PretrainProgress, pretrain_low_level, train, train_sb3
 from hrgl_bench.seeding import stream
-from hrgl_bench.storage import CheckpointError, read_checkpoint, verify_checkpoint, write_checkpoint
+from hrgl_bench.storage import CheckpointError, verify_checkpoint
 
 CHECKPOINT_KIND = "agent"
 
@@ -159,7 +160,7 @@ def _layout(task: TaskConfig) -> dict[str, Any]:
 
 
 def save_agent(path: Path, agent, spec: JobSpec) -> Path:
-    """Write the agent's checkpoint (hrgl_bench/storage.py's format: tensors and JSON, nothing executable)."""
+    """Write the agent's checkpoint (hrgl_bench/checkpoint.py's format: tensors and JSON, nothing executable)."""
     payload = {"base": spec.base, "method": spec.method, "params": spec.params, "seed": spec.seed,
                "task": task_to_dict(spec.task), "layout": _layout(spec.task), "state": agent.state_dict()}
     return write_checkpoint(path, CHECKPOINT_KIND, payload)

@@ -99,7 +99,7 @@ def test_a_config_dataclass_takes_the_params_key_by_key():
 
 
 def test_a_learner_checkpoint_round_trips(tmp_path):
-    from hrgl_bench.storage import read_checkpoint, write_checkpoint
+    from hrgl_bench.checkpoint import read_checkpoint, write_checkpoint
 
     agent = build_agent(LINEAR, method_config(LINEAR, {}, 0), TINY_TASK, 0, core=tiny_core(2))
     agent.weights[:] = np.arange(agent.weights.size).reshape(agent.weights.shape)

@@ -20,8 +20,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from hrgl_bench.checkpoint import read_checkpoint, write_checkpoint
 from hrgl_bench.envs.config import TaskConfig
-from hrgl_bench.storage import CheckpointError, read_checkpoint, write_checkpoint
+from hrgl_bench.storage import CheckpointError
 
 PRETRAIN_SEED = 0
 """The pretraining's own seed: one shared low level per suite run, whatever the jobs' seeds."""
