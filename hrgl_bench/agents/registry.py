@@ -53,6 +53,8 @@ class MethodSpec:
     """External: where the class lives, ``"path/to/file.py:Class"`` (an absolute path) or ``"module:Class"``."""
     trains: bool = False
     """External: the class learns (it has ``observe`` and ``update``), so its jobs train it before scoring it."""
+    ceiling: bool = False
+    """Reference: a classical planner; the best of them in a table is marked as the reference ceiling."""
 
     @property
     def learns(self) -> bool:
@@ -71,18 +73,24 @@ METHODS: dict[str, MethodSpec] = {m.name: m for m in (
     MethodSpec("sb3", "MaskablePPO (SB3)", "sb3-contrib's MaskablePPO through the SB3 adapter, one configuration "
                "for every suite (reference; the sb3 extra)", "teal", "sb3"),
     MethodSpec("greedy", "Greedy frontier", "classical planner: fly to the cell that sees the most uncovered targets "
-               "per step of travel, land before the battery runs out (reference)", "tab:brown", "reference"),
+               "per step of travel, land before the battery runs out (reference)", "tab:brown", "reference",
+               ceiling=True),
     MethodSpec("boustrophedon", "Boustrophedon", "classical lawnmower sweep with a return to land (reference)",
-               "tab:gray", "reference"),
+               "tab:gray", "reference", ceiling=True),
     MethodSpec("random", "Random", "uniformly random actions (floor reference)", "tab:olive", "reference"),
 )}
 
 METHOD_BASES: tuple[str, ...] = tuple(METHODS)
 HIERARCHICAL: tuple[str, ...] = tuple(n for n, m in METHODS.items() if m.kind == "hierarchical")
+BASELINE_HIERARCHY: str = next(n for n in HIERARCHICAL if not (METHODS[n].adjacency or METHODS[n].landmarks))
+"""The hierarchy with neither addition (HRL): the shared low level pretrains as it, and a suite's shared
+``[hierarchy]`` table is checked as its config."""
 LEARNED: tuple[str, ...] = tuple(n for n, m in METHODS.items() if m.learns)
 DDQN: tuple[str, ...] = tuple(n for n, m in METHODS.items() if m.kind in ("hierarchical", "learned"))
 """The methods built on the benchmark's Double DQN: the suites' ``[learner]`` table configures them (not sb3)."""
 REFERENCE_POLICIES: tuple[str, ...] = tuple(n for n, m in METHODS.items() if m.kind == "reference")
+CEILINGS: tuple[str, ...] = tuple(n for n, m in METHODS.items() if m.ceiling)
+"""The classical planners, whose best row in a table is the reference ceiling."""
 LABELS: dict[str, str] = {n: m.label for n, m in METHODS.items()}
 COLOURS: dict[str, str] = {n: m.colour for n, m in METHODS.items()}
 DESCRIPTIONS: dict[str, str] = {n: m.description for n, m in METHODS.items()}

@@ -12,13 +12,13 @@ from typing import Any
 import numpy as np
 
 from hrgl_bench.agents.hierarchy.diagnostics import DISTANCE_BANDS, band_key, band_title
+from hrgl_bench.agents.registry import CEILINGS
 from hrgl_bench.analysis.runs import JobRecord, RunResults, SuiteResults
 from hrgl_bench.analysis.stats import TRIM, Interval, bootstrap_interval, iqm
 from hrgl_bench.cpu_kernels import MachineRecord
 from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.experiment.evaluate import arrival_key
 
-CLASSICAL = ("greedy", "boustrophedon")
 MIN_TRIMMED_RUNS = int(np.ceil(1 / TRIM))
 """Seeds the interquartile mean needs before it trims a run from each end (4: floor(0.25 n) >= 1)."""
 
@@ -200,7 +200,7 @@ def separated_pairs(rows: list[MethodRow], key: str = "coverage") -> list[tuple[
 
 
 def _mark_ceiling(rows: list[MethodRow]) -> None:
-    classical = [r for r in rows if r.base in CLASSICAL and r.seeds]
+    classical = [r for r in rows if r.base in CEILINGS and r.seeds]
     if classical:
         best = max(classical, key=lambda r: r.metrics["coverage"].interval.point)
         best.ceiling = True

@@ -13,6 +13,7 @@ import numpy as np
 from hrgl_bench.agents.base import GridState
 from hrgl_bench.agents.factory import build_agent
 from hrgl_bench.agents.hierarchy.pretrain import PRETRAIN_ENVS, PRETRAIN_SEED
+from hrgl_bench.agents.registry import BASELINE_HIERARCHY
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore, StepResult
 from hrgl_bench.experiment.budget import TrainConfig
@@ -114,10 +115,10 @@ def pretrain_low_level(task: TaskConfig, config, on_progress: PretrainProgress |
     :mod:`hrgl_bench.agents.hierarchy.pretrain`); returns its weights (online and target networks and the
     optimiser state) and counters. ``on_progress`` hears of it :data:`PRETRAIN_REPORTS` times, and at the end."""
     steps = config.pretrain_low_steps
-    own = dataclasses.replace(config, method="hrl", seed=PRETRAIN_SEED, random_subgoal_steps=steps + 1,
+    own = dataclasses.replace(config, method=BASELINE_HIERARCHY, seed=PRETRAIN_SEED, random_subgoal_steps=steps + 1,
                               pretrain_low_steps=0)
     core = GridCore(task, PRETRAIN_ENVS, seed=stream(PRETRAIN_SEED, "pretrain"))
-    agent = build_agent("hrl", own, task, PRETRAIN_SEED, core=core)
+    agent = build_agent(BASELINE_HIERARCHY, own, task, PRETRAIN_SEED, core=core)
     done_steps, every = 0, max(core.num_envs, steps // PRETRAIN_REPORTS)
     if steps > 0:
         for event in rollout(agent, core, explore=True, copy_obs=True):

@@ -244,7 +244,7 @@ def resolved_params(base: str, learner: dict[str, Any], hierarchy: dict[str, Any
     if base not in DDQN:  # the references, sb3 (its own SB3Config) and external methods take their own params only
         return copy.deepcopy(own)
     shared_learner = deep_merge(learner, budget.learner)
-    if base == "flat":
+    if base not in HIERARCHICAL:  # the flat DDQN: one learner, no levels
         return deep_merge(shared_learner, own)
     own_defaults = {name: {key: list(v) if isinstance(v, tuple) else v for key, v in LEVEL_DEFAULTS[name].items()}
                     for name in ("high", "low")}

@@ -33,7 +33,7 @@ from hrgl_bench.agents.dqn.learner import DQNConfig
 from hrgl_bench.agents.external import ExternalMethodError, canonical_target, is_target, method_spec
 from hrgl_bench.agents.factory import method_config
 from hrgl_bench.agents.hierarchy.config import HierarchyConfig
-from hrgl_bench.agents.registry import HIERARCHICAL, LABELS, UnknownMethodError
+from hrgl_bench.agents.registry import BASELINE_HIERARCHY, HIERARCHICAL, LABELS, UnknownMethodError
 from hrgl_bench.envs.config import TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.experiment.budget import TrainConfig
@@ -356,7 +356,7 @@ def _hierarchy(check: _Checker, data: dict[str, Any], prefix: str, table: dict[s
     if "subgoal_horizon" in table:
         raise check.error(f"{prefix}.subgoal_horizon", "k is set once per suite, in [env].subgoal_horizon")
     _no_runner_keys(check, table, prefix)
-    _validate_params(check, "hrl", table, prefix)
+    _validate_params(check, BASELINE_HIERARCHY, table, prefix)
     return table
 
 

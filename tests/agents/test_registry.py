@@ -9,6 +9,8 @@ from hrgl_bench.agents.base import LearningAgent, Policy
 from hrgl_bench.agents.factory import KINDS, build_agent, method_config
 from hrgl_bench.agents.planners import make_reference_policy
 from hrgl_bench.agents.registry import (
+    BASELINE_HIERARCHY,
+    CEILINGS,
     COLOURS,
     DDQN,
     HIERARCHICAL,
@@ -52,6 +54,9 @@ def test_the_registry_s_facts_are_consistent():
         (False, False), (True, False), (True, True)]
     assert not any(m.adjacency or m.landmarks for m in METHODS.values() if m.kind != "hierarchical")
     assert {m.kind for m in METHODS.values() if m.learns} == set(KINDS)
+    # The paper's baseline (HRL, neither addition) pretrains the shared low level; the classical planners, not the
+    # random floor, make the tables' reference ceiling.
+    assert BASELINE_HIERARCHY == "hrl" and CEILINGS == ("greedy", "boustrophedon")
 
 
 def test_unknown_methods_and_reference_parameters_are_refused():

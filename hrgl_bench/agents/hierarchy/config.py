@@ -11,7 +11,7 @@ from typing import Any, Literal
 
 from hrgl_bench.agents.dqn.learner import DQNConfig
 from hrgl_bench.agents.hierarchy.adjacency import AdjacencyConfig
-from hrgl_bench.agents.registry import HIERARCHICAL, METHODS
+from hrgl_bench.agents.registry import BASELINE_HIERARCHY, HIERARCHICAL, METHODS
 from hrgl_bench.typed import check_fields
 
 LEVEL_DEFAULTS: dict[str, dict[str, Any]] = {
@@ -72,9 +72,9 @@ class LandmarkConfig:
 class HierarchyConfig:
     """One hierarchical method's hyper-parameters; the suite sets the shared ones once for all methods."""
 
-    method: str = "hrl"
-    """A hierarchical method of the registry: 'hrl' (baseline), 'achmp' (adds the adjacency loss) or 'hrgl' (adds
-    landmarks and the landmark loss)."""
+    method: str = BASELINE_HIERARCHY
+    """A hierarchical method of the registry (:data:`~hrgl_bench.agents.registry.HIERARCHICAL`): 'hrl' (the
+    baseline, the default), 'achmp' (adds the adjacency loss) or 'hrgl' (adds landmarks and the landmark loss)."""
     subgoal_horizon: int = 10
     """k: low-level steps per high-level decision at most."""
     arrival_bonus: float = 1.0
