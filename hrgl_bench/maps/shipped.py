@@ -22,12 +22,7 @@ from hrgl_bench.maps.gridmap import PRESET_KEYS, MapError, parse_grid_text, read
 _ASSETS = resources.files("hrgl_bench.assets").joinpath("maps")
 
 
-def discover_maps(directory: Traversable | Path) -> dict[str, dict]:
-    """``{name: presets}`` of every ``*.txt`` map in ``directory``, smallest map first."""
-    return {name: presets for name, (presets, _) in _discover(directory).items()}
-
-
-def _discover(directory: Traversable | Path) -> dict[str, tuple[dict, tuple[int, int]]]:
+def discover_maps(directory: Traversable | Path) -> dict[str, tuple[dict, tuple[int, int]]]:
     """``{name: (presets, (H, W))}`` of every ``*.txt`` map in ``directory``, smallest map first."""
     found = []
     for entry in directory.iterdir():
@@ -43,7 +38,7 @@ def _discover(directory: Traversable | Path) -> dict[str, tuple[dict, tuple[int,
     return {name: (presets, shape) for _, name, presets, shape in sorted(found, key=lambda item: item[:2])}
 
 
-_SHIPPED = _discover(_ASSETS)
+_SHIPPED = discover_maps(_ASSETS)
 MAP_PRESETS: dict[str, dict] = {name: presets for name, (presets, _) in _SHIPPED.items()}
 """Per shipped map, the :class:`~hrgl_bench.envs.config.TaskConfig` fields its header presets."""
 MAP_SHAPES: dict[str, tuple[int, int]] = {name: shape for name, (_, shape) in _SHIPPED.items()}

@@ -428,7 +428,7 @@ def test_a_map_file_dropped_in_is_discovered_in_size_order(tmp_path: Path) -> No
     write_map(tmp_path, "not a map", "notes.md")
     found = discover_maps(tmp_path)
     assert list(found) == ["small", "big"]
-    assert found["small"] == {"global_pool": 1, "battery_range": (10, 20)}
+    assert found["small"] == ({"global_pool": 1, "battery_range": (10, 20)}, (1, 2))
 
 
 def test_a_shipped_map_must_give_its_presets(tmp_path: Path) -> None:
