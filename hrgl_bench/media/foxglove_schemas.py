@@ -58,10 +58,6 @@ def official_schema_text(name: str) -> str:
     return files("hrgl_bench.media").joinpath("foxglove", official_file(name)).read_text(encoding="utf-8")
 
 
-def _number(description: str) -> Schema:
-    return {"type": "number", "description": description}
-
-
 def _integer(description: str, minimum: int | None = 0) -> Schema:
     out: Schema = {"type": "integer", "description": description}
     if minimum is not None:
