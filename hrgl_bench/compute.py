@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import torch
 
-from hrgl_bench.cpu_kernels import check_kernels, kernel_choice
-from hrgl_bench.cpu_kernels import machine_record as cpu_machine_record
+from hrgl_bench.cpu_kernels import kernel_choice
+from hrgl_bench.machine import check_kernels
+from hrgl_bench.machine import machine_record as cpu_machine_record
 
 DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda")
 

@@ -15,6 +15,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "hrgl_bench"
 
 LAYERS = (
     ("cpu_kernels", "typed", "seeding", "exit_codes", "gl", "storage", "assets"),
+    ("machine",),  # the pin's check and the machine record: numpy, over the pin
     ("compute", "checkpoint"),  # torch's set-up, over the kernel pin; the one agent format, over torch
     ("maps",),
     ("envs",),

@@ -15,9 +15,9 @@ from hrgl_bench.agents.hierarchy.diagnostics import DISTANCE_BANDS, band_key, ba
 from hrgl_bench.agents.registry import CEILINGS
 from hrgl_bench.analysis.runs import JobRecord, RunResults, SuiteResults
 from hrgl_bench.analysis.stats import TRIM, Interval, bootstrap_interval, iqm
-from hrgl_bench.cpu_kernels import MachineRecord
 from hrgl_bench.envs.task import milestone_key
 from hrgl_bench.experiment.evaluate import arrival_key
+from hrgl_bench.machine import MachineRecord
 
 MIN_TRIMMED_RUNS = int(np.ceil(1 / TRIM))
 """Seeds the interquartile mean needs before it trims a run from each end (4: floor(0.25 n) >= 1)."""

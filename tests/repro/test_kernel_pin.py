@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from hrgl_bench.cpu_kernels import CHOICE_VARIABLE, KernelPinError, check_kernels, kernel_choice
+from hrgl_bench.cpu_kernels import CHOICE_VARIABLE, KernelPinError, kernel_choice
+from hrgl_bench.machine import check_kernels
 from tests.runner.helpers import child_env
 
 pytestmark = pytest.mark.slow
