@@ -39,6 +39,11 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+try:
+    import fcntl  # POSIX: the run lock's flock
+except ImportError:  # Windows: RunLock.acquire says so in one line
+    fcntl = None
+
 from hrgl_bench import __version__, storage
 from hrgl_bench.experiment.job import JobOutcome, JobSpec, task_to_dict
 from hrgl_bench.storage import (
@@ -191,7 +196,7 @@ def _csv(rows: list[dict[str, Any]], first: tuple[str, ...], sort_rest: bool = F
 def write_job_outcome(paths: JobPaths, spec: JobSpec, outcome: JobOutcome,
                       machine: dict[str, str] | None = None) -> None:
     """Write the job's results, then the marker that makes the directory complete. ``machine``: where the job
-    ran (:func:`hrgl_bench.cpu_kernels.machine_record`), kept in final.json so a report can tell set-ups apart."""
+    ran (:func:`hrgl_bench.machine.machine_record`), kept in final.json so a report can tell set-ups apart."""
     rows = curve_rows(outcome)
     atomic_write_json(paths.curve_json, rows)
     atomic_write_text(paths.curve_csv, _curve_csv(rows))
@@ -284,8 +289,8 @@ class RunLock:
         self._fd: int | None = None
 
     def acquire(self) -> RunLock:
-        import fcntl
-
+        if fcntl is None:
+            raise OutputError(f"cannot lock {self.path.parent}: the run lock needs POSIX flock (Linux or macOS)")
         if self.path.parent.exists() and not self.path.parent.is_dir():
             raise OutputError(f"output path {self.path.parent} exists and is not a directory")
         check_writable(self.path.parent)
