@@ -1,5 +1,5 @@
 """uavSim's shadowing rule (``line_of_sight = "uavsim"``; see :mod:`hrgl_bench.maps.visibility`): its ray walks,
-compiled with numba. A module of its own so that only maps that use the rule load numba."""
+compiled with numba (numba compiles them on first use, so maps with the default rule pay only its import)."""
 
 from __future__ import annotations
 

@@ -29,7 +29,9 @@ from functools import lru_cache
 
 import numpy as np
 
+from hrgl_bench.maps.graph import reachable_cells
 from hrgl_bench.maps.gridmap import LINE_OF_SIGHT_RULES, GridMap
+from hrgl_bench.maps.uavsim_rays import uavsim_visibility_table
 
 _EPS = 1e-9
 
@@ -74,10 +76,6 @@ def blocker_offsets(half_size: int) -> tuple[tuple[tuple[int, int], ...], ...]:
 def visibility_table(obstacle: np.ndarray, half_size: int, rule: str = "segment") -> np.ndarray:
     """``(H*W, F)`` bool: from each cell, which footprint offsets are in the map, unobstructed and free."""
     if rule == "uavsim":
-        # Its numba kernels load (and compile, the first time) only for maps that use the rule, so that
-        # ``import hrgl_bench`` and every ``--help`` stay free of numba.
-        from hrgl_bench.maps.uavsim_rays import uavsim_visibility_table
-
         return uavsim_visibility_table(obstacle, half_size)
     if rule != "segment":
         raise ValueError(f"line_of_sight must be one of {', '.join(LINE_OF_SIGHT_RULES)}, got {rule!r}")
@@ -110,17 +108,14 @@ def visible_mask(gmap: GridMap, row: int, col: int, half_size: int = 2, rule: st
 
 
 def cached_visibility(gmap: GridMap, half_size: int, rule: str = "segment") -> np.ndarray:
-    key = ("visibility", half_size, rule)
-    if key not in gmap._cache:
-        gmap._cache[key] = visibility_table(gmap.obstacle, half_size, rule)
-    return gmap._cache[key]
+    return gmap.memo(("visibility", half_size, rule), lambda: visibility_table(gmap.obstacle, half_size, rule))
 
 
 def seeable_cells(gmap: GridMap, half_size: int = 2, rule: str = "segment") -> np.ndarray:
     """``(H, W)`` bool of the cells that some cell reachable from a landing zone can see."""
     h, w = gmap.shape
     table = cached_visibility(gmap, half_size, rule)
-    reach = gmap.reachable()
+    reach = reachable_cells(gmap)
     seen = np.zeros((h, w), dtype=bool)
     for k, (dr, dc) in enumerate(footprint_offsets(half_size)):
         # Cell (r, c) sees (r + dr, c + dc): shift its column of the table by the offset as one slice. The
