@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from hrgl_bench.envs.config import MOVES, Action
-from hrgl_bench.maps.graph import UNREACHABLE, bfs_distances
+from hrgl_bench.maps.graph import UNREACHABLE, bfs_distances, map_graph
 
 MOVE_ACTIONS = (Action.NORTH, Action.EAST, Action.SOUTH, Action.WEST)
 
@@ -55,7 +55,7 @@ class NearestTarget:
         """Moves from every cell to the nearest uncovered target cell (a target on a building: its free neighbours);
         to the nearest landing cell once none is left."""
         gmap = state.map
-        passable = gmap.graph().passable
+        passable = map_graph(gmap).passable
         uncovered = state.coverage.uncovered_map(env)
         sources = uncovered & passable
         blocked_targets = uncovered & ~passable
@@ -68,7 +68,7 @@ class NearestTarget:
             sources |= near & passable
         if not sources.any():
             sources = gmap.landing & passable
-        return bfs_distances(gmap.graph(), np.flatnonzero(sources))
+        return bfs_distances(map_graph(gmap), np.flatnonzero(sources))
 
     @staticmethod
     def _next(state, pos: int, action: Action) -> int:

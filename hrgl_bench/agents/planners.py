@@ -50,7 +50,7 @@ from hrgl_bench.agents.registry import REFERENCE_POLICIES
 from hrgl_bench.envs.config import MOVES, Action
 from hrgl_bench.envs.grid.core import sensor_cells
 from hrgl_bench.envs.masks import ActionMasker
-from hrgl_bench.maps.graph import UNREACHABLE, GridGraph, bfs_distances
+from hrgl_bench.maps.graph import UNREACHABLE, GridGraph, bfs_distances, map_graph, reachable_cells
 from hrgl_bench.maps.gridmap import GridMap, cell_of
 from hrgl_bench.maps.visibility import cached_visibility, footprint_offsets
 
@@ -95,7 +95,7 @@ class PlannerTables:
 
 def build_tables(state: GridState, safety_margin: int) -> PlannerTables:
     gmap, config = state.map, state.config
-    graph = gmap.graph()
+    graph = map_graph(gmap)
     index = {action: k for k, action in enumerate(config.actions)}
     return PlannerTables(
         width=gmap.shape[1], graph=graph, neighbours=neighbour_table(gmap.blocked),
@@ -306,7 +306,7 @@ def _tile_viewpoints(gmap: GridMap, half_size: int, rows: range, cols: range, li
     h, w = gmap.shape
     r0, r1 = max(rows.start - half_size, 0), min(rows.stop + half_size, h)
     c0, c1 = max(cols.start - half_size, 0), min(cols.stop + half_size, w)
-    cand_r, cand_c = np.nonzero(gmap.reachable()[r0:r1, c0:c1])
+    cand_r, cand_c = np.nonzero(reachable_cells(gmap)[r0:r1, c0:c1])
     cand_r, cand_c = cand_r + r0, cand_c + c0
     cand = cand_r * w + cand_c
     offsets = footprint_offsets(half_size)

@@ -3,9 +3,10 @@
 from hrgl_bench.envs.config import Action, RewardConfig, TaskConfig, task_config_for_map
 from hrgl_bench.envs.registration import grid_env_id, register_envs
 from hrgl_bench.maps.gridmap import GridMap, MapError
-from hrgl_bench.maps.loader import load_map, parse_map_text
 
 register_envs()
 
-__all__ = ["Action", "GridMap", "MapError", "RewardConfig", "TaskConfig", "grid_env_id", "load_map",
-           "parse_map_text", "register_envs", "task_config_for_map"]
+# The map loader is hrgl_bench.maps.loader's: not imported here, because it brings scipy and numba, which
+# `import hrgl_bench` (every --help) does without.
+__all__ = ["Action", "GridMap", "MapError", "RewardConfig", "TaskConfig", "grid_env_id", "register_envs",
+           "task_config_for_map"]

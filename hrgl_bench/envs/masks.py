@@ -33,7 +33,7 @@ from typing import Literal
 import numpy as np
 
 from hrgl_bench.envs.config import MOVES, Action
-from hrgl_bench.maps.graph import bfs_distances
+from hrgl_bench.maps.graph import bfs_distances, map_graph
 from hrgl_bench.maps.gridmap import GridMap
 
 MaskRule = Literal["none", "refused", "return"]
@@ -42,7 +42,7 @@ MASK_RULES: tuple[str, ...] = ("none", "refused", "return")
 def home_distances(gmap: GridMap) -> np.ndarray:
     """``(H*W,)`` int32 moves to the nearest landing cell (:data:`~hrgl_bench.maps.graph.UNREACHABLE` where
     none is reachable)."""
-    return bfs_distances(gmap.graph(), np.flatnonzero(gmap.landing))
+    return bfs_distances(map_graph(gmap), np.flatnonzero(gmap.landing))
 
 
 @dataclass(frozen=True, eq=False)

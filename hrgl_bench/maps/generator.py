@@ -19,6 +19,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from hrgl_bench.maps.graph import reachable_cells
 from hrgl_bench.maps.gridmap import (
     DEFAULT_BUILDING_HEIGHT,
     DEFAULT_HEIGHT_STEP,
@@ -127,14 +128,14 @@ def target_eligible_cells(gmap: GridMap, sensor_half_size: int = DEFAULT_SENSOR_
 
 def _eligible_and_index(gmap: GridMap, sensor_half_size: int,
                         line_of_sight: str = DEFAULT_LINE_OF_SIGHT) -> tuple[np.ndarray, np.ndarray]:
-    key = ("target_eligible", sensor_half_size, line_of_sight)
-    if key not in gmap._cache:
+    def build() -> tuple[np.ndarray, np.ndarray]:
         eligible = seeable_cells(gmap, sensor_half_size, line_of_sight) & ~gmap.obstacle
         eligible.setflags(write=False)
         flat = np.flatnonzero(eligible)
         flat.setflags(write=False)
-        gmap._cache[key] = (eligible, flat)
-    return gmap._cache[key]
+        return eligible, flat
+
+    return gmap.memo(("target_eligible", sensor_half_size, line_of_sight), build)
 
 
 def _shape_mask(rng: np.random.Generator, area: float, shape: tuple[int, int],
@@ -371,7 +372,7 @@ def _place_nfz(shape: tuple[int, int], landing: np.ndarray, rng: np.random.Gener
 def _layout_quality(gmap: GridMap, count_range: tuple[int, int]) -> int:
     """0, 1 or 2 soft goals met: enough of the city reachable, target count in range."""
     open_cells = int((~gmap.blocked).sum())
-    reachable_ok = int(gmap.reachable().sum()) >= MIN_REACHABLE_SHARE * open_cells
+    reachable_ok = int(reachable_cells(gmap).sum()) >= MIN_REACHABLE_SHARE * open_cells
     n_targets = int(gmap.target.sum())
     return int(reachable_ok) + int(count_range[0] <= n_targets <= count_range[1])
 
@@ -395,10 +396,7 @@ def _draw_city(height: int, width: int, rng: np.random.Generator, cfg: CityGener
     # Targets can only go on eligible cells, so clip the goal to what is there.
     paint_range = (min(free_range[0], flat.size), min(free_range[1], flat.size))
     target = _paint_shapes(eligible, flat, rng, paint_range, cfg.target_shape_count)
-    # The layers the visibility and reachability caches depend on are unchanged, so reuse them.
-    gmap = GridMap(name=name, obstacle=obstacle, nfz=nfz, landing=landing, target=target,
-                   heights=heights, cell_size=cfg.cell_size, source=source, _cache=dict(layout._cache))
-    gmap._cache.pop(("target_eligible", cfg.sensor_half_size, "segment"), None)
+    gmap = layout.with_targets(target)  # keeps the layout's visibility and reachability
     return gmap, _layout_quality(gmap, free_range)
 
 

@@ -18,13 +18,36 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy import ndimage
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import breadth_first_order
 
-# scipy is imported where it is used: it is a third of ``import hrgl_bench``, which every ``--help`` pays.
 if TYPE_CHECKING:
-    from scipy.sparse import csr_matrix
+    from hrgl_bench.maps.gridmap import GridMap
 
 UNREACHABLE = np.iinfo(np.int32).max
 """Distance of a cell with no path to any source."""
+
+
+def map_graph(gmap: GridMap) -> GridGraph:
+    """The 4-neighbour moves between ``gmap``'s flyable (not blocked) cells, built once per map."""
+    return gmap.memo("graph", lambda: GridGraph.over(~gmap.blocked))
+
+
+def map_components(gmap: GridMap) -> tuple[np.ndarray, int]:
+    """4-connected components of ``gmap``'s flyable cells: ``(labels, count)``, 0 = blocked (once per map)."""
+    return gmap.memo("components", lambda: connected_components(~gmap.blocked))
+
+
+def reachable_cells(gmap: GridMap) -> np.ndarray:
+    """``(H, W)`` bool: the cells reachable by 4-connected moves from any landing zone, avoiding blocked cells."""
+
+    def build() -> np.ndarray:
+        labels, _ = map_components(gmap)
+        parts = np.unique(labels[gmap.landing & (labels > 0)])
+        return np.isin(labels, parts) & (labels > 0)
+
+    return gmap.memo("reachable", build)
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,8 +61,6 @@ class GridGraph:
 
     @classmethod
     def over(cls, passable: np.ndarray) -> GridGraph:
-        from scipy.sparse import csr_matrix
-
         passable = np.asarray(passable, dtype=bool)
         if passable.ndim != 2:
             raise ValueError(f"the passable mask must be 2-D, got shape {passable.shape}")
@@ -101,8 +122,6 @@ def shortest_path(graph: GridGraph, start: int, goal: int) -> np.ndarray:
 
 def _with_root(edges: csr_matrix, cells: np.ndarray) -> csr_matrix:
     """``edges`` with one more node (index ``H*W``) pointing at each of ``cells``."""
-    from scipy.sparse import csr_matrix
-
     n = edges.shape[0]
     indptr = np.concatenate([edges.indptr, [edges.indptr[-1] + cells.size]])
     indices = np.concatenate([edges.indices, cells.astype(edges.indices.dtype)])
@@ -116,8 +135,6 @@ def _tree_depths(edges: csr_matrix, root: int) -> tuple[np.ndarray, np.ndarray]:
     scipy's BFS returns the tree but not the depths; pointer doubling over the tree recovers them in
     log2(depth) vectorised passes.
     """
-    from scipy.sparse.csgraph import breadth_first_order
-
     order, pred = breadth_first_order(edges, root, directed=True, return_predecessors=True)
     local = np.empty(edges.shape[0], dtype=np.int64)
     local[order] = np.arange(len(order))
@@ -139,7 +156,5 @@ def connected_components(passable: np.ndarray) -> tuple[np.ndarray, int]:
     mask = np.asarray(passable, dtype=bool)
     if mask.ndim != 2:
         raise ValueError(f"binary map must be 2-D, got shape {mask.shape}")
-    from scipy import ndimage
-
     labels, count = ndimage.label(mask)  # the default structure is the 4-neighbour cross
     return labels.astype(np.int32, copy=False), int(count)

@@ -38,8 +38,8 @@ range the initial battery is drawn from, integers with ``1 <= lo <= hi``).
 Rows are indexed top to bottom and columns left to right; "north" is row - 1. A position is stored
 as the flat index ``row * width + col`` (:meth:`GridMap.index_of`, :meth:`GridMap.cell_of`).
 
-The layers above this module: :mod:`~hrgl_bench.maps.graph` (below it: BFS and components),
-:mod:`~hrgl_bench.maps.visibility`, :mod:`~hrgl_bench.maps.validation`, the PNG importer
+The layers above this module: :mod:`~hrgl_bench.maps.graph` (a map's grid graph, BFS, components and
+reachable cells), :mod:`~hrgl_bench.maps.visibility`, :mod:`~hrgl_bench.maps.validation`, the PNG importer
 :mod:`~hrgl_bench.maps.uavsim_png`, the :mod:`~hrgl_bench.maps.generator` and, on top,
 :mod:`~hrgl_bench.maps.loader`, where a map is named by a string (:func:`~hrgl_bench.maps.loader.load_map`):
 a shipped name, a ``.txt`` or ``.png`` path, or a ``generated:HxW:seed=S`` spec.
@@ -47,12 +47,14 @@ a shipped name, a ``.txt`` or ``.png`` path, or a ``generated:HxW:seed=S`` spec.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
-from hrgl_bench.maps.graph import GridGraph, connected_components
+T = TypeVar("T")
 
 DEFAULT_CELL_SIZE = 10.0
 DEFAULT_BUILDING_HEIGHT = 20.0
@@ -165,9 +167,7 @@ class GridMap:
     @property
     def blocked(self) -> np.ndarray:
         """Cells the UAV may not enter: obstacles other than low buildings, and NFZs."""
-        if "blocked" not in self._cache:
-            self._cache["blocked"] = (self.obstacle & ~self.low) | self.nfz
-        return self._cache["blocked"]
+        return self.memo("blocked", lambda: (self.obstacle & ~self.low) | self.nfz)
 
     def to_text(self) -> str:
         """Serialise in the text format; ``parse_map_text(m.to_text())`` reproduces ``m``."""
@@ -190,25 +190,17 @@ class GridMap:
         """``(row, col)`` of (an array of) flat cell indices (:func:`cell_of`)."""
         return cell_of(index, self.shape[1])
 
-    def graph(self) -> GridGraph:
-        """The 4-neighbour moves between flyable (not blocked) cells (see :mod:`hrgl_bench.maps.graph`)."""
-        if "graph" not in self._cache:
-            self._cache["graph"] = GridGraph.over(~self.blocked)
-        return self._cache["graph"]
+    def memo(self, key: object, build: Callable[[], T]) -> T:
+        """``build()``, computed once per map and ``key``: what the modules above derive from a map (its graph,
+        visibility tables, target-eligible cells) is kept with the map, which is immutable."""
+        if key not in self._cache:
+            self._cache[key] = build()
+        return self._cache[key]
 
-    def components(self) -> tuple[np.ndarray, int]:
-        """4-connected components of the flyable (not blocked) cells: ``(labels, count)``, 0 = blocked."""
-        if "components" not in self._cache:
-            self._cache["components"] = connected_components(~self.blocked)
-        return self._cache["components"]
-
-    def reachable(self) -> np.ndarray:
-        """Cells reachable by 4-connected moves from any landing zone, avoiding blocked cells."""
-        if "reachable" not in self._cache:
-            labels, _ = self.components()
-            parts = np.unique(labels[self.landing & (labels > 0)])
-            self._cache["reachable"] = np.isin(labels, parts) & (labels > 0)
-        return self._cache["reachable"]
+    def with_targets(self, target: np.ndarray) -> GridMap:
+        """This map with other targets. What :meth:`memo` holds derives from the obstacles, NFZs and landing zones
+        alone, so the copy starts with it."""
+        return replace(self, target=target, _cache=dict(self._cache))
 
 
 def _text_building_height(m: GridMap, step: float) -> float:

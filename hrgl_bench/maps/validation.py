@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hrgl_bench.maps.graph import map_components, reachable_cells
 from hrgl_bench.maps.gridmap import DEFAULT_LINE_OF_SIGHT, DEFAULT_SENSOR_HALF_SIZE, GridMap, MapError, format_cells
 from hrgl_bench.maps.visibility import seeable_cells
 
@@ -84,7 +85,7 @@ def _seeable(gmap: GridMap, checks: MapChecks) -> np.ndarray:
 
 def _check_reachability(gmap: GridMap, checks: MapChecks, reject_cells) -> None:
     """Every landing cell (and the start) lies in one flyable part, and that part holds more than pads."""
-    labels, _ = gmap.components()
+    labels, _ = map_components(gmap)
     parts = np.unique(labels[gmap.landing])
     if len(parts) > 1:
         described = "; ".join(
@@ -110,8 +111,8 @@ def _check_reachability(gmap: GridMap, checks: MapChecks, reject_cells) -> None:
 def describe_map(gmap: GridMap, sensor_half_size: int = DEFAULT_SENSOR_HALF_SIZE,
                  line_of_sight: str = DEFAULT_LINE_OF_SIGHT) -> dict:
     """Counts of every cell kind, the reachable area and what the importer dropped, for people."""
-    labels, count = gmap.components()
-    reachable = gmap.reachable()
+    labels, count = map_components(gmap)
+    reachable = reachable_cells(gmap)
     landing_parts = set(np.unique(labels[gmap.landing]).tolist())
     cut_off = [p for p in range(1, count + 1) if p not in landing_parts]
     seen = _seeable(gmap, MapChecks(sensor_half_size, line_of_sight))

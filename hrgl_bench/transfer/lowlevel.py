@@ -26,7 +26,7 @@ from hrgl_bench.agents.hierarchy.agent import HierarchicalAgent
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.quadrotor.config import ActionMode
 from hrgl_bench.envs.quadrotor.routes import DEFAULT_MARGIN, ROUTE_POINTS, Clearance, plan_route
-from hrgl_bench.maps.graph import shortest_path
+from hrgl_bench.maps.graph import map_graph, shortest_path
 from hrgl_bench.transfer.terms import TransferError
 
 LEARNED, SHORTEST = "learned", "shortest"
@@ -133,7 +133,7 @@ class SubgoalRoutePolicy:
         if learned is not None and len(learned) >= 2:
             self.sources[LEARNED] += 1
             return learned
-        graph = state.map.graph()
+        graph = map_graph(state.map)
         if not graph.passable.reshape(-1)[pos]:
             return None
         try:

@@ -15,7 +15,7 @@ from hrgl_bench.agents.hierarchy.landmarks import plan_first_landmark
 from hrgl_bench.envs.config import Action
 from hrgl_bench.experiment.budget import TrainConfig
 from hrgl_bench.experiment.train import train
-from hrgl_bench.maps.graph import bfs_distances
+from hrgl_bench.maps.graph import bfs_distances, map_graph
 from hrgl_bench.maps.loader import parse_map_text
 from tests.agents.test_hierarchy import FAST_PSI, TINY, TINY_TASK, make_agent, tiny_core
 
@@ -59,7 +59,7 @@ def test_decisions_and_options_are_tallied_with_their_bfs_distance():
     chosen = agent.subgoals.num_subgoals - 1  # the far corner's block
     agent.high.act = lambda *_a, **_k: np.array([chosen])
     start = int(core.pos[0])
-    expected = int(bfs_distances(core.map.graph(), int(agent.subgoals.cells[chosen]))[start])
+    expected = int(bfs_distances(map_graph(core.map), int(agent.subgoals.cells[chosen]))[start])
     assert expected > 3  # cannot be reached in k = 3 steps
     for _ in range(3):
         actions = agent.act(obs, core)
@@ -111,7 +111,7 @@ def test_the_dynamic_goal_diagnostics_are_read_off_the_goal_block():
     assert ctx.tally.goals == 1
     assert ctx.tally.goal_density == pytest.approx(float(high_obs["global"][0, 3].reshape(-1)[block]))
     goal_cell = int(agent.subgoals.cells[block])
-    assert ctx.tally.goal_distance == bfs_distances(core.map.graph(), goal_cell)[cell]
+    assert ctx.tally.goal_distance == bfs_distances(map_graph(core.map), goal_cell)[cell]
     assert ctx.tally.plans == 1 and ctx.tally.landmark_hops >= 1
 
 

@@ -21,7 +21,7 @@ from hrgl_bench.experiment.budget import TrainConfig
 from hrgl_bench.experiment.evaluate import run_episodes
 from hrgl_bench.experiment.job import CheckpointLayoutError, JobSpec, load_agent, save_agent
 from hrgl_bench.experiment.train import train
-from hrgl_bench.maps.graph import bfs_distances
+from hrgl_bench.maps.graph import bfs_distances, map_graph, reachable_cells
 from hrgl_bench.maps.loader import parse_map_text
 from hrgl_bench.typed import ConfigError
 
@@ -74,13 +74,13 @@ def test_subgoals_aim_at_block_centres_or_the_nearest_free_cell():
     assert not gmap.blocked.reshape(-1)[centre_blocked]
     r, c = divmod(int(centre_blocked), w)
     assert (r - 3) ** 2 + (c - 3) ** 2 == 1
-    assert all(gmap.reachable().reshape(-1)[space.cells])
+    assert all(reachable_cells(gmap).reshape(-1)[space.cells])
 
 
 def test_nearest_landing_follows_paths_not_straight_lines():
     gmap = parse_map_text("L.#.L\n..#..\n..T..\n")
     space = build_subgoal_space(gmap, 1)
-    dist_left = bfs_distances(gmap.graph(), 0).reshape(gmap.shape)
+    dist_left = bfs_distances(map_graph(gmap), 0).reshape(gmap.shape)
     assert space.nearest_landing[1] == 0 and space.nearest_landing[3] == 4
     assert dist_left[0, 3] == 7  # around the wall
 

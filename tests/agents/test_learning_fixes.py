@@ -13,6 +13,7 @@ from hrgl_bench.agents.factory import build_agent, method_config
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.experiment.evaluate import run_episodes
+from hrgl_bench.maps.graph import map_graph
 from hrgl_bench.maps.loader import parse_map_text
 from hrgl_bench.runner.suites import load_suites
 from tests.agents.test_hierarchy import TINY, count_decisions, explore_steps, make_agent, tiny_core
@@ -140,7 +141,7 @@ def test_the_losses_weigh_only_the_subgoals_the_high_level_may_pick():
     agent._loss_battery_scale = 1000.0
     np.testing.assert_array_equal(agent._loss_mask(position, torch.tensor([[1.0]])).numpy()[0], expected)
     np.testing.assert_array_equal(agent._loss_mask(position, torch.tensor([[0.001]])).numpy()[0], expected)
-    graph = core.map.graph().edges
+    graph = map_graph(core.map).edges
     dist = dijkstra(graph, indices=on_subgoal, unweighted=True)[cells]
     landing = np.flatnonzero(core.map.landing.reshape(-1))
     home = dijkstra(graph, indices=landing, unweighted=True, min_only=True)[cells]

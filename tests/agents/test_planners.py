@@ -16,6 +16,7 @@ from hrgl_bench.agents.planners import (
 from hrgl_bench.envs.config import TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.experiment.evaluate import EpisodeLog, run_episodes
+from hrgl_bench.maps.graph import reachable_cells
 from hrgl_bench.maps.gridmap import MapError
 from hrgl_bench.maps.loader import parse_map_text
 from hrgl_bench.maps.shipped import SHIPPED_MAPS, shipped_map_path
@@ -205,7 +206,7 @@ def test_sweep_waypoints_avoid_obstacles_and_count_the_detours_as_turns():
     # The building's tile trades its blocked centre (7, 17) for the nearest in-tile cell seeing the most.
     assert second == [(7, 2), (7, 7), (7, 12), (5, 17), (7, 22)]
     waypoints = [cell for lane in sweep.lanes for cell in lane]
-    assert not gmap.blocked.reshape(-1)[waypoints].any() and gmap.reachable().reshape(-1)[waypoints].all()
+    assert not gmap.blocked.reshape(-1)[waypoints].any() and reachable_cells(gmap).reshape(-1)[waypoints].all()
     # One U-turn, a jog through the gap in the wall, and a jog up to (5, 17) and back down.
     assert sweep.turns == count_turns(sweep.lanes, gmap.blocked, "rows") == 2 + 2 + 2 * 2
 

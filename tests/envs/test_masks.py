@@ -11,7 +11,7 @@ import hrgl_bench  # noqa: F401  (registers the ids)
 from hrgl_bench.envs.config import Action, TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.masks import ActionMasker, home_distances
-from hrgl_bench.maps.graph import bfs_distances
+from hrgl_bench.maps.graph import bfs_distances, map_graph
 from hrgl_bench.maps.loader import parse_map_text
 
 # One row: the pad at column 0, targets further east. home_dist(col) = col.
@@ -29,7 +29,7 @@ def test_home_distance_is_the_path_length_to_the_nearest_pad():
     # Row 2 column 2 is reached round the wall's foot: (0,0) -> (1,0)/(0,1) ... two moves from either pad.
     assert dist[0, 0] == 0 and dist[0, 4] == 0
     assert dist[2, 2] == 4 and dist[1, 1] == 2 and dist[2, 0] == 2
-    assert bfs_distances(gmap.graph(), 0).reshape(gmap.shape)[0, 3] == 7  # round the wall
+    assert bfs_distances(map_graph(gmap), 0).reshape(gmap.shape)[0, 3] == 7  # round the wall
     assert dist[0, 2] == np.iinfo(np.int32).max  # the wall cell itself is unreachable
 
 

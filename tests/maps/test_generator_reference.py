@@ -16,6 +16,7 @@ from hrgl_bench.maps.generator import (
     _place_landing,
     generate_map_from_spec,
 )
+from hrgl_bench.maps.graph import reachable_cells
 from hrgl_bench.maps.gridmap import GridMap
 from hrgl_bench.maps.visibility import blocker_offsets, footprint_offsets, seeable_cells, visibility_table
 
@@ -86,7 +87,7 @@ def reference_segment_table(obstacle: np.ndarray, half_size: int) -> np.ndarray:
 def reference_seeable(gmap: GridMap, half_size: int, rule: str) -> np.ndarray:
     """The original scatter: every reachable cell marks what its row of the table sees."""
     table = visibility_table(gmap.obstacle, half_size, rule)
-    reach = np.flatnonzero(gmap.reachable())
+    reach = np.flatnonzero(reachable_cells(gmap))
     rows, cols = np.divmod(reach, gmap.shape[1])
     seen = np.zeros(gmap.shape, dtype=bool)
     for k, (dr, dc) in enumerate(footprint_offsets(half_size)):

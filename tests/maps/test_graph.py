@@ -9,7 +9,7 @@ import pytest
 from scipy.sparse.csgraph import connected_components as csgraph_components
 from scipy.sparse.csgraph import shortest_path
 
-from hrgl_bench.maps.graph import UNREACHABLE, GridGraph, bfs_distances, connected_components
+from hrgl_bench.maps.graph import UNREACHABLE, GridGraph, bfs_distances, connected_components, map_graph
 from hrgl_bench.maps.graph import shortest_path as grid_shortest_path
 from hrgl_bench.maps.gridmap import GridMap
 from hrgl_bench.maps.loader import parse_map_text
@@ -57,7 +57,7 @@ def scipy_distances(passable: np.ndarray, sources: list[int]) -> np.ndarray:
 
 def test_distances_on_a_hand_made_map() -> None:
     gmap = pocket()
-    dist = bfs_distances(gmap.graph(), gmap.index_of(0, 0))
+    dist = bfs_distances(map_graph(gmap), gmap.index_of(0, 0))
     assert dist.dtype == np.int32 and dist.shape == (20,)
     np.testing.assert_array_equal(dist, hand_field(POCKET_FROM_ORIGIN))
     np.testing.assert_array_equal(dist, scipy_distances(~gmap.blocked, [0]))
@@ -66,28 +66,28 @@ def test_distances_on_a_hand_made_map() -> None:
 def test_several_sources_give_the_distance_to_the_nearest() -> None:
     gmap = pocket()
     sources = [gmap.index_of(0, 0), gmap.index_of(1, 3)]
-    dist = bfs_distances(gmap.graph(), sources).reshape(gmap.shape)
+    dist = bfs_distances(map_graph(gmap), sources).reshape(gmap.shape)
     assert dist[1, 3] == 0 and dist[3, 3] == 2 and dist[3, 2] == 3  # (3, 2): 3 from (1, 3), 5 from (0, 0)
     assert dist[3, 1] == 4 and dist[0, 4] == UNREACHABLE
     np.testing.assert_array_equal(dist.reshape(-1), scipy_distances(~gmap.blocked, sources))
     # The order and repetition of the sources do not matter.
-    np.testing.assert_array_equal(bfs_distances(gmap.graph(), sources[::-1] + sources).reshape(gmap.shape), dist)
+    np.testing.assert_array_equal(bfs_distances(map_graph(gmap), sources[::-1] + sources).reshape(gmap.shape), dist)
 
 
 def test_blocked_sources_are_refused_and_no_source_reaches_nothing() -> None:
     gmap = pocket()
     with pytest.raises(ValueError, match="unblocked"):
-        bfs_distances(gmap.graph(), [gmap.index_of(0, 2)])
-    assert (bfs_distances(gmap.graph(), []) == UNREACHABLE).all()
+        bfs_distances(map_graph(gmap), [gmap.index_of(0, 2)])
+    assert (bfs_distances(map_graph(gmap), []) == UNREACHABLE).all()
     # An isolated passable cell is its own field.
-    alone = bfs_distances(gmap.graph(), gmap.index_of(0, 4))
+    alone = bfs_distances(map_graph(gmap), gmap.index_of(0, 4))
     assert alone[gmap.index_of(0, 4)] == 0 and (np.delete(alone, gmap.index_of(0, 4)) == UNREACHABLE).all()
 
 
 def test_a_wall_with_one_door_is_walked_round() -> None:
     # 9 x 9: a wall down column 4 whose only gap is in the bottom row.
     gmap = parse_map_text("\n".join(["L...#...T"] + ["....#...."] * 7 + ["........."]) + "\n", validate=False)
-    dist = bfs_distances(gmap.graph(), gmap.index_of(0, 0)).reshape(gmap.shape)
+    dist = bfs_distances(map_graph(gmap), gmap.index_of(0, 0)).reshape(gmap.shape)
     assert dist[0, 5] == 8 + 5 + 8  # down to the door row, across, and back up
     assert dist[8, 4] == 8 + 4 and dist[0, 4] == UNREACHABLE
 
@@ -163,17 +163,17 @@ def test_cell_index_helpers_invert_each_other() -> None:
 
 def test_shortest_path_walks_round_the_wall_by_hand() -> None:
     gmap = pocket()
-    path = grid_shortest_path(gmap.graph(), gmap.index_of(0, 0), gmap.index_of(1, 3))
+    path = grid_shortest_path(map_graph(gmap), gmap.index_of(0, 0), gmap.index_of(1, 3))
     # 8 moves (POCKET_FROM_ORIGIN); of the equally short next cells, the lowest flat index: east to (0, 1) = 1
     # before south to (1, 0) = 5, then down column 1.
     assert [gmap.cell_of(int(c)) for c in path] == [(0, 0), (0, 1), (1, 1), (2, 1), (3, 1), (3, 2), (3, 3),
                                                      (2, 3), (1, 3)]
-    assert grid_shortest_path(gmap.graph(), 6, 6).tolist() == [6]
+    assert grid_shortest_path(map_graph(gmap), 6, 6).tolist() == [6]
 
 
 def test_shortest_path_refuses_an_unreachable_goal_or_a_blocked_start() -> None:
     gmap = pocket()
     with pytest.raises(ValueError, match="cell 4 cannot be reached from cell 0"):
-        grid_shortest_path(gmap.graph(), 0, gmap.index_of(0, 4))
+        grid_shortest_path(map_graph(gmap), 0, gmap.index_of(0, 4))
     with pytest.raises(ValueError, match="start cell 2 is not passable"):
-        grid_shortest_path(gmap.graph(), 2, 0)
+        grid_shortest_path(map_graph(gmap), 2, 0)

@@ -33,7 +33,7 @@ import torch
 from torch import nn
 
 from hrgl_bench.agents.dqn.networks import build_mlp
-from hrgl_bench.maps.graph import UNREACHABLE, bfs_distances
+from hrgl_bench.maps.graph import UNREACHABLE, bfs_distances, map_graph, reachable_cells
 from hrgl_bench.maps.gridmap import GridMap, cell_of
 from hrgl_bench.typed import check_fields
 
@@ -491,11 +491,11 @@ def adjacency_accuracy(network: AdjacencyNetwork, gmap: GridMap, k: int, sample_
     """
     rng = np.random.default_rng(rng)
     h, w = gmap.shape
-    cells = np.flatnonzero(gmap.reachable())
+    cells = np.flatnonzero(reachable_cells(gmap))
     if cells.size < 2:
         raise ValueError("the map needs two reachable cells to test adjacency")
     sources = rng.choice(cells, size=min(num_sources, cells.size), replace=False)
-    graph = gmap.graph()
+    graph = map_graph(gmap)
     dist = np.stack([bfs_distances(graph, source) for source in sources])
     accuracies = []
     for truth in (True, False):

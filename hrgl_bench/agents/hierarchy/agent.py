@@ -49,7 +49,7 @@ from hrgl_bench.agents.hierarchy.subgoals import SubgoalSpace, build_subgoal_spa
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.grid.core import GridCore, StepResult, sensor_cells
 from hrgl_bench.envs.masks import ActionMasker
-from hrgl_bench.maps.graph import UNREACHABLE, bfs_distances
+from hrgl_bench.maps.graph import UNREACHABLE, bfs_distances, map_graph
 from hrgl_bench.maps.gridmap import GridMap, cell_of
 from hrgl_bench.seeding import derived_seed, stream
 
@@ -92,7 +92,7 @@ class HierarchicalAgent(Guidance):
         # The return rule's tables: the home-distance field and, per subgoal, its distance field, so a
         # decision can check that a subgoal's round trip fits the battery.
         self.masker = ActionMasker.for_map(gmap, actions, "return")
-        self._subgoal_dist = np.stack([bfs_distances(gmap.graph(), c) for c in self.subgoals.cells])
+        self._subgoal_dist = np.stack([bfs_distances(map_graph(gmap), c) for c in self.subgoals.cells])
         self._subgoal_reserve = self.masker.reserve(self.subgoals.cells)
         # Under the return rule the losses' pi ranges over the subgoals that fit the battery; the battery
         # observation is the battery over the largest budget, set when a task is first seen.

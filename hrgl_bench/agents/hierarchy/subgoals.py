@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hrgl_bench.maps.graph import UNREACHABLE, bfs_distances
+from hrgl_bench.maps.graph import UNREACHABLE, bfs_distances, map_graph, reachable_cells
 from hrgl_bench.maps.gridmap import GridMap
 
 
@@ -38,7 +38,7 @@ def build_subgoal_space(gmap: GridMap, pool: int) -> SubgoalSpace:
     is blocked or unreachable (Euclidean nearest, ties broken by cell index)."""
     h, w = gmap.shape
     gh, gw = -(-h // pool), -(-w // pool)
-    usable = np.flatnonzero(gmap.reachable().reshape(-1))
+    usable = np.flatnonzero(reachable_cells(gmap).reshape(-1))
     ur, uc = gmap.cell_of(usable)
     cells = np.empty(gh * gw, dtype=np.int64)
     for block in range(gh * gw):
@@ -61,7 +61,7 @@ def _nearest_landing(gmap: GridMap) -> np.ndarray:
     BFS level closer (:data:`_OWNER_ORDER` breaks ties); cells no landing cell reaches get the first one."""
     h, w = gmap.shape
     landing = np.flatnonzero(gmap.landing.reshape(-1))
-    dist = bfs_distances(gmap.graph(), landing).reshape(h, w)
+    dist = bfs_distances(map_graph(gmap), landing).reshape(h, w)
     owner = np.full((h, w), landing[0], dtype=np.int64)
     owner.reshape(-1)[landing] = landing
     padded = np.pad(dist, 1, constant_values=UNREACHABLE)

@@ -26,7 +26,7 @@ import os
 import re
 import shutil
 import tempfile
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
@@ -304,7 +304,7 @@ def build_task_scene(gmap: GridMap, vehicle: VehicleParams, render_size: tuple[i
     scene_map = gmap
     if render and random_targets_half_size is not None:
         eligible = target_eligible_cells(gmap, random_targets_half_size)
-        scene_map = replace(gmap, target=eligible.copy(), _cache={})
+        scene_map = gmap.with_targets(eligible.copy())
     height, width = render_size
     defaults = SceneParams()
     offscreen = (max(defaults.offscreen_size[0], width), max(defaults.offscreen_size[1], height))

@@ -13,7 +13,7 @@ from hrgl_bench.envs.quadrotor.disturbances import MassScale, apply_disturbances
 from hrgl_bench.envs.quadrotor.energy import EnduranceEstimate, FlightCalibration, heading_of  # noqa: E402
 from hrgl_bench.envs.quadrotor.routes import ROUTE_POINTS, Clearance, plan_route  # noqa: E402
 from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask  # noqa: E402
-from hrgl_bench.maps.graph import shortest_path  # noqa: E402
+from hrgl_bench.maps.graph import map_graph, shortest_path  # noqa: E402
 from hrgl_bench.maps.loader import parse_map_text  # noqa: E402
 
 # A nominal vehicle in round numbers: a 10 m move in 4 s costs 600 J, a 4 s hover 500 J, so the prior's rates are
@@ -109,7 +109,7 @@ def _route_task() -> QuadrotorCoverageTask:
 def _fly_route(pass_corners: bool) -> QuadrotorCoverageTask:
     task = _route_task()
     gmap = task.map
-    path = shortest_path(gmap.graph(), gmap.index_of(0, 0), gmap.index_of(3, 4))
+    path = shortest_path(map_graph(gmap), gmap.index_of(0, 0), gmap.index_of(3, 4))
     route = plan_route(path, Clearance.for_map(gmap, task.vehicle_radius))
     action = route.action(task.quad.altitude)
     if not pass_corners:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hrgl_bench.envs.quadrotor.routes import Clearance, corner_radius, plan_route, shorten, vehicle_radius
-from hrgl_bench.maps.graph import shortest_path
+from hrgl_bench.maps.graph import map_graph, shortest_path
 from hrgl_bench.maps.loader import parse_map_text
 from tests.envs.quadrotor.test_env import yard_task
 
@@ -23,7 +23,7 @@ def clearance(text: str, margin: float = 1.0, radius: float = 0.13) -> Clearance
 
 def test_the_l_corridor_shortens_to_exactly_two_legs_round_its_corner():
     gmap = parse_map_text(L_CORRIDOR, validate=False)
-    path = shortest_path(gmap.graph(), gmap.index_of(0, 0), gmap.index_of(3, 4))
+    path = shortest_path(map_graph(gmap), gmap.index_of(0, 0), gmap.index_of(3, 4))
     assert len(path) == 8  # 7 moves
     route = plan_route(path, clearance(L_CORRIDOR))
     assert route.legs == 2
@@ -53,10 +53,10 @@ def test_a_leg_that_would_clip_a_building_corner_is_refused():
 def test_the_diagonal_past_the_building_is_one_leg_when_it_clears_and_two_when_it_does_not():
     gmap = parse_map_text(YARD, validate=False)
     # (0, 0) -> (2, 3): the centres (-15, 10) -> (15, -10) cross the building's square, so two legs are needed.
-    path = shortest_path(gmap.graph(), gmap.index_of(0, 0), gmap.index_of(2, 3))
+    path = shortest_path(map_graph(gmap), gmap.index_of(0, 0), gmap.index_of(2, 3))
     assert shorten(path, clearance(YARD)).size == 2
     # (0, 0) -> (0, 3) is a straight row: one leg.
-    path = shortest_path(gmap.graph(), gmap.index_of(0, 0), gmap.index_of(0, 3))
+    path = shortest_path(map_graph(gmap), gmap.index_of(0, 0), gmap.index_of(0, 3))
     assert shorten(path, clearance(YARD)).tolist() == [len(path) - 1]
 
 
