@@ -100,8 +100,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     warnings.showwarning = show_warning
     named = _command_in(argv)
     args = build_parser(named if named in COMMANDS else "").parse_args(argv)
-    handler: Handler = resolve(args.handler)
     try:
+        handler: Handler = resolve(args.handler)  # inside: a handler module may need a missing extra
         return handler(args)
     except KeyboardInterrupt:
         print(f"hrgl-bench {args.command}: interrupted", file=sys.stderr)

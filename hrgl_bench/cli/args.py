@@ -13,6 +13,7 @@ from typing import TypeVar
 
 from hrgl_bench.envs.config import TaskConfig, task_config_for_map
 from hrgl_bench.exit_codes import EXIT_OUTPUT, EXIT_USAGE
+from hrgl_bench.extras import MissingExtraError
 
 T = TypeVar("T")
 
@@ -113,7 +114,7 @@ def exit_code_for(exc: BaseException) -> int | None:
     """The exit status of an error the user can act on; None for anything else (a bug keeps its traceback)."""
     if isinstance(exc, _USER_OS_ERRORS):
         return EXIT_USAGE
-    if isinstance(exc, OSError):
+    if isinstance(exc, (OSError, MissingExtraError)):
         return EXIT_OUTPUT
     # MapError, SuiteError, TaskConfigError, CheckpointError, ConfigError, TransferError and McapReadError are
     # ValueErrors.

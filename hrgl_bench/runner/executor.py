@@ -33,6 +33,7 @@ import torch
 from hrgl_bench import storage
 from hrgl_bench.compute import configure_torch, machine_record
 from hrgl_bench.experiment.job import JobSpec
+from hrgl_bench.extras import load_extra
 from hrgl_bench.runner import results as res
 
 DEFAULT_JOB_FUNCTION = "hrgl_bench.experiment.job:run_job"
@@ -369,95 +370,10 @@ def map_in_workers(function: Callable[[Any], Any], items: list, workers: int,
     return results
 
 
-# --- Ray ------------------------------------------------------------------------------------------------------
-
-
-def _ray_entry(task: JobTask, queue) -> JobResult:
-    """A job on a Ray worker; progress goes through a Ray queue to the driver."""
-    def emit(event: Event) -> None:
-        queue.put_nowait(event)
-
-    return execute_job(task, emit)
-
-
-class RayExecutor:
-    """Jobs as Ray tasks, one CPU (``threads``) each.
-
-    With ``RAY_ADDRESS`` set (or ``address`` given), it joins that cluster; otherwise it starts a local
-    Ray instance with ``local_cpus`` CPUs. The output directory must be on a filesystem every node sees.
-    """
-
-    def __init__(self, local_cpus: int, threads: int = 1, address: str | None = None):
-        self.local_cpus = max(1, local_cpus)
-        self.threads = threads
-        self.address = address or os.environ.get("RAY_ADDRESS") or None
-        self._stop = False
-
-    def stop_submitting(self) -> None:
-        self._stop = True
-
-    def _init(self):
-        try:
-            import ray
-        except ImportError:
-            raise RuntimeError("--executor ray needs Ray: pip install 'hrgl-bench[ray]'") from None
-        if ray.is_initialized():
-            return ray, False
-        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-        if self.address:
-            ray.init(address=self.address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=self.local_cpus, include_dashboard=False, log_to_driver=False)
-        return ray, True
-
-    def run(self, tasks: Iterable[JobTask]) -> Iterator[Event]:
-        ray, started = self._init()
-        from ray.util.queue import Empty, Queue
-
-        queue = Queue()
-        remote = ray.remote(num_cpus=self.threads, max_retries=0)(_ray_entry)
-        refs: dict[Any, JobTask] = {}
-        try:
-            for task in tasks:
-                refs[remote.remote(task, queue)] = task
-            while refs:
-                done, _ = ray.wait(list(refs), num_returns=1, timeout=POLL_S)
-                yield from self._progress(queue, Empty)
-                for ref in done:
-                    task = refs.pop(ref)
-                    yield from self._progress(queue, Empty)
-                    yield JobFinished(self._result(ray, ref, task))
-                if self._stop:
-                    for ref in refs:
-                        ray.cancel(ref)
-        finally:
-            for ref in refs:
-                ray.cancel(ref, force=True)
-            queue.shutdown()
-            if started:
-                ray.shutdown()
-
-    @staticmethod
-    def _progress(queue, empty) -> Iterator[Event]:
-        while True:
-            try:
-                yield queue.get_nowait()
-            except empty:
-                return
-
-    @staticmethod
-    def _result(ray, ref, task: JobTask) -> JobResult:
-        try:
-            return ray.get(ref)
-        except ray.exceptions.TaskCancelledError:
-            return JobResult(task.job_id, "failed", message="cancelled")
-        except ray.exceptions.RayError as exc:
-            return JobResult(task.job_id, "failed", message=f"Ray task failed: {exc}")
-
-
 def make_executor(kind: str, workers: int, threads: int = 1) -> Executor:
     if kind == "local":
         return InlineExecutor() if workers == 0 else LocalExecutor(workers)
     if kind == "ray":
-        return RayExecutor(local_cpus=workers or 1, threads=threads)
+        ray_executor = load_extra("ray", "hrgl_bench.runner.ray_executor:RayExecutor")
+        return ray_executor(local_cpus=workers or 1, threads=threads)
     raise ValueError(f"unknown executor '{kind}' (valid: local, ray)")
