@@ -20,9 +20,10 @@ from hrgl_bench.agents.hierarchy.agent import HierarchicalAgent
 from hrgl_bench.agents.hierarchy.config import HierarchyConfig
 from hrgl_bench.agents.planners import make_reference_policy
 from hrgl_bench.agents.registry import UnknownMethodError
-from hrgl_bench.agents.sb3 import MaskablePPOAgent, SB3Config
+from hrgl_bench.agents.sb3_config import SB3Config
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.extras import load_extra
 from hrgl_bench.typed import ConfigError, dataclass_from_dict
 
 
@@ -39,8 +40,13 @@ class LearnedKind:
 KINDS: dict[str, LearnedKind] = {
     "hierarchical": LearnedKind(HierarchyConfig, ("method", "seed"), HierarchicalAgent.for_task),
     "learned": LearnedKind(DQNConfig, ("seed",), FlatDQNAgent.for_task),
-    "sb3": LearnedKind(SB3Config, ("seed",), MaskablePPOAgent.for_task),
+    "sb3": LearnedKind(SB3Config, ("seed",), lambda *args: _sb3_agent().for_task(*args)),
 }
+
+
+def _sb3_agent() -> type:
+    """MaskablePPOAgent, whose module imports Stable-Baselines3 (the ``sb3`` extra) at its top."""
+    return load_extra("sb3", "hrgl_bench.agents.sb3:MaskablePPOAgent")
 
 
 def method_config(base: str, params: dict[str, Any], seed: int, prefix: str = "method"):

@@ -7,83 +7,29 @@ profile's budget of env steps like every learned method. It trains in SB3's own 
 (:func:`hrgl_bench.experiment.train.train_sb3`), not in the benchmark's, and acts like any policy otherwise:
 greedy (the most probable allowed action) when evaluated, sampled when exploring.
 
-Stable-Baselines3 and sb3-contrib are the optional ``sb3`` extra: they are imported when an agent is built, so a
-suite naming the method loads without them and its jobs fail in one line saying which extra to install.
+Stable-Baselines3 and sb3-contrib are the optional ``sb3`` extra, imported at this module's top: the factory loads
+the module only when it builds the agent (:func:`hrgl_bench.extras.load_extra`), so a suite naming the method
+loads without them (its config is :mod:`hrgl_bench.agents.sb3_config`'s) and its jobs fail in one line saying
+which extra to install.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from sb3_contrib import MaskablePPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.vec_env import VecEnv
 
 from hrgl_bench.agents.base import GridState
+from hrgl_bench.agents.sb3_config import SB3Config
 from hrgl_bench.envs.config import TaskConfig
+from hrgl_bench.integrations.sb3 import GridCoverageSB3VecEnv
 from hrgl_bench.maps.gridmap import GridMap
-from hrgl_bench.typed import check_fields
-
-
-@dataclass(frozen=True)
-class SB3Config:
-    """MaskablePPO's settings (its own names and meanings). The defaults are the one documented configuration,
-    the same for every suite: SB3's PPO defaults except three.
-
-    * ``gamma = 0.95``, the discount of every other learner of the suites (their ``[learner]``), not SB3's 0.99.
-      Measured on Urban at the quick budget (10,000 env steps, 8 envs, seeds 1-3, 50 greedy episodes each): with
-      0.99 the greedy policy landed on its start pad at once in most seeds (coverage 0%, 0%, 24% with 128-step
-      rollouts and batches of 64; 0% in 2 of 3 seeds with 16 envs), with 0.95 it covered 65%, 68% and 74%. A
-      landing ends the episode at reward 0 while each step costs 0.2, and under a long horizon the untrained
-      policy's wandering flights are worth less than landing, so it learns to land before it learns to cover.
-    * ``n_steps = 64``: rollouts of ``64 * num_envs`` transitions, so 10,000 env steps give 19 policy updates.
-    * ``ent_coef = 0.05``: an entropy bonus (SB3's default is none) keeps it exploring past that trap."""
-
-    seed: int = 0
-    """The job's seed (set by the runner)."""
-    n_steps: int = 64
-    """Steps per env per rollout (one rollout is ``n_steps * num_envs`` transitions)."""
-    batch_size: int = 256
-    n_epochs: int = 10
-    learning_rate: float = 3e-4
-    gamma: float = 0.95
-    gae_lambda: float = 0.95
-    clip_range: float = 0.2
-    ent_coef: float = 0.05
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    """The policy's and the value function's hidden layers (SB3's ``net_arch``), over SB3's flattened inputs."""
-
-    def __post_init__(self) -> None:
-        check_fields(self)
-        for name in ("n_steps", "batch_size", "n_epochs"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.batch_size < 2:
-            raise ValueError(f"batch_size must be >= 2 (PPO normalises advantages per batch), got {self.batch_size}")
-        if not self.hidden_sizes or min(self.hidden_sizes) < 1:
-            raise ValueError(f"hidden_sizes must be one or more positive sizes, got {list(self.hidden_sizes)}")
-        for name in ("learning_rate", "clip_range"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        for name in ("gamma", "gae_lambda"):
-            if not 0 < getattr(self, name) <= 1:
-                raise ValueError(f"{name} must lie in (0, 1], got {getattr(self, name)}")
-        for name in ("ent_coef", "vf_coef", "max_grad_norm"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-
-
-def _sb3():
-    """sb3-contrib's MaskablePPO and SB3's seeding, or a one-line error naming the extra."""
-    try:
-        from sb3_contrib import MaskablePPO
-        from stable_baselines3.common.utils import set_random_seed
-    except ImportError as exc:
-        raise ImportError(f"the 'sb3' method needs Stable-Baselines3 and sb3-contrib: pip install 'hrgl-bench[sb3]' "
-                          f"({exc})") from None
-    return MaskablePPO, set_random_seed
 
 
 class MaskablePPOAgent:
@@ -94,8 +40,6 @@ class MaskablePPOAgent:
     learns = True
 
     def __init__(self, task: TaskConfig, config: SB3Config, device: str = "cpu", gmap: GridMap | None = None):
-        from hrgl_bench.integrations.sb3 import GridCoverageSB3VecEnv
-
         self.task, self.config, self.device = task, config, device
         # A one-env adapter of the task only gives the model its spaces; attach() replaces it to train.
         self.model = self._new_model(GridCoverageSB3VecEnv(1, task, seed=0, gmap=gmap))
@@ -108,17 +52,26 @@ class MaskablePPOAgent:
         return cls(task, config, device, gmap=core.map)
 
     def _new_model(self, env):
-        maskable_ppo, set_random_seed = _sb3()
         c = self.config
         # SB3 seeds its env with seed + i when given a seed, which would overlap the envs of neighbouring seeds:
         # the env keeps the runner's stream, and the generators SB3 draws from (torch, numpy's global one for
         # its minibatches, random) are seeded here instead.
         set_random_seed(c.seed)
-        return maskable_ppo("MultiInputPolicy", env, n_steps=c.n_steps, batch_size=c.batch_size,
+        return MaskablePPO("MultiInputPolicy", env, n_steps=c.n_steps, batch_size=c.batch_size,
                             n_epochs=c.n_epochs, learning_rate=c.learning_rate, gamma=c.gamma,
                             gae_lambda=c.gae_lambda, clip_range=c.clip_range, ent_coef=c.ent_coef, vf_coef=c.vf_coef,
                             max_grad_norm=c.max_grad_norm, policy_kwargs={"net_arch": list(c.hidden_sizes)},
                             seed=None, device=self.device, verbose=0)
+
+    @staticmethod
+    def training_env(num_envs: int, task: TaskConfig, seed: int, gmap: GridMap | None = None) -> VecEnv:
+        """The SB3 adapter of ``task`` that :meth:`attach` and :meth:`learn` train on."""
+        return GridCoverageSB3VecEnv(num_envs, task, seed=seed, gmap=gmap)
+
+    def learn(self, total_env_steps: int, after_step: Callable[[int, np.ndarray], bool]) -> None:
+        """SB3's ``learn`` on the attached env; ``after_step(env_steps, dones)`` is called after every vector step
+        and stops it by returning False."""
+        self.model.learn(total_timesteps=total_env_steps, callback=_AfterStep(after_step))
 
     def attach(self, env) -> Any:
         """A fresh model on ``env`` (an untrained agent: training starts from scratch), returned for ``learn``."""
@@ -167,3 +120,14 @@ class MaskablePPOAgent:
         model.num_timesteps = int(state["env_steps"])
         model._n_updates = int(state["epochs"])
         self._minibatches = int(state["minibatches_per_epoch"])  # the training env's count, not this model's
+
+
+class _AfterStep(BaseCallback):
+    """Hands every vector step of SB3's loop to a function of (env steps so far, dones)."""
+
+    def __init__(self, after_step: Callable[[int, np.ndarray], bool]):
+        super().__init__()
+        self.after_step = after_step
+
+    def _on_step(self) -> bool:
+        return self.after_step(int(self.num_timesteps), self.locals["dones"])

@@ -19,6 +19,7 @@ import numpy as np
 from hrgl_bench.bench.timing import timed_loop
 from hrgl_bench.envs.config import grid_task_for_map
 from hrgl_bench.envs.grid.core import GridCore
+from hrgl_bench.integrations.sb3 import GridCoverageSB3VecEnv
 
 ACTION_POOL = 64
 """Rows of random actions the steppers cycle through (drawn once, so drawing costs neither side anything)."""
@@ -78,8 +79,6 @@ def same_step_stepper(map_name: str, num_envs: int) -> Callable[[], int]:
 
 def adapter_stepper(map_name: str, num_envs: int) -> Callable[[], int]:
     """One ``step`` of the SB3 adapter on the same task, as an SB3 algorithm calls it."""
-    from hrgl_bench.integrations.sb3 import GridCoverageSB3VecEnv  # the optional extra: only when measured
-
     env = GridCoverageSB3VecEnv(num_envs, grid_task_for_map(map_name), seed=0)
     env.reset()
     rows = itertools.cycle(_action_pool(env.action_space.n, num_envs))

@@ -10,6 +10,8 @@ from hrgl_bench.cli.args import comma_list, non_negative_int, positive_float, po
 from hrgl_bench.maps.shipped import SHIPPED_MAPS
 
 HANDLERS = "hrgl_bench.cli.bench_handlers"
+HANDLER_MODULES = {"sb3": "hrgl_bench.cli.bench_sb3_handlers"}
+"""Targets whose handler needs an optional extra: a module of its own, which imports it at its top."""
 map_names = comma_list("map names or paths")
 sizes = comma_list("integers >= 1", positive_int)
 
@@ -120,4 +122,4 @@ def add_arguments(bench: argparse.ArgumentParser) -> None:
     for name, (add, help_line) in TARGETS.items():
         parser = targets.add_parser(name, help=help_line, description=help_line)
         add(parser)
-        parser.set_defaults(handler=f"{HANDLERS}:run_{name}")
+        parser.set_defaults(handler=f"{HANDLER_MODULES.get(name, HANDLERS)}:run_{name}")

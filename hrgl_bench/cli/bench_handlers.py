@@ -11,7 +11,6 @@ from hrgl_bench.bench.map import format_map_benchmark, run_map_benchmark
 from hrgl_bench.bench.mcap import benchmark_mcap_overhead
 from hrgl_bench.bench.quadrotor import format_quadrotor_rates, run_quadrotor_benchmark
 from hrgl_bench.bench.render import benchmark_render_fps
-from hrgl_bench.bench.sb3 import format_adapter_rates, run_adapter_benchmark
 from hrgl_bench.bench.soak import format_soak, soak_grid, soak_mujoco
 from hrgl_bench.bench.train import format_training_rates, profile_training, training_rates
 from hrgl_bench.envs.quadrotor.config import QuadrotorConfig
@@ -20,31 +19,20 @@ from hrgl_bench.exit_codes import EXIT_FAILED, EXIT_OK
 from hrgl_bench.maps.loader import load_map
 
 
-def _check_maps(names: tuple[str, ...]) -> None:
+def check_maps(names: tuple[str, ...]) -> None:
     """Load every map before a benchmark starts, so a bad name fails in a second, not after minutes."""
     for name in names:
         load_map(name)
 
 
 def run_env(args: argparse.Namespace) -> int:
-    _check_maps(args.maps)
+    check_maps(args.maps)
     print(format_rates(run_env_benchmark(args.maps, args.sizes, args.seconds)))
     return EXIT_OK
 
 
-def run_sb3(args: argparse.Namespace) -> int:
-    _check_maps(args.maps)
-    try:
-        import stable_baselines3  # noqa: F401  (the optional extra the adapter needs)
-    except ImportError:
-        print("error: bench sb3 needs Stable-Baselines3: pip install 'hrgl-bench[sb3]'", file=sys.stderr)
-        return EXIT_FAILED
-    print(format_adapter_rates(run_adapter_benchmark(args.maps, args.sizes, args.seconds)))
-    return EXIT_OK
-
-
 def run_train(args: argparse.Namespace) -> int:
-    _check_maps(args.maps)
+    check_maps(args.maps)
     map_name = args.maps[0]
     rates = training_rates(args.methods, map_name, args.env_steps, device=args.device,
                            floor_seconds=max(args.seconds, 1.0))
@@ -55,7 +43,7 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_render(args: argparse.Namespace) -> int:
-    _check_maps(args.maps)
+    check_maps(args.maps)
     print("| map | GL renderer | view | fps |")
     print("|---|---|---|---:|")
     for name in args.maps:
@@ -73,7 +61,7 @@ def run_render(args: argparse.Namespace) -> int:
 
 
 def run_mcap(args: argparse.Namespace) -> int:
-    _check_maps(args.maps)
+    check_maps(args.maps)
     print("| map | camera frame | us/step | bytes/step |")
     print("|---|---|---:|---:|")
     for name in args.maps:
@@ -85,7 +73,7 @@ def run_mcap(args: argparse.Namespace) -> int:
 
 
 def run_quadrotor(args: argparse.Namespace) -> int:
-    _check_maps(args.maps)
+    check_maps(args.maps)
     try:
         quad = (QuadrotorConfig() if args.control_period is None
                 else QuadrotorConfig(control_period=args.control_period))
@@ -108,7 +96,7 @@ def run_generated(args: argparse.Namespace) -> int:
 
 
 def run_soak(args: argparse.Namespace) -> int:
-    _check_maps(args.maps)
+    check_maps(args.maps)
     results = []
     for name in args.maps:
         results.append(soak_grid(name, args.grid_steps))

@@ -145,11 +145,8 @@ def train_sb3(agent, config: TaskConfig, train_config: TrainConfig,
     ``learn``, on the SB3 adapter of the task, with what :func:`train` gives every other learner: the same
     budget (stopped at exactly ``total_env_steps``; the unfinished last rollout is not trained on), the seed's
     training-env stream and the same learning-curve episodes at the same env steps."""
-    from hrgl_bench.integrations.sb3 import GridCoverageSB3VecEnv  # the sb3 extra: only when this method runs
-
-    env = GridCoverageSB3VecEnv(train_config.num_envs, config, seed=stream(train_config.seed, "train-envs"),
-                                gmap=gmap)
-    model = agent.attach(env)
+    agent.attach(agent.training_env(train_config.num_envs, config, seed=stream(train_config.seed, "train-envs"),
+                                    gmap=gmap))
     eval_seed = stream(train_config.seed, "curve-eval")
     result = TrainResult()
     start = time.perf_counter()
@@ -163,7 +160,7 @@ def train_sb3(agent, config: TaskConfig, train_config: TrainConfig,
 
     checkpoint_curve(0)
     schedule = _CurveSchedule(train_config, checkpoint_curve)
-    model.learn(total_timesteps=train_config.total_env_steps, callback=_sb3_callback(schedule))
+    agent.learn(train_config.total_env_steps, schedule.after_step)
     result.env_steps = agent.env_steps
     checkpoint_curve(result.env_steps)
     result.wall_time = time.perf_counter() - start
@@ -193,14 +190,3 @@ class _CurveSchedule:
             self.evaluate(steps)
             self.next_eval += self.train_config.eval_every
         return True
-
-
-def _sb3_callback(schedule: _CurveSchedule):
-    """An SB3 callback that hands every step to ``schedule`` (SB3's class, imported only when the method runs)."""
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class CurveCallback(BaseCallback):
-        def _on_step(self) -> bool:
-            return schedule.after_step(int(self.num_timesteps), self.locals["dones"])
-
-    return CurveCallback()

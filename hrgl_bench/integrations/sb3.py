@@ -46,12 +46,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from hrgl_bench.extras import missing_extra
+
 try:
     from stable_baselines3.common.vec_env import VecEnv
     from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 except ImportError as exc:  # the optional extra
-    raise ImportError("hrgl_bench.integrations.sb3 needs Stable-Baselines3: pip install 'hrgl-bench[sb3]' "
-                      f"({exc})") from exc
+    raise missing_extra("sb3", "stable_baselines3", "hrgl_bench.integrations.sb3") from exc
 
 from hrgl_bench.envs.config import TaskConfig, grid_task_for_map
 from hrgl_bench.envs.grid.core import AutoresetStep, GridCore

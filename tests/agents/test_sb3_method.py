@@ -120,7 +120,8 @@ def test_without_the_extra_building_the_agent_says_which_to_install():
               "try:\n    build_agent('sb3', method_config('sb3', {}, 0), task_config_for_map('urban'), 0)\n"
               "except ImportError as exc:\n    print(exc)\n")
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, check=True)
-    assert "the 'sb3' method needs Stable-Baselines3 and sb3-contrib: pip install 'hrgl-bench[sb3]'" in out.stdout
+    assert out.stdout.strip() == ("the sb3 method and the SB3 VecEnv adapter: sb3_contrib is not installed; it comes "
+                                  "with the sb3 extra: pip install 'hrgl-bench[sb3]'")
 
 
 def test_attach_refuses_a_trained_agent():

@@ -216,7 +216,8 @@ def test_importing_without_sb3_says_which_extra_to_install():
     script = ("import sys\nsys.modules['stable_baselines3'] = None\n"
               "try:\n    import hrgl_bench.integrations.sb3\nexcept ImportError as exc:\n    print(exc)\n")
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, check=True)
-    assert "needs Stable-Baselines3: pip install 'hrgl-bench[sb3]'" in out.stdout
+    assert out.stdout.strip() == ("hrgl_bench.integrations.sb3: stable_baselines3 is not installed; it comes with the "
+                                  "sb3 extra: pip install 'hrgl-bench[sb3]'")
 
 
 # --- SB3's algorithms train through it ------------------------------------------------------------------
