@@ -11,10 +11,12 @@ from pathlib import Path
 
 import pytest
 
+from hrgl_bench.extras import EXTRAS
+
 PACKAGE = Path(__file__).resolve().parents[1] / "hrgl_bench"
 
 LAYERS = (
-    ("cpu_kernels", "typed", "seeding", "exit_codes", "gl", "storage", "assets"),
+    ("cpu_kernels", "typed", "seeding", "exit_codes", "gl", "storage", "assets", "extras"),
     ("machine",),  # the pin's check and the machine record: numpy, over the pin
     ("compute", "checkpoint"),  # torch's set-up, over the kernel pin; the one agent format, over torch
     ("maps",),
@@ -167,3 +169,42 @@ def test_modules_and_functions_stay_readable(module):
             for node in ast.walk(ast.parse(source)) if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
             and node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES]
     assert long == []
+
+
+IMPORTS_ALLOWED_IN_FUNCTIONS = {
+    "minigrid": "the bench extra; importing it registers MiniGrid's ids, wanted only when `bench env` measures it",
+    "imageio_ffmpeg": "the video extra, wanted only when an MP4 is written or read",
+    "OpenGL": "PyOpenGL binds to the GL platform of the context current at its import, so it follows the context",
+}
+"""The only imports inside functions: everything else is imported at a module's top, and modules that need an
+extra are loaded through hrgl_bench.extras.load_extra."""
+
+
+def _function_imports() -> list[tuple[str, str]]:
+    found = []
+    for module, path in MODULES.items():
+        for fn in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                for node in ast.walk(fn):
+                    if isinstance(node, ast.Import):
+                        found += [(f"{module}:{node.lineno}", a.name.split(".")[0]) for a in node.names]
+                    elif isinstance(node, ast.ImportFrom):
+                        found.append((f"{module}:{node.lineno}", "." * node.level + (node.module or "").split(".")[0]))
+    return found
+
+
+def test_imports_inside_functions_are_only_of_optional_libraries():
+    found = _function_imports()
+    assert [(where, name) for where, name in found if name not in IMPORTS_ALLOWED_IN_FUNCTIONS] == []
+    assert len(found) == len(IMPORTS_ALLOWED_IN_FUNCTIONS)  # one place each
+
+
+def test_every_module_loaded_for_an_extra_exists():
+    calls = [node for path in MODULES.values() for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))
+             if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "load_extra"]
+    assert len(calls) >= 2  # the sb3 agent and the Ray executor
+    for call in calls:
+        extra, target = (arg.value for arg in call.args)
+        module, _, attribute = target.partition(":")
+        assert extra in EXTRAS and module in MODULES, target
+        assert f"def {attribute}" in MODULES[module].read_text() or f"class {attribute}" in MODULES[module].read_text()

@@ -15,6 +15,7 @@ antialiasing are off by default; on llvmpipe each of them costs about half the f
 from __future__ import annotations
 
 import contextlib
+import importlib
 import logging
 import os
 from collections.abc import Sequence
@@ -65,14 +66,9 @@ def _gl_context(width: int, height: int):
     default_headless_gl()
     backend = gl_backend()
     try:
-        # Only the chosen backend's module is imported: the others fail to load without their libraries.
-        if backend == "egl":
-            from mujoco.egl import GLContext
-        elif backend == "osmesa":
-            from mujoco.osmesa import GLContext
-        else:
-            from mujoco.glfw import GLContext
-        context = GLContext(width, height)
+        # Only the chosen backend's module (mujoco.egl, mujoco.osmesa or mujoco.glfw) is imported: the others fail
+        # to load without their libraries.
+        context = importlib.import_module(f"mujoco.{backend}").GLContext(width, height)
         context.make_current()
     except Exception as exc:
         raise RuntimeError(f"cannot create an offscreen GL context with MUJOCO_GL={backend}: "
