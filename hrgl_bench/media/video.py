@@ -31,6 +31,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from hrgl_bench.envs.grid.render import TITLE_PX, LegendEntry, render_map_rgb
+from hrgl_bench.extras import MissingExtraError
 from hrgl_bench.media.mcap_log import grid_core_for, iter_grid_steps
 
 Frame = np.ndarray
@@ -66,7 +67,7 @@ def even_size(width: int, height: int) -> tuple[int, int]:
     return width + width % 2, height + height % 2
 
 
-class VideoExtraMissing(ImportError):
+class VideoExtraMissing(MissingExtraError):
     """An MP4 was asked for without imageio-ffmpeg (the ``video`` extra); the message is one line saying so."""
 
 
@@ -148,15 +149,6 @@ class VideoWriter:
             self.close()
         else:
             self.abort()
-
-
-def read_video(path: str | Path) -> tuple[dict[str, Any], list[Frame]]:
-    """Decode an MP4 back into ``(metadata, frames)`` with the bundled ffmpeg (for checks and tests)."""
-    reader = imageio_ffmpeg().read_frames(str(path))
-    meta = reader.__next__()
-    width, height = meta["size"]
-    frames = [np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 3) for buf in reader]
-    return meta, frames
 
 
 # ---------------------------------------------------------------------------------------------------------------

@@ -23,7 +23,8 @@ from hrgl_bench.media.mujoco_frames import (  # noqa: E402
     legend_entries,
     legend_strip,
 )
-from hrgl_bench.media.video import VideoWriter, read_video  # noqa: E402
+from hrgl_bench.media.video import VideoWriter  # noqa: E402
+from tests.media.helpers import read_video  # noqa: E402
 
 VIEW_W, VIEW_H = 160, 120
 

@@ -19,10 +19,10 @@ from hrgl_bench.media.video import (
     VideoWriter,
     draw_plan,
     overlay_text,
-    read_video,
     render_grid_rollout,
     side_by_side,
 )
+from tests.media.helpers import read_video
 
 BATTERY = 12
 

@@ -19,9 +19,10 @@ from hrgl_bench.media import foxglove_schemas as fs
 from hrgl_bench.media.mcap_messages import TOPIC_IMAGE, TOPIC_POSE
 from hrgl_bench.media.mcap_read import read_mcap
 from hrgl_bench.media.mujoco_frames import LEGEND_HEIGHT
-from hrgl_bench.media.video import VideoExtraMissing, read_video
+from hrgl_bench.media.video import VideoExtraMissing
 from hrgl_bench.transfer.render import McapSettings, RenderRequest, render_request
 from hrgl_bench.transfer.terms import TransferError
+from tests.media.helpers import read_video
 from tests.media.test_foxglove_official import official, validator
 from tests.transfer.helpers import VIEW
 
