@@ -232,6 +232,13 @@ class AdjacencyMemory:
             self.adjacency[b, a] = True
         self._positives = None
 
+    def load(self, visited: np.ndarray, adjacency_bits: np.ndarray) -> None:
+        """The visited cells and the adjacency matrix of a checkpoint (packed by ``np.packbits``)."""
+        cells = self.num_cells
+        self.visited[:] = visited
+        self.adjacency[:] = np.unpackbits(adjacency_bits, count=cells * cells).reshape(cells, cells)
+        self._positives = None
+
     def _positive_flat(self) -> np.ndarray:
         # Both orientations of each pair are listed, so a uniform draw from this list is uniform over
         # unordered pairs.
@@ -461,10 +468,7 @@ class AdjacencyTrainer:
     def load_state_dict(self, state: dict) -> None:
         self.network.load_state_dict(state["network"])
         self.optimizer.load_state_dict(state["optimizer"])
-        self.memory.visited[:] = state["visited"]
-        cells = self.memory.num_cells
-        self.memory.adjacency[:] = np.unpackbits(state["adjacency"], count=cells * cells).reshape(cells, cells)
-        self.memory._positives = None
+        self.memory.load(state["visited"], state["adjacency"])
         self.rng.bit_generator.state = state["rng"]
         self.env_steps = int(state["env_steps"])
         self.last_trained_at = state["last_trained_at"]

@@ -391,8 +391,9 @@ class WaypointFollower:
         self.gains = pack_gains(b, self.params)
         self.state = np.zeros(STATE_SIZE)
         self._data = data
-        self._qpos = data.qpos[b.qpos_adr:b.qpos_adr + 7]
-        self._qvel = data.qvel[b.qvel_adr:b.qvel_adr + 6]
+        # Views of the airframe's free joint in MuJoCo's data, read by the compiled flight loop as well.
+        self.qpos = data.qpos[b.qpos_adr:b.qpos_adr + 7]
+        self.qvel = data.qvel[b.qvel_adr:b.qvel_adr + 6]
         self.reset()
 
     @property
@@ -411,16 +412,16 @@ class WaypointFollower:
 
     @property
     def position(self) -> np.ndarray:
-        return self._qpos[:3].copy()
+        return self.qpos[:3].copy()
 
     @property
     def velocity(self) -> np.ndarray:
-        return self._qvel[:3].copy()
+        return self.qvel[:3].copy()
 
     @property
     def yaw(self) -> float:
         """Heading of the body x axis, rad: 0 = east, positive counter-clockwise seen from above."""
-        w, x, y, z = self._qpos[3:7].tolist()
+        w, x, y, z = self.qpos[3:7].tolist()
         return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
     @property
@@ -433,7 +434,7 @@ class WaypointFollower:
         placing the vehicle (writing ``qpos``)."""
         yaw = self.yaw
         self.state[:] = 0.0
-        self.state[S_TX:S_TZ + 1] = self._qpos[:3]
+        self.state[S_TX:S_TZ + 1] = self.qpos[:3]
         self.state[S_TARGET_YAW] = self.state[S_YAW_CMD] = yaw
 
     def set_target(self, position, yaw: float | None = None) -> None:
@@ -446,15 +447,15 @@ class WaypointFollower:
 
     def step(self) -> tuple[float, float, float, float]:
         """Compute the rotor thrusts for the current state, write them to ``data.ctrl`` and return them."""
-        thrusts = controller_thrusts(self.gains, self.state, self._qpos, self._qvel)
+        thrusts = controller_thrusts(self.gains, self.state, self.qpos, self.qvel)
         self._data.ctrl[self.binding.actuator_ids] = thrusts
         return thrusts
 
     def arrived(self, tol_pos: float = 0.25, tol_vel: float = 0.25, tol_yaw: float | None = None) -> bool:
         """True when within ``tol_pos`` m of the target, slower than ``tol_vel`` m/s and, if ``tol_yaw`` is
         given, within ``tol_yaw`` rad of the target heading."""
-        px, py, pz = self._qpos[:3].tolist()
-        vx, vy, vz = self._qvel[:3].tolist()
+        px, py, pz = self.qpos[:3].tolist()
+        vx, vy, vz = self.qvel[:3].tolist()
         tx, ty, tz = self.state[S_TX:S_TZ + 1].tolist()
         if (px - tx) ** 2 + (py - ty) ** 2 + (pz - tz) ** 2 > tol_pos * tol_pos:
             return False

@@ -165,7 +165,7 @@ class FlightLoop:
     def run(self, max_ticks: int, arrive: bool) -> tuple[int, int]:
         """:func:`fly_ticks` on the bound arrays."""
         f = self.follower
-        return fly_ticks(self.handles, self.substeps, max_ticks, arrive, f.gains, f.state, f._qpos, f._qvel,
+        return fly_ticks(self.handles, self.substeps, max_ticks, arrive, f.gains, f.state, f.qpos, f.qvel,
                          self.ctrl, self.rotors, self.warning_counts, self.bad_warnings, self.sensordata,
                          self.contact_adr, self.limits, self.state)
 
