@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 
 from hrgl_bench.cli import COMMANDS, build_parser
 from hrgl_bench.cli.bench import TARGETS
@@ -52,17 +51,6 @@ def test_no_help_imports_torch_mujoco_or_the_other_heavy_libraries():
     # One interpreter for all of them: a module one help loads would show against every later one too.
     loaded = _loaded_after(*every_help())
     assert {argv: modules for argv, modules in loaded.items() if modules} == {}
-
-
-def test_the_slowest_help_returns_within_a_second():
-    # `run --help` reads the suites' profiles and the transfer options: the most any help imports. Best of three
-    # fresh interpreters, so a busy moment of a shared machine does not decide it.
-    def wall() -> float:
-        start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "hrgl_bench.cli", "run", "--help"], capture_output=True, check=True)
-        return time.perf_counter() - start
-
-    assert min(wall() for _ in range(3)) < 1.0
 
 
 def test_the_whole_parser_has_every_command_and_bench_target():

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -11,6 +9,7 @@ import pytest
 from hrgl_bench.envs.config import RewardConfig, TaskConfig, TaskConfigError
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.registration import grid_env_id
+from hrgl_bench.maps import visibility
 from hrgl_bench.maps.gridmap import MapError
 
 BAD = [
@@ -67,13 +66,17 @@ def test_good_values_are_normalised():
                                          max_steps=40, allow_hover=False, reward=RewardConfig(crash=-100.0)))
 
 
-def test_map_dependent_bounds_are_checked_against_the_map_quickly():
-    start = time.perf_counter()
+def test_map_dependent_bounds_are_checked_before_any_table_is_built(monkeypatch):
+    # A footprint of 201x201 cells would make visibility tables of millions of entries: the check comes first.
+    def refuse(*args, **kwargs):
+        raise AssertionError("a visibility table was built before the bounds were checked")
+
+    monkeypatch.setattr(visibility, "visibility_table", refuse)
     with pytest.raises(MapError, match=r"sensor_half_size 100 is larger than a 18x18 map can use: at most 17"):
         GridCore(TaskConfig(map="urban", sensor_half_size=100), 1)
     with pytest.raises(MapError, match=r"global_pool 19 is larger than a 18x18 map can use: at most 18"):
         GridCore(TaskConfig(map="urban", global_pool=19), 1)
-    assert time.perf_counter() - start < 5.0
+    monkeypatch.undo()
     GridCore(TaskConfig(map="urban", sensor_half_size=17, global_pool=18), 1)  # the largest that mean something
 
 
