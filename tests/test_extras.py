@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from hrgl_bench.extras import EXTRAS, MissingExtraError, load_extra
+from tests.helpers import error_without
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -46,12 +47,8 @@ def test_an_import_error_of_another_library_is_not_called_a_missing_extra(monkey
 
 
 def test_the_ray_executor_without_ray_is_refused_in_one_line():
-    script = ("import sys\nsys.modules['ray'] = None\n"
-              "from hrgl_bench.runner.executor import make_executor\n"
-              "try:\n    make_executor('ray', 1)\nexcept ImportError as exc:\n    print(exc)\n")
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, check=True)
-    assert out.stdout.strip() == ("--executor ray: ray is not installed; it comes with the ray extra: "
-                                  "pip install 'hrgl-bench[ray]'")
+    message = error_without("ray", "from hrgl_bench.runner.executor import make_executor\nmake_executor('ray', 1)")
+    assert message == "--executor ray: ray is not installed; it comes with the ray extra: pip install 'hrgl-bench[ray]'"
 
 
 def test_bench_sb3_without_the_extra_exits_3_with_one_line():

@@ -4,9 +4,6 @@ checkpoint reloads to the same policy, and its parameters are checked by key."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 import torch
@@ -22,7 +19,8 @@ from hrgl_bench.experiment.evaluate import run_episodes, summarise  # noqa: E402
 from hrgl_bench.experiment.job import JobSpec, load_agent, run_job  # noqa: E402
 from hrgl_bench.runner.suites import load_suites  # noqa: E402
 from hrgl_bench.seeding import stream  # noqa: E402
-from hrgl_bench.typed import ConfigError  # noqa: E402
+from hrgl_bench.typed import ConfigError
+from tests.helpers import error_without  # noqa: E402
 
 SHORT = task_config_for_map("urban", battery_range=(8, 14), max_steps=14, action_mask="return")
 TINY = {"n_steps": 16, "batch_size": 32, "n_epochs": 2, "hidden_sizes": [16]}
@@ -114,14 +112,12 @@ def test_bad_parameters_get_one_line_naming_the_key(params, key, words):
 
 
 def test_without_the_extra_building_the_agent_says_which_to_install():
-    script = ("import sys\nsys.modules['sb3_contrib'] = None\n"
-              "from hrgl_bench.agents.factory import build_agent, method_config\n"
-              "from hrgl_bench.envs.config import task_config_for_map\n"
-              "try:\n    build_agent('sb3', method_config('sb3', {}, 0), task_config_for_map('urban'), 0)\n"
-              "except ImportError as exc:\n    print(exc)\n")
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, check=True)
-    assert out.stdout.strip() == ("the sb3 method and the SB3 VecEnv adapter: sb3_contrib is not installed; it comes "
-                                  "with the sb3 extra: pip install 'hrgl-bench[sb3]'")
+    message = error_without("sb3_contrib", """
+from hrgl_bench.agents.factory import build_agent, method_config
+from hrgl_bench.envs.config import task_config_for_map
+build_agent('sb3', method_config('sb3', {}, 0), task_config_for_map('urban'), 0)""")
+    assert message == ("the sb3 method and the SB3 VecEnv adapter: sb3_contrib is not installed; it comes with the "
+                       "sb3 extra: pip install 'hrgl-bench[sb3]'")
 
 
 def test_attach_refuses_a_trained_agent():

@@ -25,6 +25,7 @@ from hrgl_bench.envs.grid.core import GridCore  # noqa: E402
 from hrgl_bench.envs.grid.env import GridCoverageEnv  # noqa: E402
 from hrgl_bench.integrations.sb3 import GridCoverageSB3VecEnv  # noqa: E402
 from hrgl_bench.runner.suites import UnknownNameError, load_suites, suite_task  # noqa: E402
+from tests.helpers import error_without  # noqa: E402
 
 # Short batteries and a step cap, so a few hundred steps end episodes by landing, crash and truncation alike.
 SHORT = task_config_for_map("urban", battery_range=(5, 14), max_steps=10, action_mask="return")
@@ -213,11 +214,9 @@ def test_bad_input_gets_one_line_naming_the_value():
 
 
 def test_importing_without_sb3_says_which_extra_to_install():
-    script = ("import sys\nsys.modules['stable_baselines3'] = None\n"
-              "try:\n    import hrgl_bench.integrations.sb3\nexcept ImportError as exc:\n    print(exc)\n")
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, check=True)
-    assert out.stdout.strip() == ("hrgl_bench.integrations.sb3: stable_baselines3 is not installed; it comes with the "
-                                  "sb3 extra: pip install 'hrgl-bench[sb3]'")
+    assert error_without("stable_baselines3", "import hrgl_bench.integrations.sb3") == (
+        "hrgl_bench.integrations.sb3: stable_baselines3 is not installed; it comes with the sb3 extra: "
+        "pip install 'hrgl-bench[sb3]'")
 
 
 # --- SB3's algorithms train through it ------------------------------------------------------------------
