@@ -31,7 +31,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from hrgl_bench.envs.grid.render import TITLE_PX, LegendEntry, render_map_rgb
-from hrgl_bench.extras import MissingExtraError
+from hrgl_bench.extras import MissingExtraError, install_hint
 from hrgl_bench.media.mcap_log import grid_core_for, iter_grid_steps
 
 Frame = np.ndarray
@@ -77,7 +77,7 @@ def imageio_ffmpeg():
         import imageio_ffmpeg as module
     except ModuleNotFoundError:
         raise VideoExtraMissing("writing or reading an MP4 needs imageio-ffmpeg, the video extra: "
-                                "pip install 'hrgl-bench[video]'") from None
+                                f"{install_hint('video')}") from None
     return module
 
 
