@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from hrgl_bench.envs.quadrotor.avoidance import AvoidanceParams
 from hrgl_bench.envs.quadrotor.controller import ControllerParams
 from hrgl_bench.envs.quadrotor.vehicle import VehicleParams
 from hrgl_bench.maps.gridmap import GridMap, MapError
@@ -92,6 +93,9 @@ class QuadrotorConfig:
             times its excess over the nominal move (see :meth:`~hrgl_bench.envs.quadrotor.energy.EnduranceEstimate.
             moves_left`): 1 counts the disturbance seen so far twice on the way home.
         vehicle, controller, energy: the airframe, its flight controller and the power model.
+        avoidance: the follower's range-sensed obstacle avoidance (:mod:`~hrgl_bench.envs.quadrotor.avoidance`).
+        precision_landing: the landing descent flies to the pad's own position (a downward camera's fix on its
+            marker), not to the navigation estimate's, so a navigation error does not move the touchdown.
     """
 
     action_mode: str = ActionMode.DISCRETE.value
@@ -115,6 +119,8 @@ class QuadrotorConfig:
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
     energy: EnergyParams = field(default_factory=EnergyParams)
+    avoidance: AvoidanceParams = field(default_factory=AvoidanceParams)
+    precision_landing: bool = True
 
     def __post_init__(self) -> None:
         ActionMode(self.action_mode)

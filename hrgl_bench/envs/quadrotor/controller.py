@@ -35,6 +35,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from hrgl_bench.envs.quadrotor.avoidance import disabled, safe_velocity
 from hrgl_bench.envs.quadrotor.vehicle import AIRFRAME_BODY
 
 
@@ -315,10 +316,11 @@ def _clip_norm2(x: float, y: float, limit: float) -> tuple[float, float]:
 
 
 @njit(cache=True)
-def controller_thrusts(g: np.ndarray, s: np.ndarray, qpos: np.ndarray,
-                       qvel: np.ndarray) -> tuple[float, float, float, float]:
+def controller_thrusts(g: np.ndarray, s: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, avoid: np.ndarray,
+                       tops: np.ndarray) -> tuple[float, float, float, float]:
     """One controller update: rotor thrusts (actuator order) for the free-joint state ``qpos`` (7,) /
-    ``qvel`` (6,), advancing the heading ramp and the integrator held in ``s`` (the ``S_*`` slots)."""
+    ``qvel`` (6,), advancing the heading ramp and the integrator held in ``s`` (the ``S_*`` slots); the
+    commanded horizontal velocity passes the obstacle-avoidance layer ``avoid``/``tops`` (:mod:`.avoidance`)."""
     # Heading: turn the command towards the target at the rate limit; the rate is fed forward.
     delta = wrap_angle(s[S_TARGET_YAW] - s[S_YAW_CMD])
     yaw_rate = 0.0
@@ -334,6 +336,7 @@ def controller_thrusts(g: np.ndarray, s: np.ndarray, qpos: np.ndarray,
     r2x, r2y, r2z = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
     # 1. Position loop.
     cvx, cvy = _clip_norm2(g[G_POS_XY] * (s[S_TX] - px), g[G_POS_XY] * (s[S_TY] - py), g[G_MAX_SPEED_XY])
+    cvx, cvy = safe_velocity(avoid, tops, px, py, pz, cvx, cvy)
     cvz = min(max(g[G_POS_Z] * (s[S_TZ] - pz), -g[G_MAX_DESCENT]), g[G_MAX_CLIMB])
     # 2. Velocity loop with a clamped integrator.
     ex, ey, ez = cvx - vx, cvy - vy, cvz - vz
@@ -390,6 +393,9 @@ class WaypointFollower:
         self.params = params or ControllerParams()
         self.gains = pack_gains(b, self.params)
         self.state = np.zeros(STATE_SIZE)
+        self.avoid, self.tops = disabled()
+        """The obstacle-avoidance layer's constants and building tops (:mod:`.avoidance`); off until
+        :meth:`set_avoidance`."""
         self._data = data
         # Views of the airframe's free joint in MuJoCo's data, read by the compiled flight loop as well.
         self.qpos = data.qpos[b.qpos_adr:b.qpos_adr + 7]
@@ -445,9 +451,13 @@ class WaypointFollower:
         if yaw is not None:
             state[S_TARGET_YAW] = wrap_angle(float(yaw))
 
+    def set_avoidance(self, avoid: np.ndarray, tops: np.ndarray) -> None:
+        """Filter the commands through the obstacle-avoidance layer of :func:`.avoidance.pack_avoidance`."""
+        self.avoid, self.tops = np.asarray(avoid, dtype=np.float64), np.asarray(tops, dtype=np.float64)
+
     def step(self) -> tuple[float, float, float, float]:
         """Compute the rotor thrusts for the current state, write them to ``data.ctrl`` and return them."""
-        thrusts = controller_thrusts(self.gains, self.state, self.qpos, self.qvel)
+        thrusts = controller_thrusts(self.gains, self.state, self.qpos, self.qvel, self.avoid, self.tops)
         self._data.ctrl[self.binding.actuator_ids] = thrusts
         return thrusts
 

@@ -64,14 +64,15 @@ class WorldBox:
 
 @njit(cache=True)
 def fly_ticks(handles: np.ndarray, substeps: int, max_ticks: int, arrive: bool, gains: np.ndarray,
-              control: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, rotors: np.ndarray,
+              control: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, avoid: np.ndarray, tops: np.ndarray,
+              ctrl: np.ndarray, rotors: np.ndarray,
               warning_counts: np.ndarray, bad_warnings: np.ndarray, sensordata: np.ndarray, contact_adr: int,
               limits: np.ndarray, state: np.ndarray) -> tuple[int, int]:
     """Run up to ``max_ticks`` control ticks; returns ``(ticks run, events of the last one)``."""
     step, model, data = handles[0], handles[1], handles[2]
     lim = limits
     for tick in range(max_ticks):
-        f0, f1, f2, f3 = controller_thrusts(gains, control, qpos, qvel)
+        f0, f1, f2, f3 = controller_thrusts(gains, control, qpos, qvel, avoid, tops)
         ctrl[rotors[0]], ctrl[rotors[1]], ctrl[rotors[2]], ctrl[rotors[3]] = f0, f1, f2, f3
         for _ in range(substeps):
             call_mj_step(step, model, data)
@@ -166,8 +167,8 @@ class FlightLoop:
         """:func:`fly_ticks` on the bound arrays."""
         f = self.follower
         return fly_ticks(self.handles, self.substeps, max_ticks, arrive, f.gains, f.state, f.qpos, f.qvel,
-                         self.ctrl, self.rotors, self.warning_counts, self.bad_warnings, self.sensordata,
-                         self.contact_adr, self.limits, self.state)
+                         f.avoid, f.tops, self.ctrl, self.rotors, self.warning_counts, self.bad_warnings,
+                         self.sensordata, self.contact_adr, self.limits, self.state)
 
 
 def airframe_contact_sensor(model: mujoco.MjModel, body_id: int) -> int:

@@ -43,6 +43,7 @@ from dm_control import mjcf
 from hrgl_bench.envs.actions import check_discrete_action, check_route_action, check_waypoint_action
 from hrgl_bench.envs.config import Action, TaskConfig
 from hrgl_bench.envs.quadrotor import flight
+from hrgl_bench.envs.quadrotor.avoidance import building_tops, pack_avoidance
 from hrgl_bench.envs.quadrotor.config import (
     CRASHES,
     TERMINAL,
@@ -101,6 +102,7 @@ class QuadrotorCoverageTask(CoverageTask):
         self.reset_hooks: list[TaskHook] = []
         self.position_error = np.zeros(3)
         self._nav_target = (0.0, 0.0, 0.0)
+        self._nav_relative = True
         self._route_cells = 0
         self._route_cut = False
         self.seed(seed)
@@ -142,6 +144,9 @@ class QuadrotorCoverageTask(CoverageTask):
         self._ground = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
         self.vehicle_radius = vehicle_radius(model, self._body)
         """Horizontal radius of the airframe's collision shapes, m (what a route's legs keep from buildings)."""
+        self.follower.set_avoidance(
+            pack_avoidance(self.quad.avoidance, self.map, self.vehicle_radius, self.quad.controller.max_speed_xy),
+            building_tops(self.map, self.scene.params.min_obstacle_height))
         self._loop = flight.FlightLoop.bind(model, data, self.follower, self.quad.control_period, BAD_STATE_WARNINGS)
 
     def _timing(self) -> None:
@@ -207,7 +212,7 @@ class QuadrotorCoverageTask(CoverageTask):
         self._qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
         self.follower.reset()
-        self._nav_target = tuple(self._xyz.tolist())
+        self._nav_target, self._nav_relative = tuple(self._xyz.tolist()), True
         self._start_cell = self._cell = (row, col)
         self._rings = self._rings_at(self.quad.altitude)
         self._armed = self._landing = self._in_nfz = False
@@ -339,7 +344,8 @@ class QuadrotorCoverageTask(CoverageTask):
     def _land(self, row: int, col: int) -> Outcome | None:
         x, y = self.frame.cell_to_xy(row, col)
         self._landing = True
-        self._steer((x, y, self.quad.vehicle.rest_height - self.quad.landing_depth))
+        self._steer((x, y, self.quad.vehicle.rest_height - self.quad.landing_depth),
+                    on_pad=self.quad.precision_landing)
         outcome = self._fly(self.timeout_ticks, arrive=False)
         # A descent that has not touched down by the timeout leaves the vehicle low; the next action climbs.
         self._landing = False
@@ -387,12 +393,22 @@ class QuadrotorCoverageTask(CoverageTask):
     def _clamp_target(self, target: np.ndarray) -> np.ndarray:
         return clamp_target(target, self.frame, self.map.shape, self.quad.ceiling)
 
-    def _steer(self, target) -> None:
-        """Fly to ``target``, given in the navigation frame (the follower gets it shifted by -position_error)."""
-        x, y, z = (float(v) for v in target)
-        self._nav_target = (x, y, z)
-        ex, ey, ez = self.position_error.tolist()
-        self.follower.set_target((x - ex, y - ey, z - ez))
+    def _steer(self, target, *, on_pad: bool = False) -> None:
+        """Fly to ``target``, given in the navigation frame (the follower gets it shifted by -position_error).
+
+        ``on_pad``: ``target`` is a landing pad's own position, which the descent sees directly (precision
+        landing: the downward camera finds the pad's marker), so the navigation error does not shift it."""
+        self._nav_target = tuple(float(v) for v in target)
+        self._nav_relative = not on_pad
+        self._send_target()
+
+    def _send_target(self) -> None:
+        """The follower's target (true world frame) for the navigation target, under the current error."""
+        x, y, z = self._nav_target
+        if self._nav_relative:
+            ex, ey, ez = self.position_error.tolist()
+            x, y, z = x - ex, y - ey, z - ez
+        self.follower.set_target((x, y, z))
 
     def _sense_position(self) -> None:
         """With a position error, the cell the agent observes (``pos``) is the navigation estimate's."""
@@ -432,9 +448,7 @@ class QuadrotorCoverageTask(CoverageTask):
             if hooks:
                 for hook in hooks:
                     hook(self)
-                ex, ey, ez = self.position_error.tolist()
-                nav_x, nav_y, nav_z = self._nav_target
-                self.follower.set_target((nav_x - ex, nav_y - ey, nav_z - ez))
+                self._send_target()
             ticks, events = loop.run(1 if hooks else left, arrive)
             left -= ticks
             if events:
