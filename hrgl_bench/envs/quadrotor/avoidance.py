@@ -13,9 +13,10 @@ speed toward that box to what braking at ``brake`` m/s^2 can stop before the sta
 with ``n`` the unit vector from the box's nearest point to the vehicle, ``d`` the distance to it and ``radius``
 the airframe's collision radius. Inside the standoff it asks for a speed away from the box of ``push`` times the
 depth. A command that passes a box (its straight line keeps the standoff) is left alone however near, so the
-layer does not slow the legs of a route, which keep ``radius`` plus
-:data:`~hrgl_bench.envs.quadrotor.routes.DEFAULT_MARGIN` from every building, nor grid moves, which end half a
-cell from a wall (the tests check that nominal flights are the same with and without it). The rule is applied to
+layer leaves grid moves alone, which end half a cell from a wall (a test checks that nominal moves fly the same
+with and without it), and nearly always the legs of a route, which keep ``radius`` plus
+:data:`~hrgl_bench.envs.quadrotor.routes.DEFAULT_MARGIN` from every building (it may act for a moment where the
+vehicle swings wide after a rounded corner). The rule is applied to
 each box within reach in turn (a corner between two walls gives two constraints).
 
 A box counts where it reaches above the airframe's underside (its top above ``z - skin``): low buildings, flown

@@ -1,0 +1,136 @@
+"""The follower's obstacle avoidance and precision landing: the filter's rule against hand-computed values, and
+flights with a navigation error that hit a building (or miss the pad) without them and do not with them."""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import math  # noqa: E402
+from types import SimpleNamespace  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from hrgl_bench.envs.config import Action, task_config_for_map  # noqa: E402
+from hrgl_bench.envs.quadrotor.avoidance import (  # noqa: E402
+    AvoidanceParams,
+    building_tops,
+    disabled,
+    pack_avoidance,
+    safe_velocity,
+)
+from hrgl_bench.envs.quadrotor.config import QuadrotorConfig  # noqa: E402
+from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask  # noqa: E402
+
+# One 10 m building over the middle cell of a 3 x 3 map: its square is x, y in [-5, 5]. Radius 0.5 m and the
+# default standoff 0.5 m keep 1 m from it; braking is planned at 3 m/s^2, the push out is 2 /s.
+RADIUS = 0.5
+KEEP = RADIUS + AvoidanceParams().standoff
+
+
+def _layer(top: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    tops = np.full((3, 3), -np.inf)
+    tops[1, 1] = top
+    return pack_avoidance(AvoidanceParams(), SimpleNamespace(shape=(3, 3), cell_size=10.0), RADIUS, 5.0), tops
+
+
+def _filtered(p, v, top: float = 10.0, z: float = 4.0):
+    a, tops = _layer(top)
+    return safe_velocity(a, tops, p[0], p[1], z, v[0], v[1])
+
+
+def test_a_command_at_a_wall_is_cut_to_what_braking_can_stop():
+    # 3 m from the east face, 5 m/s west: the line enters the kept square within the braking distance 25/6 m,
+    # so the speed toward the wall becomes sqrt(2 * 3 * (3 - 1)).
+    vx, vy = _filtered((8.0, 0.0), (-5.0, 0.0))
+    assert vx == pytest.approx(-math.sqrt(12.0)) and vy == 0.0
+    # The tangential part of an oblique command is kept; only the part along the wall's normal is cut.
+    vx, vy = _filtered((8.0, 0.0), (-5.0, 2.0))
+    assert vx == pytest.approx(-math.sqrt(12.0)) and vy == 2.0
+
+
+def test_commands_that_pass_or_stop_before_a_building_are_left_alone():
+    assert _filtered((-8.0, 6.5), (5.0, 0.0)) == (5.0, 0.0)  # passes 1.5 m north of the roof's edge
+    assert _filtered((-5.5, 5.5), (0.0, 5.0)) == (0.0, 5.0)  # moving away, 0.7 m from the corner
+    assert _filtered((9.0, 0.0), (-1.0, 0.0)) == (-1.0, 0.0)  # stops 1/6 m later, 4 m from the face
+
+
+def test_inside_the_standoff_the_vehicle_is_pushed_out():
+    vx, vy = _filtered((5.5, 0.0), (0.0, 0.0))  # 0.5 m into the 1 m kept: 2 /s times 0.5 m outward
+    assert (vx, vy) == (pytest.approx(1.0), 0.0)
+
+
+def test_low_roofs_count_only_below_the_skin_and_off_means_unchanged():
+    assert _filtered((8.0, 0.0), (-5.0, 0.0), top=2.0, z=4.0) == (-5.0, 0.0)  # roof 2 m below the centre
+    assert _filtered((8.0, 0.0), (-5.0, 0.0), top=2.0, z=2.3)[0] == pytest.approx(-math.sqrt(12.0))
+    a, tops = disabled()
+    assert safe_velocity(a, tops, 8.0, 0.0, 4.0, -5.0, 0.0) == (-5.0, 0.0)
+    assert not pack_avoidance(AvoidanceParams(enabled=False), SimpleNamespace(shape=(3, 3), cell_size=10.0),
+                              RADIUS, 5.0).any()
+
+
+def test_building_tops_follow_the_scene_boxes():
+    gmap = QuadrotorCoverageTask(task_config_for_map("urban"), seed=0).map
+    tops = building_tops(gmap, 1.0)
+    assert np.isneginf(tops[~gmap.obstacle]).all()
+    np.testing.assert_array_equal(tops[gmap.obstacle], np.maximum(gmap.heights[gmap.obstacle], 1.0))
+
+
+def _task(avoid: bool = True, precision_landing: bool = True, mode: str = "discrete") -> QuadrotorCoverageTask:
+    quad = QuadrotorConfig(action_mode=mode, avoidance=AvoidanceParams(enabled=avoid),
+                           precision_landing=precision_landing)
+    task = QuadrotorCoverageTask(task_config_for_map("urban", battery_range=(30, 30)), quad, seed=0)
+    task.reset()
+    return task
+
+
+def _west_wall(task: QuadrotorCoverageTask) -> float:
+    """x of the nearest building face west of the start cell, on its row (Urban's start pads have one)."""
+    row, col = task.cell_of(0)
+    blocked = np.flatnonzero(task.map.obstacle[row, :col])
+    assert len(blocked), "the start row has a building to the west"
+    x_centre, _ = task.frame.cell_to_xy(row, int(blocked[-1]))
+    return x_centre + task.map.cell_size / 2
+
+
+@pytest.mark.parametrize("avoid", [True, False])
+def test_a_waypoint_inside_a_building_ends_in_it_only_without_avoidance(avoid):
+    task = _task(avoid, mode="waypoint")
+    wall = _west_wall(task)
+    reach = task.quad.waypoint_reach * task.map.cell_size
+    start_x = task.follower.position[0]
+    assert start_x - 2 * reach < wall - 1.0 < start_x - reach, "the second waypoint lies inside the building"
+    for _ in range(2):  # full reach west, twice: the second flies at the wall at full speed
+        if task.step(np.array([[-1.0, 0.0, 0.0]])).terminated.any():
+            break
+    termination = task.metrics_of(0)["termination"]
+    if avoid:
+        assert termination == ""
+        # Stopped outside the airframe's radius from the face, within the standoff's reach of it.
+        kept = task.vehicle_radius + task.quad.avoidance.standoff
+        assert wall + task.vehicle_radius < task.follower.position[0] < wall + kept + 0.5
+    else:
+        assert termination == "collision"
+
+
+def test_nominal_grid_moves_are_the_same_with_and_without_avoidance():
+    flights = []
+    for avoid in (True, False):
+        task = _task(avoid)
+        for action in (Action.NORTH, Action.NORTH, Action.WEST, Action.SOUTH, Action.HOVER):
+            task.step(np.array([int(action)]))
+        flights.append((task.follower.position, task.metrics_of(0)["energy"]))
+    np.testing.assert_array_equal(flights[0][0], flights[1][0])
+    assert flights[0][1] == flights[1][1]
+
+
+@pytest.mark.parametrize("precise", [True, False])
+def test_precision_landing_touches_down_on_the_pad_not_on_the_estimate(precise):
+    task = _task(precision_landing=precise)
+    pad = np.array(task.frame.cell_to_xy(*task.cell_of(0)))
+    error = np.array([2.0, -1.5, 0.0])
+    task.position_error[:] = error
+    task.step(np.array([int(Action.LAND)]))
+    assert task.metrics_of(0)["termination"] == "landed"
+    expected = pad if precise else pad - error[:2]
+    np.testing.assert_allclose(task.follower.position[:2], expected, atol=0.25)
