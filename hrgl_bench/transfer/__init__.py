@@ -13,10 +13,11 @@ evaluation task (``eval_task``, else ``task``, from its ``config.json``):
 
   - ``discrete``: the agent runs unchanged; its discrete actions become the waypoints the controller flies (the
     env's discrete action mode);
-  - ``subgoal`` (hierarchical agents only): the high level picks grid subgoals as on the grid, and the waypoint low
-    level flies each as one route of straight legs round the buildings, along the agent's own low-level path where
-    it reaches the subgoal and a shortest path otherwise (the env's ``route`` action mode), see
-    :class:`~hrgl_bench.transfer.lowlevel.SubgoalRoutePolicy`.
+  - ``subgoal``: the waypoint low level flies routes of straight legs round the buildings (the env's ``route``
+    action mode). A hierarchical agent's high level picks grid subgoals as on the grid, and each is flown along the
+    agent's own low-level path where it reaches the subgoal and a shortest path otherwise
+    (:class:`~hrgl_bench.transfer.lowlevel.SubgoalRoutePolicy`); any other policy's next k moves, played on a grid
+    copy, are flown as one route (:class:`~hrgl_bench.transfer.lowlevel.RolloutRoutePolicy`).
 
   Learned agents are rebuilt from ``checkpoint.pt``; classical references (which have none) are built directly and
   flown too, as references.

@@ -76,8 +76,9 @@ def add_transfer_arguments(parser: argparse.ArgumentParser, *, standalone: bool)
     parser.add_argument(f"--{prefix}episodes", dest="transfer_episodes", type=_positive, default=DEFAULT_EPISODES,
                         metavar="N", help="episodes per job and variant (default: %(default)s)")
     parser.add_argument(f"--{prefix}mode", dest="transfer_mode", type=_modes, default=DEFAULT_MODES,
-                        metavar="MODE", help="discrete (the agent unchanged), subgoal (the high level's subgoals "
-                                             "flown as routes round the buildings) or both (default: discrete)")
+                        metavar="MODE", help="discrete (the agent unchanged), subgoal (routes round the buildings: "
+                                             "a hierarchy's subgoals, any other method's next k moves) or both "
+                                             "(default: discrete)")
     parser.add_argument(f"--{prefix}variants", dest="transfer_variants", type=_variants,
                         default=DEFAULT_VARIANTS, metavar="NAMES",
                         help="robustness variants, or none (default: " + ",".join(DEFAULT_VARIANTS) + ")")

@@ -10,7 +10,6 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from hrgl_bench.agents.registry import HIERARCHICAL
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.quadrotor.config import QuadrotorConfig
@@ -121,9 +120,7 @@ def plan_units(suites: Sequence, episodes: int, modes: Sequence[str], variants: 
     units = []
     for suite in suites:
         for job in suite.jobs:
-            job_modes = [m for m in modes if m != "subgoal" or job.base in HIERARCHICAL]
-            if not job_modes:
-                continue
+            job_modes = list(modes)
             units.append(EvalUnit(job, GRID, "discrete", NOMINAL, episodes))
             units.extend(EvalUnit(job, MUJOCO, mode, NOMINAL, episodes) for mode in job_modes)
             units.extend(EvalUnit(job, MUJOCO, job_modes[0], v, episodes) for v in variants if v != NOMINAL)

@@ -14,6 +14,11 @@ From the vehicle's cell to the option's subgoal the route follows a collision-fr
 The path is shortened into the fewest legs that clear the buildings and flown without stopping at its corners
 (:mod:`hrgl_bench.envs.quadrotor.routes`); the camera covers what it sees on the way. One route is one env step of
 the task's ``route`` mode, which counts it as one step per cell entered.
+
+Every other policy (the planners, the flat DDQN, an outside method) is flown the same way by
+:class:`RolloutRoutePolicy`: its own next moves, as many as a hierarchical option's horizon k, played on the grid
+copy, make the route. So ``subgoal`` mode compares every method over the same flight, and a planner's plan is
+flown as smoothly as a hierarchy's subgoals.
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ from collections import Counter
 import numpy as np
 
 from hrgl_bench.agents.hierarchy.agent import HierarchicalAgent
+from hrgl_bench.agents.hierarchy.config import HierarchyConfig
+from hrgl_bench.envs.config import Action
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.quadrotor.config import ActionMode
 from hrgl_bench.envs.quadrotor.routes import DEFAULT_MARGIN, ROUTE_POINTS, Clearance, plan_route
@@ -142,6 +149,70 @@ class SubgoalRoutePolicy:
             return None
         self.sources[SHORTEST] += 1
         return path if returning else path[:self.horizon + 1]
+
+
+ROLLOUT_HORIZON = HierarchyConfig().subgoal_horizon
+"""Moves per route of :class:`RolloutRoutePolicy`: a hierarchical option's default horizon k."""
+
+
+class RolloutRoutePolicy:
+    """Any grid policy flown as routes: its next moves, played on a one-env grid copy of the MuJoCo task.
+
+    At each decision the copy takes the task's cell, steps, coverage and budget (the return rule's, so the policy
+    turns home on the energy actually spent, as it does in ``discrete`` mode); the policy then acts on the copy
+    for up to ``horizon`` moves, exactly as it would on the grid, and the cells it enters are flown as one route.
+    A LAND it chooses ends the route there, and the next decision descends onto the pad. The policy's own state
+    (a planner's goal, its sweep position, its homing flag) advances with the moves it chose, which the route then
+    flies. Drives a one-env :class:`~hrgl_bench.envs.quadrotor.task.QuadrotorCoverageTask` in ``route`` mode.
+    """
+
+    def __init__(self, policy, horizon: int = ROLLOUT_HORIZON, margin: float = DEFAULT_MARGIN):
+        if horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {horizon}")
+        self.policy, self.horizon, self.margin = policy, int(horizon), margin
+        self.name = f"{getattr(policy, 'name', type(policy).__name__)}-subgoal"
+        self._task = None
+        self._clearance: Clearance | None = None
+        self._core: GridCore | None = None
+
+    def begin_episodes(self, state, envs: np.ndarray) -> None:
+        _require_route_task(state)
+        if state is not self._task:
+            self._task = state
+            self._clearance = Clearance.for_map(state.map, state.vehicle_radius, self.margin)
+            self._core = GridCore(state.config, 1, seed=0, gmap=state.map)
+        self.policy.begin_episodes(state, envs)
+
+    def act(self, obs: dict[str, np.ndarray], state, explore: bool = False) -> np.ndarray:
+        if state is not self._task:
+            raise RuntimeError("RolloutRoutePolicy.begin_episodes was not called for this task")
+        cells, land = self._rollout(state, explore)
+        if len(cells) == 1:
+            return _hold_action(state, cells[0], land=land)
+        x, y, _ = state.estimated_position().tolist()
+        # The policy's moves are its coverage plan: every turn is kept (shortening would skip its detours).
+        route = plan_route(np.array(cells, dtype=np.int64), self._clearance, start_xy=(x, y), follow=True)
+        return route.action(state.quad.altitude)[None]
+
+    def _rollout(self, state, explore: bool) -> tuple[list[int], bool]:
+        """The cells the policy enters on the grid copy (its cell first) and whether it then chose to land."""
+        core = self._core
+        core.reset(observe=False)
+        core.pos[0], core.steps[0] = int(state.pos[0]), int(state.steps[0])
+        # The copy's budget is min(battery, max_steps - steps): the task's own budget, whole moves.
+        core.battery[0] = int(np.floor(state.budget()[0]))
+        core.coverage.copy_env(state.coverage)
+        cells = [int(core.pos[0])]
+        for _ in range(self.horizon):
+            action = self.policy.act(core.observe(), core, explore=explore)
+            if int(action[0]) == Action.LAND and core.map.landing.reshape(-1)[cells[-1]]:
+                return cells, True
+            result = core.step(action)
+            if int(core.pos[0]) != cells[-1]:
+                cells.append(int(core.pos[0]))
+            if core.done[0] or result.refused[0]:
+                break
+        return cells, False
 
 
 def _hold_action(task, cell: int, *, land: bool) -> np.ndarray:

@@ -1,6 +1,6 @@
 """The policies a transfer flies: a job's agent from its checkpoint (or a classical reference), run unchanged in
-discrete mode, or a hierarchical agent whose high-level subgoals the waypoint low level flies as routes (subgoal
-mode, :mod:`hrgl_bench.transfer.lowlevel`)."""
+discrete mode, or flown as routes by the waypoint low level in subgoal mode (:mod:`hrgl_bench.transfer.lowlevel`):
+a hierarchical agent's high-level subgoals, any other policy's next k moves."""
 
 from __future__ import annotations
 
@@ -10,10 +10,9 @@ from hrgl_bench.agents.external import method_spec
 from hrgl_bench.agents.factory import build_agent, method_config
 from hrgl_bench.agents.hierarchy.agent import HierarchicalAgent
 from hrgl_bench.agents.planners import make_reference_policy
-from hrgl_bench.agents.registry import HIERARCHICAL
 from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.experiment.job import load_agent
-from hrgl_bench.transfer.lowlevel import SubgoalRoutePolicy
+from hrgl_bench.transfer.lowlevel import RolloutRoutePolicy, SubgoalRoutePolicy
 from hrgl_bench.transfer.terms import TransferError
 
 
@@ -21,10 +20,15 @@ def build_policy(base: str, seed: int, task: TaskConfig, checkpoint: Path | None
                  method: str | None = None, params: dict | None = None):
     """The policy of a job for ``mode``: a learned agent from its checkpoint, a classical reference, or a method
     from outside the package (``run --method``: its class loaded again from its file or module, and built with
-    the job's ``params`` when it does not learn)."""
-    if mode == "subgoal" and base not in HIERARCHICAL:
-        raise TransferError(f"subgoal mode needs a hierarchical method ({', '.join(HIERARCHICAL)}); "
-                            f"'{method or base}' is {base}")
+    the job's ``params`` when it does not learn); in subgoal mode wrapped to fly routes."""
+    policy = _grid_policy(base, seed, task, checkpoint, method, params)
+    if mode != "subgoal":
+        return policy
+    return SubgoalRoutePolicy(policy) if isinstance(policy, HierarchicalAgent) else RolloutRoutePolicy(policy)
+
+
+def _grid_policy(base: str, seed: int, task: TaskConfig, checkpoint: Path | None, method: str | None,
+                 params: dict | None):
     spec = method_spec(base)
     if spec.kind == "external" and not spec.learns:
         return build_agent(base, method_config(base, params or {}, seed), task, seed)
@@ -36,7 +40,7 @@ def build_policy(base: str, seed: int, task: TaskConfig, checkpoint: Path | None
     if payload["base"] != base:
         raise TransferError(f"{checkpoint}: a checkpoint of a {payload['base']} agent "
                             f"('{payload['method']}'), not of {base}")
-    return SubgoalRoutePolicy(agent) if mode == "subgoal" else agent
+    return agent
 
 
 def _agent_of(policy) -> HierarchicalAgent | None:

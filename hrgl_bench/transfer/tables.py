@@ -180,14 +180,10 @@ def build_tables(results: Mapping[tuple, dict[str, float]], suites: Sequence[Sui
         bases = {j.method: j.base for j in suite.jobs}
         for mode in modes:
             for method in suite.labels:
-                if mode == "subgoal" and bases[method] not in HIERARCHICAL:
-                    continue
                 transfer.append(transfer_row(results, suite, method, mode))
         robust_mode = modes[0]
         for method in suite.labels:
-            job_mode = robust_mode if robust_mode != "subgoal" or bases[method] in HIERARCHICAL else None
-            if job_mode is not None:
-                robust.append(robustness_row(results, suite, method, job_mode, chosen))
+            robust.append(robustness_row(results, suite, method, robust_mode, chosen))
         hierarchical = frozenset(m for m, b in bases.items() if b in HIERARCHICAL)
         tables.append(SuiteTables(suite.name, suite.milestone, tuple(transfer), tuple(robust), chosen, robust_mode,
                                   hierarchical))

@@ -5,7 +5,8 @@ these names without loading the evaluation, torch or MuJoCo."""
 from __future__ import annotations
 
 MODES = ("discrete", "subgoal")
-"""How a grid agent flies: its discrete actions as waypoints, or (hierarchical agents) its subgoals flown as routes."""
+"""How a grid agent flies: its discrete actions as waypoints, or routes (a hierarchy's subgoals, any other policy's
+next k moves)."""
 GRID = "grid"
 MUJOCO = "mujoco"
 NOMINAL = "nominal"

@@ -225,13 +225,31 @@ def shorten(path: np.ndarray, clearance: Clearance) -> np.ndarray:
     return np.array(ends[::-1][1:], dtype=np.int64)
 
 
+def turns(path: np.ndarray) -> np.ndarray:
+    """Indices into ``path`` (flat cells, consecutive cells 4-neighbours; repeats allowed) of the leg ends that keep
+    every turn: each cell where the path changes direction, and its last cell. The legs are straight runs of
+    neighbouring free cells, so they clear as :func:`shorten`'s shortest legs do."""
+    cells = np.asarray(path, dtype=np.int64).reshape(-1)
+    if len(cells) < 2:
+        raise ValueError(f"a path of at least two cells has turns, got {len(cells)}")
+    steps = np.diff(cells)
+    bends = np.flatnonzero(steps[1:] != steps[:-1]) + 1
+    return np.append(bends, len(cells) - 1).astype(np.int64)
+
+
 def corner_radius(clearance: Clearance, before: tuple[float, float], corner: tuple[float, float],
-                  after: tuple[float, float]) -> float:
+                  after: tuple[float, float], fractions: tuple[float, ...] = CORNER_FRACTIONS) -> float:
     """The pass radius at ``corner`` (reached from ``before``, left toward ``after``): see the module docstring."""
     cs = clearance.frame.cell_size
     into = math.dist(before, corner)
     out = math.dist(corner, after)
-    for fraction in CORNER_FRACTIONS:
+    if into == 0 or out == 0:
+        return 0.0
+    # A reversal is stopped at: a pass radius would turn back before the corner's cell is reached.
+    cosine = ((corner[0] - before[0]) * (after[0] - corner[0]) + (corner[1] - before[1]) * (after[1] - corner[1]))
+    if cosine <= -0.999 * into * out:
+        return 0.0
+    for fraction in fractions:
         radius = min(fraction * cs, into / 2, out / 2)
         if radius <= 0:
             break
@@ -242,20 +260,29 @@ def corner_radius(clearance: Clearance, before: tuple[float, float], corner: tup
     return 0.0
 
 
-def plan_route(path: np.ndarray, clearance: Clearance, start_xy: tuple[float, float] | None = None) -> Route:
+FOLLOW_CORNER_FRACTIONS = (0.25,)
+"""Pass radii of a followed path's corners: a quarter cell, so the vehicle still enters each corner's cell."""
+
+
+def plan_route(path: np.ndarray, clearance: Clearance, start_xy: tuple[float, float] | None = None, *,
+               follow: bool = False) -> Route:
     """The route along ``path`` (flat cells, from the vehicle's cell to the goal): shortened into legs, with the
     corners' pass radii. ``start_xy`` is where the vehicle is (default its cell's centre); the first corner is
-    rounded from there."""
+    rounded from there. ``follow`` keeps every turn of the path (:func:`turns`) instead of shortening it: a
+    coverage path, whose every cell is there to be seen, is flown through each of its cells, rounding its corners
+    within a quarter cell and stopping where it doubles back."""
     cells = np.asarray(path, dtype=np.int64).reshape(-1)
     if len(cells) < 2:
         raise ValueError(f"a route needs a path of at least two cells, got {len(cells)}")
-    ends = cells[shorten(cells, clearance)]
+    ends = cells[turns(cells) if follow else shorten(cells, clearance)]
+    fractions = FOLLOW_CORNER_FRACTIONS if follow else CORNER_FRACTIONS
     points = np.array([clearance.centre(c) for c in ends], dtype=np.float64)
     radius = np.zeros(len(points))
     previous = start_xy if start_xy is not None else clearance.centre(cells[0])
     for k in range(len(points) - 1):
         corner = (float(points[k, 0]), float(points[k, 1]))
-        radius[k] = corner_radius(clearance, previous, corner, (float(points[k + 1, 0]), float(points[k + 1, 1])))
+        radius[k] = corner_radius(clearance, previous, corner, (float(points[k + 1, 0]), float(points[k + 1, 1])),
+                                  fractions)
         previous = corner
     return Route(points, radius, ends)
 
