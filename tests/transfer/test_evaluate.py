@@ -8,8 +8,8 @@ from tests.transfer.helpers import EPISODES
 
 def test_every_unit_played_paired_episodes(report):
     keys = sorted(r.unit.key for r in report.units)
-    # 2 jobs x 2 seeds: grid + discrete + 2 variants, and subgoal for hrl.
-    assert len(keys) == 2 * (1 + 1 + 2) * 2 + 2
+    # 2 jobs x 2 seeds: grid + discrete + subgoal + 2 variants (every method flies in both modes).
+    assert len(keys) == 2 * (1 + 1 + 1 + 2) * 2
     for result in report.units:
         assert len(result.records) == EPISODES
         assert result.unit.episode_seed == 50_000 + result.unit.job.seed

@@ -42,7 +42,7 @@ def test_a_partial_transfer_keeps_the_other_methods_rows(run_copy):
     assert "4 evaluations of 1 episodes" in err  # only greedy's grid and nominal flights, 2 seeds
     rows = _rows(merged)
     assert "Greedy frontier" in rows
-    # HRL's rows are the earlier ones, digit for digit, in both modes; greedy has no subgoal mode.
+    # HRL's rows are the earlier ones, digit for digit, in both modes; greedy was flown in discrete mode only.
     hrl_rows = [line for line in first.splitlines() if line.startswith("| HRL |")]
     assert len(hrl_rows) == 2 and all(line in merged for line in hrl_rows)
     robust = (out / "transfer" / "tiny_robustness.md").read_text()

@@ -1,13 +1,15 @@
-"""Subgoal mode: the high level's subgoals flown as routes by the waypoint low level, and what it refuses."""
+"""Subgoal mode: a hierarchy's subgoals, or any other policy's next moves, flown as routes by the waypoint low
+level, and what it refuses."""
 
 import numpy as np
 import pytest
 
 from hrgl_bench.agents.factory import build_agent, method_config
+from hrgl_bench.agents.planners import make_reference_policy
 from hrgl_bench.envs.config import task_config_for_map
-from hrgl_bench.envs.quadrotor.routes import ROUTE_POINTS
+from hrgl_bench.envs.quadrotor.routes import ROUTE_POINTS, Clearance, plan_route, turns
 from hrgl_bench.transfer.evaluate import make_task, play_episodes
-from hrgl_bench.transfer.lowlevel import LEARNED, SHORTEST, SubgoalRoutePolicy
+from hrgl_bench.transfer.lowlevel import LEARNED, SHORTEST, RolloutRoutePolicy, SubgoalRoutePolicy
 from hrgl_bench.transfer.terms import TransferError
 
 
@@ -60,3 +62,38 @@ def test_subgoal_mode_needs_a_route_task_and_a_hierarchy():
         policy.begin_episodes(discrete, np.array([0]))
     with pytest.raises(TransferError, match="needs a hierarchical agent"):
         SubgoalRoutePolicy(build_agent("flat", method_config("flat", {}, 0), config, 0))
+
+
+def test_a_planner_in_subgoal_mode_flies_its_grid_episode_cell_for_cell():
+    """RolloutRoutePolicy: the greedy planner's next k moves, played on a grid copy, flown as one route that keeps
+    every turn. Undisturbed, the flight is the grid episode: after each route the vehicle is in the cell the grid
+    episode was in after as many steps, and the episode ends landed in as many steps (a route that shortened the
+    planner's detours would arrive in fewer steps, elsewhere)."""
+    config = task_config_for_map("urban", battery_range=(40, 40))
+    grid = make_task("grid", config, "discrete", "nominal", 3)
+    trajectory = []
+    play_episodes(make_reference_policy("greedy", seed=0), grid, 1,
+                  on_step=lambda t, a, s: trajectory.append(int(t.pos[0])))
+    policy = RolloutRoutePolicy(make_reference_policy("greedy", seed=0), horizon=6)
+    task = make_task("mujoco", config, "subgoal", "nominal", 3)
+    flown = []
+    play_episodes(policy, task, 1, on_step=lambda t, a, s: flown.append((int(t.steps[0]), int(t.pos[0]))))
+    assert len(flown) > 3, "several routes"
+    assert all(trajectory[steps] == pos for steps, pos in flown)
+    assert flown[-1][0] == len(trajectory) - 1 and task.metrics_of(0)["termination"] == "landed"
+    assert grid.metrics_of(0)["landed"]
+
+
+def test_followed_routes_keep_every_turn_and_stop_where_the_path_doubles_back():
+    config = task_config_for_map("urban")
+    task = make_task("mujoco", config, "subgoal", "nominal", 0)
+    clearance = Clearance.for_map(task.map, task.vehicle_radius)
+    free = ~task.map.blocked
+    # The first cell with free neighbours east and west.
+    row, col = np.argwhere(free[:, 1:-1] & free[:, :-2] & free[:, 2:])[0]
+    start = int(row) * task.map.shape[1] + int(col) + 1
+    path = np.array([start, start + 1, start, start - 1])  # east one cell, then back west past the start
+    assert turns(path).tolist() == [1, 3]
+    route = plan_route(path, clearance, follow=True)
+    assert route.cells.tolist() == [start + 1, start - 1] and route.pass_radius.tolist() == [0.0, 0.0]
+    assert plan_route(path, clearance).cells.tolist() == [start - 1]  # shortening drops the detour

@@ -25,7 +25,7 @@ def test_transfer_table_rows_columns_and_intervals(report):
     (table,) = report.tables
     assert table.suite == "tiny" and table.hierarchical == frozenset({"hrl"})
     assert [(r.method, r.mode) for r in table.transfer] == [("hrl", "discrete"), ("greedy", "discrete"),
-                                                            ("hrl", "subgoal")]
+                                                            ("hrl", "subgoal"), ("greedy", "subgoal")]
     for row in table.transfer:
         assert row.seeds == 2 and set(row.cells) == {c.key for c in TRANSFER_COLUMNS}
         for key, value in row.cells.items():
@@ -68,7 +68,7 @@ def test_files_are_written(report):
     assert {e["variant"] for e in episodes} == {"nominal", "wind", "noise"}
     document = json.loads((folder / "transfer.json").read_text())
     assert document["settings"]["episodes"] == EPISODES
-    assert len(document["suites"]["tiny"]["transfer"]) == 3
+    assert len(document["suites"]["tiny"]["transfer"]) == 4
     robust = (folder / "tiny_robustness.md").read_text()
     assert "| wind: coverage % (change pp); crashes % |" in robust and "noise: position noise sd 0.2 cells" in robust
 
