@@ -166,15 +166,16 @@ class GridCoverageSB3VecEnv(VecEnv):
     def _final_infos(self, step: AutoresetStep, infos: list[dict[str, Any]]) -> None:
         """Fill the finished envs' infos: one loop over the few envs that ended, never over all N, over columns
         turned into Python lists at once (``tolist`` runs in C; reading numpy scalars one by one would not) and
-        the last observations' rows taken as views by iterating the arrays (in C, not one index at a time)."""
+        the last observations' rows taken as views by iterating the arrays (in C, not one index at a time). One
+        flat zip, no nested ones: this runs on most random-action steps, where each Python operation counts."""
         local_key, global_key, battery_key, position_key = OBS_KEYS  # named once: a dict display is fastest
         final = step.final_obs
-        rows = zip(final[local_key], final[global_key], final[battery_key], final[position_key],
-                   step.result.truncated.take(step.finished).tolist(),  # the core's truncation excludes termination
-                   step.final_return.tolist(), step.final_steps.tolist(), strict=True)
+        finished = step.finished
         elapsed = round(time.perf_counter() - self._started, 6)
-        for env, (local, glob, battery, position, truncated, ret, length) in zip(step.finished.tolist(), rows,
-                                                                                  strict=True):
+        for env, local, glob, battery, position, truncated, ret, length in zip(
+                finished.tolist(), final[local_key], final[global_key], final[battery_key], final[position_key],
+                step.result.truncated.take(finished).tolist(),  # the core's truncation excludes termination
+                step.final_return.tolist(), step.final_steps.tolist(), strict=True):
             infos[env] = {"terminal_observation": {local_key: local, global_key: glob, battery_key: battery,
                                                    position_key: position},
                           "TimeLimit.truncated": truncated,
@@ -182,7 +183,7 @@ class GridCoverageSB3VecEnv(VecEnv):
         if step.final_metrics is not None:
             keys = list(step.final_metrics)
             rows = zip(*(column.tolist() for column in step.final_metrics.values()), strict=True)
-            for env, row in zip(step.finished.tolist(), rows, strict=True):
+            for env, row in zip(finished.tolist(), rows, strict=True):
                 infos[env].update(zip(keys, row, strict=True))
 
     def close(self) -> None:
