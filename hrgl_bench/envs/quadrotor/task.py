@@ -41,8 +41,9 @@ import numpy as np
 from dm_control import mjcf
 
 from hrgl_bench.envs.actions import check_discrete_action, check_route_action, check_waypoint_action
-from hrgl_bench.envs.config import Action, TaskConfig
+from hrgl_bench.envs.config import TaskConfig
 from hrgl_bench.envs.quadrotor import flight
+from hrgl_bench.envs.quadrotor.action_flights import ActionFlights
 from hrgl_bench.envs.quadrotor.avoidance import building_tops, pack_avoidance
 from hrgl_bench.envs.quadrotor.config import (
     CRASHES,
@@ -55,10 +56,10 @@ from hrgl_bench.envs.quadrotor.config import (
 from hrgl_bench.envs.quadrotor.controller import bind_follower
 from hrgl_bench.envs.quadrotor.energy import EnduranceEstimate, EnergyModel, calibrate_flight, heading_of
 from hrgl_bench.envs.quadrotor.faults import BAD_STATE_WARNINGS, contact_outcome, divergence_reason
-from hrgl_bench.envs.quadrotor.routes import ROUTE_POINTS, route_length, route_points, vehicle_radius
+from hrgl_bench.envs.quadrotor.routes import ROUTE_POINTS, vehicle_radius
 from hrgl_bench.envs.quadrotor.scene import TopView, build_task_scene
 from hrgl_bench.envs.quadrotor.sensing import CameraModel, CameraSensor
-from hrgl_bench.envs.quadrotor.spaces import action_space, clamp_target, vehicle_space, world_box
+from hrgl_bench.envs.quadrotor.spaces import action_space, vehicle_space, world_box
 from hrgl_bench.envs.task import CoverageTask, StepResult
 from hrgl_bench.maps.gridmap import GridMap
 
@@ -70,7 +71,7 @@ TaskHook = Callable[["QuadrotorCoverageTask"], None]
 """A tick or reset hook (see the module docstring): called with the task."""
 
 
-class QuadrotorCoverageTask(CoverageTask):
+class QuadrotorCoverageTask(ActionFlights, CoverageTask):
     """One quadrotor coverage environment with the grid core's interface at ``num_envs = 1``.
 
     It satisfies :class:`~hrgl_bench.agents.base.GridState` (``config, map, num_envs, num_actions, pos,
@@ -326,100 +327,6 @@ class QuadrotorCoverageTask(CoverageTask):
                                   max(self.energy_used - energy_before, 0.0),
                                   heading_of(self._xyz[0] - x_before, self._xyz[1] - y_before))
         return self._settle(outcome, refused)
-
-    def _fly_discrete(self, index: int) -> tuple[Outcome | None, bool]:
-        action = self.actions[index]
-        key = int(self.pos[0]) * self.num_actions + index
-        cell = int(self.moves.next_cell.flat[key])
-        refused = bool(self.moves.refused.flat[key])
-        row, col = self.map.cell_of(cell)
-        if bool(self.moves.lands.flat[key]):
-            return self._land(row, col), False
-        x, y = self.frame.cell_to_xy(row, col)
-        self._steer((x, y, self.quad.altitude))
-        if refused or action == Action.HOVER:
-            return self._fly(self.hold_ticks, arrive=False), refused
-        return self._fly(self.timeout_ticks, arrive=True), False
-
-    def _land(self, row: int, col: int) -> Outcome | None:
-        x, y = self.frame.cell_to_xy(row, col)
-        self._landing = True
-        self._steer((x, y, self.quad.vehicle.rest_height - self.quad.landing_depth),
-                    on_pad=self.quad.precision_landing)
-        outcome = self._fly(self.timeout_ticks, arrive=False)
-        # A descent that has not touched down by the timeout leaves the vehicle low; the next action climbs.
-        self._landing = False
-        return outcome
-
-    def _fly_waypoint(self, offset: np.ndarray) -> Outcome | None:
-        quad, cs = self.quad, self.map.cell_size
-        reach = quad.waypoint_reach * cs
-        target = self._xyz + self.position_error + offset * (reach, reach, quad.climb)
-        self._steer(self._clamp_target(target))
-        return self._fly(self.waypoint_ticks, arrive=True)
-
-    def _fly_route(self, route: np.ndarray) -> Outcome | None:
-        """Fly the leg ends of ``route`` in turn (rows equal to the one before are skipped), turning toward the
-        next one within each row's pass radius and stopping at the last (see :mod:`.routes`).
-
-        A route counts as one step per cell the vehicle enters (at least one), so ``max_steps`` and the step
-        reward count the cells flown as the grid counts moves; a route that reaches ``max_steps`` ends there. The
-        whole route may take ``timeout_factor`` step periods per cell of its length."""
-        quad = self.quad
-        points = route_points(route)
-        length = route_length(self._xyz + self.position_error, points)
-        cells = max(1.0, length / float(self.map.cell_size))
-        left = max(1, int(math.ceil(quad.timeout_factor * self.calibration.step_period * cells / self.tick)))
-        self._route_cells, self._route_cut = 0, False
-        try:
-            for k, (x, y, z, radius) in enumerate(points.tolist()):
-                corner = k < len(points) - 1 and radius > 0.0
-                if corner:
-                    self._loop.set_arrival(radius, math.inf)
-                self._steer(self._clamp_target(np.array([x, y, z])))
-                time_before = float(self.data.time)
-                outcome = self._fly(left, arrive=True)
-                if corner:
-                    self._loop.set_arrival(quad.arrival_tolerance, quad.arrival_speed)
-                left -= int(round((float(self.data.time) - time_before) / self.tick))
-                if outcome is not None or self._route_cut or left <= 0:
-                    return outcome
-            return None
-        finally:
-            extra = max(self._route_cells - 1, 0)
-            self.steps[0] += extra
-            self._step_reward += self.config.reward.step * extra
-
-    def _clamp_target(self, target: np.ndarray) -> np.ndarray:
-        return clamp_target(target, self.frame, self.map.shape, self.quad.ceiling)
-
-    def _steer(self, target, *, on_pad: bool = False) -> None:
-        """Fly to ``target``, given in the navigation frame (the follower gets it shifted by -position_error).
-
-        ``on_pad``: ``target`` is a landing pad's own position, which the descent sees directly (precision
-        landing: the downward camera finds the pad's marker), so the navigation error does not shift it."""
-        self._nav_target = tuple(float(v) for v in target)
-        self._nav_relative = not on_pad
-        self._send_target()
-
-    def _send_target(self) -> None:
-        """The follower's target (true world frame) for the navigation target, under the current error."""
-        x, y, z = self._nav_target
-        if self._nav_relative:
-            ex, ey, ez = self.position_error.tolist()
-            x, y, z = x - ex, y - ey, z - ez
-        self.follower.set_target((x, y, z))
-
-    def _sense_position(self) -> None:
-        """With a position error, the cell the agent observes (``pos``) is the navigation estimate's."""
-        if not self.position_error.any():
-            return
-        x, y, _ = (self._xyz + self.position_error).tolist()
-        if not (math.isfinite(x) and math.isfinite(y)):
-            return
-        row, col = self.frame.xy_to_cell(x, y)
-        h, w = self.map.shape
-        self.pos[0] = min(max(row, 0), h - 1) * w + min(max(col, 0), w - 1)
 
     # --- the flight loop (the hot path) ---------------------------------------------------------------
 

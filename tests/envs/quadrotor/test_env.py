@@ -12,6 +12,7 @@ from hrgl_bench.envs.config import Action, TaskConfig, task_config_for_map
 from hrgl_bench.envs.grid.core import GridCore
 from hrgl_bench.envs.grid.env import GridCoverageEnv
 from hrgl_bench.envs.quadrotor import MapFrame, SceneParams, build_scene
+from hrgl_bench.envs.quadrotor.avoidance import AvoidanceParams
 from hrgl_bench.envs.quadrotor.config import Outcome, QuadrotorConfig
 from hrgl_bench.envs.quadrotor.energy import calibrate_flight
 from hrgl_bench.envs.quadrotor.env import QuadrotorCoverageEnv
@@ -268,7 +269,8 @@ def test_refused_actions_hold_and_count_as_safety_activations():
 
 
 def test_flying_into_a_building_is_a_crash():
-    task = yard_task(action_mode="waypoint")
+    # A vehicle without obstacle avoidance (with it, the follower stops short: test_avoidance.py).
+    task = yard_task(action_mode="waypoint", avoidance=AvoidanceParams(enabled=False))
     reward, terminated, _ = task.step_one(np.array([1.0, 0.0, 0.0], dtype=np.float32))  # two cells east: a wall
     info = task.metrics_of(0)
     assert terminated and info["termination"] == "collision" and info["crashed"]
