@@ -16,7 +16,7 @@ from hrgl_bench.extras import EXTRAS
 PACKAGE = Path(__file__).resolve().parents[1] / "hrgl_bench"
 
 LAYERS = (
-    ("cpu_kernels", "typed", "seeding", "exit_codes", "gl", "storage", "assets", "extras"),
+    ("cpu_kernels", "numba_cache", "typed", "seeding", "exit_codes", "gl", "storage", "assets", "extras"),
     ("machine",),  # the pin's check and the machine record: numpy, over the pin
     ("compute", "checkpoint"),  # torch's set-up, over the kernel pin; the one agent format, over torch
     ("maps",),
@@ -208,3 +208,4 @@ def test_every_module_loaded_for_an_extra_exists():
         module, _, attribute = target.partition(":")
         assert extra in EXTRAS and module in MODULES, target
         assert f"def {attribute}" in MODULES[module].read_text() or f"class {attribute}" in MODULES[module].read_text()
+

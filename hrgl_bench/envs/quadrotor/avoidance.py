@@ -38,8 +38,12 @@ from numba import njit
 
 from hrgl_bench.maps.gridmap import GridMap
 
-(A_ON, A_CELL, A_HALF_X, A_HALF_Y, A_ROWS, A_COLS, A_KEEP, A_BRAKE, A_PUSH, A_SKIN, A_SCAN) = range(11)
-AVOID_SIZE = 11
+(A_ON, A_CELL, A_HALF_X, A_HALF_Y, A_ROWS, A_COLS, A_KEEP, A_BRAKE, A_PUSH, A_SKIN, A_SCAN, A_HELD_SPEED,
+ A_HELD) = range(13)
+AVOID_SIZE = 13
+"""Slots of the layer's vector: its constants, then ``A_HELD``, running state that each update writes: 1 when the
+layer cut the command to below ``A_HELD_SPEED`` (the vehicle is held off a building short of its target, which the
+flight loop then counts as arrived: a move can get no nearer), else 0."""
 
 
 @dataclass(frozen=True)
@@ -78,10 +82,12 @@ def building_tops(gmap: GridMap, min_height: float) -> np.ndarray:
     return np.ascontiguousarray(tops, dtype=np.float64)
 
 
-def pack_avoidance(params: AvoidanceParams, gmap: GridMap, radius: float, max_speed: float) -> np.ndarray:
+def pack_avoidance(params: AvoidanceParams, gmap: GridMap, radius: float, max_speed: float,
+                   held_speed: float) -> np.ndarray:
     """The layer's constants in the ``A_*`` slots, for a map (its frame: rows downward from +y, as
-    :class:`~hrgl_bench.envs.quadrotor.scene.MapFrame`), the airframe's collision radius and the follower's top
-    horizontal speed (which bounds the braking distance, so how many cells around the vehicle are scanned)."""
+    :class:`~hrgl_bench.envs.quadrotor.scene.MapFrame`), the airframe's collision radius, the follower's top
+    horizontal speed (which bounds the braking distance, so how many cells around the vehicle are scanned) and the
+    speed below which a cut command holds the vehicle (the task's arrival speed)."""
     a = np.zeros(AVOID_SIZE)
     if not params.enabled:
         return a
@@ -92,6 +98,7 @@ def pack_avoidance(params: AvoidanceParams, gmap: GridMap, radius: float, max_sp
     a[A_ON], a[A_CELL], a[A_HALF_X], a[A_HALF_Y] = 1.0, cell, cols * cell / 2.0, rows * cell / 2.0
     a[A_ROWS], a[A_COLS], a[A_KEEP], a[A_BRAKE] = rows, cols, keep, params.brake
     a[A_PUSH], a[A_SKIN], a[A_SCAN] = params.push, params.skin, math.ceil(reach / cell)
+    a[A_HELD_SPEED] = held_speed
     return a
 
 
@@ -117,9 +124,11 @@ def _entry_distance(px: float, py: float, ux: float, uy: float, x_lo: float, y_l
 @njit(cache=True)
 def safe_velocity(a: np.ndarray, tops: np.ndarray, px: float, py: float, pz: float, vx: float,
                   vy: float) -> tuple[float, float]:
-    """The commanded horizontal velocity ``(vx, vy)`` filtered by the layer's rule (unchanged when it is off)."""
+    """The commanded horizontal velocity ``(vx, vy)`` filtered by the layer's rule (unchanged when it is off);
+    sets ``a[A_HELD]``."""
     if a[A_ON] == 0.0:
         return vx, vy
+    wx, wy = vx, vy
     speed = math.sqrt(vx * vx + vy * vy)
     cell, half_x, half_y = a[A_CELL], a[A_HALF_X], a[A_HALF_Y]
     keep, brake, push, floor_z = a[A_KEEP], a[A_BRAKE], a[A_PUSH], pz - a[A_SKIN]
@@ -150,4 +159,6 @@ def safe_velocity(a: np.ndarray, tops: np.ndarray, px: float, py: float, pz: flo
             if along < least:
                 vx += (least - along) * nx
                 vy += (least - along) * ny
+    cut = vx != wx or vy != wy
+    a[A_HELD] = 1.0 if cut and vx * vx + vy * vy < a[A_HELD_SPEED] * a[A_HELD_SPEED] else 0.0
     return vx, vy

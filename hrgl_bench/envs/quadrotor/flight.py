@@ -22,7 +22,8 @@ checked in this order:
    tracks only near the ground;
 4. view: the cell under the vehicle or the footprint size (rings, from the height) changed;
 5. battery: empty;
-6. arrival: within the arrival tolerance of the target and slower than the arrival speed (only if asked).
+6. arrival: within the arrival tolerance of the target and slower than the arrival speed, or slower than it while
+   the obstacle-avoidance layer holds the vehicle off a building short of the target (only if asked).
 
 The loop returns after the first tick that raises any of these events, with the events as bit flags
 (``EV_*``), or when the tick budget is spent; the env handles the events in Python (they are rare: a view
@@ -38,6 +39,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from hrgl_bench.envs.quadrotor.avoidance import A_HELD
 from hrgl_bench.envs.quadrotor.controller import S_TX, S_TY, S_TZ, WaypointFollower, controller_thrusts
 from hrgl_bench.envs.quadrotor.native import call_mj_step, simulation_handles
 
@@ -106,8 +108,9 @@ def fly_ticks(handles: np.ndarray, substeps: int, max_ticks: int, arrive: bool, 
             events |= EV_BATTERY
         if arrive:
             dx, dy, dz = x - control[S_TX], y - control[S_TY], z - control[S_TZ]
-            if (dx * dx + dy * dy + dz * dz <= lim[L_ARRIVAL_TOL2]
-                    and vx * vx + vy * vy + vz * vz <= lim[L_ARRIVAL_SPEED2]):
+            slow = vx * vx + vy * vy + vz * vz <= lim[L_ARRIVAL_SPEED2]
+            # Held off a building by the avoidance layer, short of the target: as near as the move can get.
+            if slow and (dx * dx + dy * dy + dz * dz <= lim[L_ARRIVAL_TOL2] or avoid[A_HELD] != 0.0):
                 events |= EV_ARRIVED
         if events:
             return tick + 1, events

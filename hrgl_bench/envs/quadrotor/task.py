@@ -146,7 +146,8 @@ class QuadrotorCoverageTask(ActionFlights, CoverageTask):
         self.vehicle_radius = vehicle_radius(model, self._body)
         """Horizontal radius of the airframe's collision shapes, m (what a route's legs keep from buildings)."""
         self.follower.set_avoidance(
-            pack_avoidance(self.quad.avoidance, self.map, self.vehicle_radius, self.quad.controller.max_speed_xy),
+            pack_avoidance(self.quad.avoidance, self.map, self.vehicle_radius, self.quad.controller.max_speed_xy,
+                           self.quad.arrival_speed),
             building_tops(self.map, self.scene.params.min_obstacle_height))
         self._loop = flight.FlightLoop.bind(model, data, self.follower, self.quad.control_period, BAD_STATE_WARNINGS)
 

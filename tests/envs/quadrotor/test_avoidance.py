@@ -13,6 +13,7 @@ import pytest  # noqa: E402
 
 from hrgl_bench.envs.config import Action, task_config_for_map  # noqa: E402
 from hrgl_bench.envs.quadrotor.avoidance import (  # noqa: E402
+    A_HELD,
     AvoidanceParams,
     building_tops,
     disabled,
@@ -31,7 +32,8 @@ KEEP = RADIUS + AvoidanceParams().standoff
 def _layer(top: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
     tops = np.full((3, 3), -np.inf)
     tops[1, 1] = top
-    return pack_avoidance(AvoidanceParams(), SimpleNamespace(shape=(3, 3), cell_size=10.0), RADIUS, 5.0), tops
+    return pack_avoidance(AvoidanceParams(), SimpleNamespace(shape=(3, 3), cell_size=10.0), RADIUS, 5.0,
+                          0.25), tops
 
 
 def _filtered(p, v, top: float = 10.0, z: float = 4.0):
@@ -60,13 +62,23 @@ def test_inside_the_standoff_the_vehicle_is_pushed_out():
     assert (vx, vy) == (pytest.approx(1.0), 0.0)
 
 
+def test_a_command_cut_to_a_crawl_marks_the_vehicle_held():
+    a, tops = _layer()
+    safe_velocity(a, tops, 6.0, 0.0, 4.0, -0.2, 0.0)  # 1 m off the face, creeping in: cut to 0, held
+    assert a[A_HELD] == 1.0
+    safe_velocity(a, tops, 6.0, 0.0, 4.0, 0.0, 3.0)  # along the face: not cut
+    assert a[A_HELD] == 0.0
+    safe_velocity(a, tops, 8.0, 0.0, 4.0, -5.0, 0.0)  # cut, but still flying at sqrt(12) m/s
+    assert a[A_HELD] == 0.0
+
+
 def test_low_roofs_count_only_below_the_skin_and_off_means_unchanged():
     assert _filtered((8.0, 0.0), (-5.0, 0.0), top=2.0, z=4.0) == (-5.0, 0.0)  # roof 2 m below the centre
     assert _filtered((8.0, 0.0), (-5.0, 0.0), top=2.0, z=2.3)[0] == pytest.approx(-math.sqrt(12.0))
     a, tops = disabled()
     assert safe_velocity(a, tops, 8.0, 0.0, 4.0, -5.0, 0.0) == (-5.0, 0.0)
     assert not pack_avoidance(AvoidanceParams(enabled=False), SimpleNamespace(shape=(3, 3), cell_size=10.0),
-                              RADIUS, 5.0).any()
+                              RADIUS, 5.0, 0.25).any()
 
 
 def test_building_tops_follow_the_scene_boxes():
@@ -106,6 +118,8 @@ def test_a_waypoint_inside_a_building_ends_in_it_only_without_avoidance(avoid):
     termination = task.metrics_of(0)["termination"]
     if avoid:
         assert termination == ""
+        # Held off the building, the move ends there as arrived, long before its timeout.
+        assert task.metrics_of(0)["action_time"] < 0.5 * task.waypoint_ticks * task.tick
         # Stopped outside the airframe's radius from the face, within the standoff's reach of it.
         kept = task.vehicle_radius + task.quad.avoidance.standoff
         assert wall + task.vehicle_radius < task.follower.position[0] < wall + kept + 0.5
