@@ -61,19 +61,24 @@ class ActionFlights:
 
         A route counts as one step per cell the vehicle enters (at least one), so ``max_steps`` and the step
         reward count the cells flown as the grid counts moves; a route that reaches ``max_steps`` ends there. The
+        cells are counted in the navigation estimate, the frame the route was planned in (a true path that runs
+        along a cell boundary because of a navigation error would otherwise count the cells it grazes). The
         whole route may take ``timeout_factor`` step periods per cell of its length."""
         quad = self.quad
         points = route_points(route)
         length = route_length(self._xyz + self.position_error, points)
         cells = max(1.0, length / float(self.map.cell_size))
         left = max(1, int(math.ceil(quad.timeout_factor * self.calibration.step_period * cells / self.tick)))
-        self._route_cells, self._route_cut = 0, False
+        self._route_cells, self._route_cut, self._route_cell = 0, False, self._estimated_cell()
+        ground = quad.vehicle.rest_height
         try:
             for k, (x, y, z, radius) in enumerate(points.tolist()):
                 corner = k < len(points) - 1 and radius > 0.0
                 if corner:
                     self._loop.set_arrival(radius, math.inf)
-                self._steer(self._clamp_target(np.array([x, y, z])))
+                # A leg end on the ground is a touchdown on a pad: flown to the pad itself with precision landing.
+                self._steer(self._clamp_target(np.array([x, y, z])),
+                            on_pad=quad.precision_landing and z <= ground)
                 time_before = float(self.data.time)
                 outcome = self._fly(left, arrive=True)
                 if corner:
@@ -111,9 +116,15 @@ class ActionFlights:
         """With a position error, the cell the agent observes (``pos``) is the navigation estimate's."""
         if not self.position_error.any():
             return
+        cell = self._estimated_cell()
+        if cell is not None:
+            self.pos[0] = cell
+
+    def _estimated_cell(self) -> int | None:
+        """The flat cell of the navigation estimate (clamped to the map), None if the estimate is not finite."""
         x, y, _ = (self._xyz + self.position_error).tolist()
         if not (math.isfinite(x) and math.isfinite(y)):
-            return
+            return None
         row, col = self.frame.xy_to_cell(x, y)
         h, w = self.map.shape
-        self.pos[0] = min(max(row, 0), h - 1) * w + min(max(col, 0), w - 1)
+        return min(max(row, 0), h - 1) * w + min(max(col, 0), w - 1)

@@ -106,6 +106,7 @@ class QuadrotorCoverageTask(ActionFlights, CoverageTask):
         self._nav_relative = True
         self._route_cells = 0
         self._route_cut = False
+        self._route_cell: int | None = None
         self.seed(seed)
 
     # --- construction ---------------------------------------------------------------------------------
@@ -359,6 +360,8 @@ class QuadrotorCoverageTask(ActionFlights, CoverageTask):
                 self._send_target()
             ticks, events = loop.run(1 if hooks else left, arrive)
             left -= ticks
+            if hooks:
+                self._count_route_cell()
             if events:
                 outcome, stop = self._tick_events(events)
                 if stop:
@@ -412,9 +415,14 @@ class QuadrotorCoverageTask(ActionFlights, CoverageTask):
         return None
 
     def _count_route_cell(self) -> None:
-        """A route's step count: one per cell entered; the route stops once the steps reach ``max_steps``."""
+        """A route's step count: one per cell the navigation estimate enters (checked at every true cell change,
+        and at every tick while hooks move the estimate); the route stops once the steps reach ``max_steps``."""
         if self.mode is not ActionMode.ROUTE:
             return
+        cell = self._estimated_cell()
+        if cell is None or cell == self._route_cell:
+            return
+        self._route_cell = cell
         self._route_cells += 1
         if int(self.steps[0]) + self._route_cells - 1 >= self.max_steps:
             self._route_cut = True

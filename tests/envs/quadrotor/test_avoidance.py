@@ -21,6 +21,7 @@ from hrgl_bench.envs.quadrotor.avoidance import (  # noqa: E402
     safe_velocity,
 )
 from hrgl_bench.envs.quadrotor.config import QuadrotorConfig  # noqa: E402
+from hrgl_bench.envs.quadrotor.routes import ROUTE_POINTS  # noqa: E402
 from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask  # noqa: E402
 
 # One 10 m building over the middle cell of a 3 x 3 map: its square is x, y in [-5, 5]. Radius 0.5 m and the
@@ -148,3 +149,13 @@ def test_precision_landing_touches_down_on_the_pad_not_on_the_estimate(precise):
     assert task.metrics_of(0)["termination"] == "landed"
     expected = pad if precise else pad - error[:2]
     np.testing.assert_allclose(task.follower.position[:2], expected, atol=0.25)
+
+
+def test_a_route_that_touches_down_lands_on_the_pad_too():
+    task = _task(mode="route")
+    pad = np.array(task.frame.cell_to_xy(*task.cell_of(0)))
+    task.position_error[:] = (2.0, -1.5, 0.0)
+    land = np.tile(np.array([*pad, 0.0, 0.0]), (ROUTE_POINTS, 1))[None]  # one leg end, on the ground
+    task.step(land)
+    assert task.metrics_of(0)["termination"] == "landed"
+    np.testing.assert_allclose(task.follower.position[:2], pad, atol=0.25)
