@@ -23,6 +23,7 @@ flown as smoothly as a hierarchy's subgoals.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections import Counter
 
 import numpy as np
@@ -80,7 +81,36 @@ class GridRollout:
         core.coverage.copy_env(task.coverage)
 
 
-class SubgoalRoutePolicy:
+class _RouteFlyer(ABC):
+    """What both route policies share: the task they fly and its legs' clearance, bound by ``begin_episodes``."""
+
+    def __init__(self, margin: float):
+        self.margin = margin
+        self._task = None
+        self._clearance: Clearance | None = None
+
+    def begin_episodes(self, state, envs: np.ndarray) -> None:
+        _require_route_task(state)
+        if state is not self._task:
+            self._task = state
+            self._clearance = Clearance.for_map(state.map, state.vehicle_radius, self.margin)
+            self._bind(state)
+        self._flown().begin_episodes(state, envs)
+
+    def _check_bound(self, state) -> None:
+        if state is not self._task:
+            raise RuntimeError(f"{type(self).__name__}.begin_episodes was not called for this task")
+
+    @abstractmethod
+    def _bind(self, state) -> None:
+        """Build what the policy needs per task (its grid copy)."""
+
+    @abstractmethod
+    def _flown(self):
+        """The grid policy whose decisions are flown."""
+
+
+class SubgoalRoutePolicy(_RouteFlyer):
     """A :class:`~hrgl_bench.agents.hierarchy.agent.HierarchicalAgent` whose subgoals the waypoint low level flies.
 
     The high level decides as on the grid, once per route: every route ends its option (at the subgoal, or after
@@ -95,28 +125,23 @@ class SubgoalRoutePolicy:
         if not isinstance(agent, HierarchicalAgent):
             raise TransferError(f"subgoal mode needs a hierarchical agent (hrl, achmp, hrgl), got "
                                 f"{type(agent).__name__}")
+        super().__init__(margin)
         self.agent = agent
         self.name = f"{agent.name}-subgoal"
         self.horizon = int(horizon if horizon is not None else agent.config.subgoal_horizon)
         if self.horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {self.horizon}")
-        self.margin = margin
         self.sources: Counter[str] = Counter()
-        self._task = None
-        self._clearance: Clearance | None = None
         self._rollout: GridRollout | None = None
 
-    def begin_episodes(self, state, envs: np.ndarray) -> None:
-        _require_route_task(state)
-        if state is not self._task:
-            self._task = state
-            self._clearance = Clearance.for_map(state.map, state.vehicle_radius, self.margin)
-            self._rollout = GridRollout(self.agent, state)
-        self.agent.begin_episodes(state, envs)
+    def _bind(self, state) -> None:
+        self._rollout = GridRollout(self.agent, state)
+
+    def _flown(self):
+        return self.agent
 
     def act(self, obs: dict[str, np.ndarray], state, explore: bool = False) -> np.ndarray:
-        if state is not self._task:
-            raise RuntimeError("SubgoalRoutePolicy.begin_episodes was not called for this task")
+        self._check_bound(state)
         context = self.agent.option_state(state)
         # Every route ended its option: the agent decides again (evaluation never calls its observe(), where it
         # would ask for a decision itself); it then decides in act(), exactly as on the grid.
@@ -155,7 +180,7 @@ ROLLOUT_HORIZON = HierarchyConfig().subgoal_horizon
 """Moves per route of :class:`RolloutRoutePolicy`: a hierarchical option's default horizon k."""
 
 
-class RolloutRoutePolicy:
+class RolloutRoutePolicy(_RouteFlyer):
     """Any grid policy flown as routes: its next moves, played on a one-env grid copy of the MuJoCo task.
 
     At each decision the copy takes the task's cell, steps, coverage and budget (the return rule's, so the policy
@@ -169,23 +194,19 @@ class RolloutRoutePolicy:
     def __init__(self, policy, horizon: int = ROLLOUT_HORIZON, margin: float = DEFAULT_MARGIN):
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}")
-        self.policy, self.horizon, self.margin = policy, int(horizon), margin
+        super().__init__(margin)
+        self.policy, self.horizon = policy, int(horizon)
         self.name = f"{getattr(policy, 'name', type(policy).__name__)}-subgoal"
-        self._task = None
-        self._clearance: Clearance | None = None
         self._core: GridCore | None = None
 
-    def begin_episodes(self, state, envs: np.ndarray) -> None:
-        _require_route_task(state)
-        if state is not self._task:
-            self._task = state
-            self._clearance = Clearance.for_map(state.map, state.vehicle_radius, self.margin)
-            self._core = GridCore(state.config, 1, seed=0, gmap=state.map)
-        self.policy.begin_episodes(state, envs)
+    def _bind(self, state) -> None:
+        self._core = GridCore(state.config, 1, seed=0, gmap=state.map)
+
+    def _flown(self):
+        return self.policy
 
     def act(self, obs: dict[str, np.ndarray], state, explore: bool = False) -> np.ndarray:
-        if state is not self._task:
-            raise RuntimeError("RolloutRoutePolicy.begin_episodes was not called for this task")
+        self._check_bound(state)
         cells, land = self._rollout(state, explore)
         if len(cells) == 1:
             return _hold_action(state, cells[0], land=land)
