@@ -125,6 +125,9 @@ class ActionFlights:
         x, y, _ = (self._xyz + self.position_error).tolist()
         if not (math.isfinite(x) and math.isfinite(y)):
             return None
-        row, col = self.frame.xy_to_cell(x, y)
+        return self._clamped_cell(*self.frame.xy_to_cell(x, y))
+
+    def _clamped_cell(self, row: int, col: int) -> int:
+        """The flat index of the map cell nearest to (row, col): a position off the map is observed at its edge."""
         h, w = self.map.shape
         return min(max(row, 0), h - 1) * w + min(max(col, 0), w - 1)

@@ -401,7 +401,7 @@ class QuadrotorCoverageTask(ActionFlights, CoverageTask):
             row, col = cell
             h, w = self.map.shape
             inside = 0 <= row < h and 0 <= col < w
-            self.pos[0] = min(max(row, 0), h - 1) * w + min(max(col, 0), w - 1)
+            self.pos[0] = self._clamped_cell(row, col)
             if cell != self._start_cell:
                 self._armed = True
             if inside and self.map.nfz[row, col] and not self._in_nfz:
