@@ -11,6 +11,8 @@ How the README's blocks are run (README "Tests" says the same):
 * ``hrgl-bench`` and ``.venv/bin/hrgl-bench`` are this interpreter's ``-m hrgl_bench.cli``; the main job's own
   command (in the heading of the main result) runs first, as ``bash scripts/main.sh`` would;
 * a ```` ```toml ```` block whose first line names ``suites/<name>.toml`` is written there;
+* ``cp -r SRC DST`` between relative paths is done in the scratch directory (a run copied so that a second transfer
+  keeps its own tables); no other shell command is run;
 * in a ```` ```bash ```` block with ``$ `` prompts, the lines after a command are its output: each must appear in
   what the command printed, in order (``...`` matches anything);
 * a comment ``<!-- readme-test: skip: REASON -->`` right above a block skips it, and shows as a skip with its
@@ -147,8 +149,21 @@ def _env() -> dict[str, str]:
     return env
 
 
+def copy_in_workspace(words: list[str], cwd: Path) -> tuple[int, str]:
+    """``cp -r SRC DST``, both relative paths inside ``cwd`` (a run directory copied to keep a second set of tables)."""
+    if len(words) != 4 or words[1] != "-r" or any(Path(w).is_absolute() or ".." in Path(w).parts for w in words[2:]):
+        raise AssertionError(f"a README cp the test does not run (only cp -r SRC DST, relative): {shlex.join(words)}")
+    source, target = cwd / words[2], cwd / words[3]
+    if not source.is_dir() or target.exists():
+        return 1, f"cp: {words[2]} is not a directory or {words[3]} exists"
+    shutil.copytree(source, target)
+    return 0, ""
+
+
 def run_command(words: list[str], cwd: Path, added: dict[str, list[str]]) -> tuple[int, str]:
     """One README command (its words), run in ``cwd``; returns its exit status and what it printed."""
+    if words[0] == "cp":
+        return copy_in_workspace(words, cwd)
     if words[0] not in ("hrgl-bench", ".venv/bin/hrgl-bench"):
         raise AssertionError(f"a README command the test does not know how to run: {shlex.join(words)}")
     args = words[1:]
@@ -254,3 +269,15 @@ def test_every_inline_command_of_the_readme_parses():
             if exc.code:
                 refused.append(command)
     assert refused == []
+
+
+def test_the_readme_cp_copies_inside_the_workspace_only(tmp_path):
+    (tmp_path / "runs" / "a").mkdir(parents=True)
+    (tmp_path / "runs" / "a" / "run.json").write_text("{}", encoding="utf-8")
+    assert run_command(["cp", "-r", "runs/a", "runs/b"], tmp_path, {}) == (0, "")
+    assert (tmp_path / "runs" / "b" / "run.json").read_text(encoding="utf-8") == "{}"
+    assert run_command(["cp", "-r", "runs/a", "runs/b"], tmp_path, {})[0] == 1  # the target exists
+    assert run_command(["cp", "-r", "runs/missing", "runs/c"], tmp_path, {})[0] == 1
+    for words in (["cp", "runs/a", "runs/d"], ["cp", "-r", "/etc", "runs/e"], ["cp", "-r", "../x", "runs/f"]):
+        with pytest.raises(AssertionError, match="cp the test does not run"):
+            run_command(words, tmp_path, {})
