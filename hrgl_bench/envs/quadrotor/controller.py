@@ -336,7 +336,7 @@ def controller_thrusts(g: np.ndarray, s: np.ndarray, qpos: np.ndarray, qvel: np.
     r2x, r2y, r2z = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
     # 1. Position loop.
     cvx, cvy = _clip_norm2(g[G_POS_XY] * (s[S_TX] - px), g[G_POS_XY] * (s[S_TY] - py), g[G_MAX_SPEED_XY])
-    cvx, cvy = safe_velocity(avoid, tops, px, py, pz, cvx, cvy)
+    cvx, cvy = safe_velocity(avoid, tops, px, py, pz, cvx, cvy, vx, vy)
     cvz = min(max(g[G_POS_Z] * (s[S_TZ] - pz), -g[G_MAX_DESCENT]), g[G_MAX_CLIMB])
     # 2. Velocity loop with a clamped integrator.
     ex, ey, ez = cvx - vx, cvy - vy, cvz - vz

@@ -5,7 +5,6 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import math  # noqa: E402
 from types import SimpleNamespace  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -28,6 +27,9 @@ from hrgl_bench.envs.quadrotor.task import QuadrotorCoverageTask  # noqa: E402
 # default standoff 0.5 m keep 1 m from it; braking is planned at 3 m/s^2, the push out is 2 /s.
 RADIUS = 0.5
 KEEP = RADIUS + AvoidanceParams().standoff
+LIMIT_2M = max(np.roots([1.0 / (2 * 3.0), 0.3, -2.0]).real)
+"""The speed that stops in 2 m flying 0.3 s on (the default lag) and then braking at 3 m/s^2: the positive root of
+v^2 / 6 + 0.3 v = 2, about 2.679 m/s."""
 
 
 def _layer(top: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
@@ -37,25 +39,39 @@ def _layer(top: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
                           0.25), tops
 
 
-def _filtered(p, v, top: float = 10.0, z: float = 4.0):
+def _filtered(p, v, top: float = 10.0, z: float = 4.0, moving=None):
+    """The command ``v`` filtered at ``p``, the vehicle moving at ``moving`` (default: as commanded)."""
     a, tops = _layer(top)
-    return safe_velocity(a, tops, p[0], p[1], z, v[0], v[1])
+    u = v if moving is None else moving
+    return safe_velocity(a, tops, p[0], p[1], z, v[0], v[1], u[0], u[1])
 
 
 def test_a_command_at_a_wall_is_cut_to_what_braking_can_stop():
-    # 3 m from the east face, 5 m/s west: the line enters the kept square within the braking distance 25/6 m,
-    # so the speed toward the wall becomes sqrt(2 * 3 * (3 - 1)).
+    # 3 m from the east face, 5 m/s west: the line enters the kept square 2 m on, within the stopping distance
+    # 5 * 0.3 + 25/6 m, so the speed toward the wall becomes what stops in those 2 m.
     vx, vy = _filtered((8.0, 0.0), (-5.0, 0.0))
-    assert vx == pytest.approx(-math.sqrt(12.0)) and vy == 0.0
+    assert vx == pytest.approx(-LIMIT_2M) and vy == 0.0
     # The tangential part of an oblique command is kept; only the part along the wall's normal is cut.
     vx, vy = _filtered((8.0, 0.0), (-5.0, 2.0))
-    assert vx == pytest.approx(-math.sqrt(12.0)) and vy == 2.0
+    assert vx == pytest.approx(-LIMIT_2M) and vy == 2.0
 
 
 def test_commands_that_pass_or_stop_before_a_building_are_left_alone():
     assert _filtered((-8.0, 6.5), (5.0, 0.0)) == (5.0, 0.0)  # passes 1.5 m north of the roof's edge
     assert _filtered((-5.5, 5.5), (0.0, 5.0)) == (0.0, 5.0)  # moving away, 0.7 m from the corner
     assert _filtered((9.0, 0.0), (-1.0, 0.0)) == (-1.0, 0.0)  # stops 1/6 m later, 4 m from the face
+
+
+def test_momentum_toward_a_wall_cuts_a_command_that_turns_away_too_late():
+    # 3 m east of the east face, 1 m below the kept square's north edge (y = 6), commanded (-4, 3) at a route
+    # corner: the command's line crosses x = 6 at y = 6.5, north of the kept square, so alone it is left alone.
+    assert _filtered((8.0, 5.0), (-4.0, 3.0)) == (-4.0, 3.0)
+    # Flying 5 m/s west, the vehicle's own line enters the kept square 2 m on, within its stopping distance: the
+    # westward part of the command is cut to what stops in those 2 m; north is kept.
+    vx, vy = _filtered((8.0, 5.0), (-4.0, 3.0), moving=(-5.0, 0.0))
+    assert vx == pytest.approx(-LIMIT_2M) and vy == 3.0
+    # Momentum that passes the box too (north of the roof's edge) leaves a passing command alone.
+    assert _filtered((-8.0, 6.5), (5.0, 0.0), moving=(4.0, 0.5)) == (5.0, 0.0)
 
 
 def test_inside_the_standoff_the_vehicle_is_pushed_out():
@@ -65,19 +81,19 @@ def test_inside_the_standoff_the_vehicle_is_pushed_out():
 
 def test_a_command_cut_to_a_crawl_marks_the_vehicle_held():
     a, tops = _layer()
-    safe_velocity(a, tops, 6.0, 0.0, 4.0, -0.2, 0.0)  # 1 m off the face, creeping in: cut to 0, held
+    safe_velocity(a, tops, 6.0, 0.0, 4.0, -0.2, 0.0, -0.2, 0.0)  # 1 m off the face, creeping in: cut to 0, held
     assert a[A_HELD] == 1.0
-    safe_velocity(a, tops, 6.0, 0.0, 4.0, 0.0, 3.0)  # along the face: not cut
+    safe_velocity(a, tops, 6.0, 0.0, 4.0, 0.0, 3.0, 0.0, 3.0)  # along the face: not cut
     assert a[A_HELD] == 0.0
-    safe_velocity(a, tops, 8.0, 0.0, 4.0, -5.0, 0.0)  # cut, but still flying at sqrt(12) m/s
+    safe_velocity(a, tops, 8.0, 0.0, 4.0, -5.0, 0.0, -5.0, 0.0)  # cut, but still flying at 2.68 m/s
     assert a[A_HELD] == 0.0
 
 
 def test_low_roofs_count_only_below_the_skin_and_off_means_unchanged():
     assert _filtered((8.0, 0.0), (-5.0, 0.0), top=2.0, z=4.0) == (-5.0, 0.0)  # roof 2 m below the centre
-    assert _filtered((8.0, 0.0), (-5.0, 0.0), top=2.0, z=2.3)[0] == pytest.approx(-math.sqrt(12.0))
+    assert _filtered((8.0, 0.0), (-5.0, 0.0), top=2.0, z=2.3)[0] == pytest.approx(-LIMIT_2M)
     a, tops = disabled()
-    assert safe_velocity(a, tops, 8.0, 0.0, 4.0, -5.0, 0.0) == (-5.0, 0.0)
+    assert safe_velocity(a, tops, 8.0, 0.0, 4.0, -5.0, 0.0, -5.0, 0.0) == (-5.0, 0.0)
     assert not pack_avoidance(AvoidanceParams(enabled=False), SimpleNamespace(shape=(3, 3), cell_size=10.0),
                               RADIUS, 5.0, 0.25).any()
 
