@@ -92,6 +92,9 @@ class QuadrotorConfig:
         return_reserve: the return rule prices each move of the flight home at the measured cost plus this many
             times its excess over the nominal move (see :meth:`~hrgl_bench.envs.quadrotor.energy.EnduranceEstimate.
             moves_left`): 1 counts the disturbance seen so far twice on the way home.
+        return_spread: the flight home also keeps this many standard deviations of the measured per-cell move
+            cost (beyond normal flight's spread), over the square root of the moves home: gusts make single moves
+            two or three times dearer, and a flight at its mask's edge must survive a run of them.
         vehicle, controller, energy: the airframe, its flight controller and the power model.
         avoidance: the follower's range-sensed obstacle avoidance (:mod:`~hrgl_bench.envs.quadrotor.avoidance`).
         precision_landing: the landing descent flies to the pad's own position (a downward camera's fix on its
@@ -116,6 +119,7 @@ class QuadrotorConfig:
     divergence_rate: float = 100.0
     render_size: tuple[int, int] = (480, 640)
     return_reserve: float = 1.0
+    return_spread: float = 2.0
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
     energy: EnergyParams = field(default_factory=EnergyParams)
@@ -131,8 +135,9 @@ class QuadrotorConfig:
                 raise ValueError(f"QuadrotorConfig.{name} must be positive, got {getattr(self, name)}")
         if self.control_period < 1 or self.corner_tolerance < 0 or self.landing_depth < 0:
             raise ValueError("control_period must be >= 1 and corner_tolerance, landing_depth >= 0")
-        if not self.return_reserve >= 0:
-            raise ValueError(f"QuadrotorConfig.return_reserve must be >= 0, got {self.return_reserve}")
+        for name in ("return_reserve", "return_spread"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"QuadrotorConfig.{name} must be >= 0, got {getattr(self, name)}")
         if self.camera_fov is not None and not 0 < self.camera_fov < 180:
             raise ValueError(f"camera_fov must lie in (0, 180) degrees, got {self.camera_fov}")
         if self.max_altitude is not None and self.max_altitude < self.altitude:

@@ -23,9 +23,15 @@ The return rule
 The budget the return rule keeps (:meth:`~hrgl_bench.envs.quadrotor.task.QuadrotorCoverageTask.budget`) is priced
 by :class:`EnduranceEstimate`: the energy per metre and per second fitted to the flight so far, and its seconds per
 metre, give what one more grid move costs, and the flight home keeps a reserve of ``return_reserve`` times the
-excess of that cost over the nominal move, once more per move home. A disturbed vehicle that spends more per action
-than the calibration (wind, more mass, weaker rotors) so turns home in time; an undisturbed one keeps the grid's
-budget exactly.
+excess of that cost over the nominal move, once more per move home; ``return_spread`` standard deviations of the
+per-cell move cost seen so far, over the square root of the moves home; and once the costliest move seen so far
+beyond that price. Gusts make single moves cost two or three times the average, and the next may come on the way
+home (measured: agents flying their mask's edge under Urban's gusts ran dry after one such move, or after a run
+of them against the wind on the way home). Spread and dear moves within :data:`WORST_MOVE_TOLERANCE` of the price
+are normal flight's and keep nothing. A
+disturbed vehicle that spends more per action than the calibration (wind, more mass, weaker rotors) so turns home
+in time; an undisturbed one keeps the grid's budget exactly (its moves cost within :data:`WORST_MOVE_TOLERANCE` of
+the calibration).
 """
 
 from __future__ import annotations
@@ -139,6 +145,11 @@ PRIOR_WEIGHT = 2.0
 """How many nominal moves and hovers the calibration's rates count as, before the flight's own samples."""
 
 
+WORST_MOVE_TOLERANCE = 0.05
+"""A move dearer than the price of a move home by at most this fraction is not kept in reserve again: normal
+flight's spread (a move started with speed left costs up to about 1% more than the calibration's)."""
+
+
 HEADINGS = 4
 """Compass sectors (east, north, west, south) in which the seconds per metre are measured apart: against the wind a
 move takes longer, and the flight home may have to go that way."""
@@ -181,6 +192,8 @@ class EnduranceEstimate:
                          + np.array([0.0, cal.step_period]) * cal.hover_energy)
         self._moving = np.array([w * cs, w * cal.step_period])
         self._sectors = np.tile(self._moving, (HEADINGS, 1))
+        self._worst_move = cal.move_energy
+        self._cell_costs = np.zeros(3)  # count, sum and sum of squares of the moving samples' joules per cell
 
     def record(self, metres: float, seconds: float, joules: float, heading: int | None = None) -> None:
         """One action's sample; ``heading`` (:func:`heading_of`) is the sector it moved in."""
@@ -192,6 +205,9 @@ class EnduranceEstimate:
         self._rhs += x * joules
         if metres >= 0.5 * self.cell_size:
             self._moving += x
+            per_cell = joules * self.cell_size / metres
+            self._worst_move = max(self._worst_move, per_cell)
+            self._cell_costs += (1.0, per_cell, per_cell * per_cell)
             if heading is not None:
                 self._sectors[heading] += x
 
@@ -216,12 +232,32 @@ class EnduranceEstimate:
         pace = self.seconds_per_metre if seconds_per_metre is None else seconds_per_metre
         return (per_metre + per_second * pace) * self.cell_size
 
-    def moves_left(self, joules_left: float, moves_home: float, reserve: float) -> float:
+    @property
+    def worst_move(self) -> float:
+        """Joules per cell of travel of the costliest moving sample so far (the calibrated move before any)."""
+        return self._worst_move
+
+    @property
+    def move_spread(self) -> float:
+        """Standard deviation of the moving samples' joules per cell of travel (0 before two samples)."""
+        n, total, squares = self._cell_costs
+        if n < 2:
+            return 0.0
+        return math.sqrt(max(squares / n - (total / n) ** 2, 0.0) * n / (n - 1))
+
+    def moves_left(self, joules_left: float, moves_home: float, reserve: float, spread: float = 0.0) -> float:
         """Grid moves ``joules_left`` affords at the measured cost, keeping what the ``moves_home`` (the moves to a
         landing cell and the landing) will need beyond that: each move home is priced at the slowest sector's pace,
         plus ``reserve`` times its excess over the nominal move (the disturbance seen so far may be worse on the way
-        home). Undisturbed flight has no excess and no slow sector, so it keeps the grid's budget."""
+        home); ``spread`` times the per-cell cost's standard deviation beyond :data:`WORST_MOVE_TOLERANCE` of the
+        price, times the square root of ``moves_home`` (a run of dear moves); and, once, what the costliest move seen
+        so far cost beyond that price, if more than that tolerance (one such move may come on the way home).
+        Undisturbed flight has no excess, no slow sector, no spread and no dear move, so it keeps the grid's
+        budget."""
         cost = self.move_energy()
         home = self.move_energy(self.slowest_seconds_per_metre)
         price = home + reserve * max(home - self.prior.move_energy, 0.0)
-        return joules_left / cost - moves_home * (price - cost) / cost
+        tolerance = WORST_MOVE_TOLERANCE * price
+        dear = self._worst_move - price if self._worst_move > price + tolerance else 0.0
+        runs = spread * max(self.move_spread - tolerance, 0.0) * math.sqrt(max(moves_home, 0.0))
+        return joules_left / cost - (moves_home * (price - cost) + runs + dear) / cost

@@ -240,15 +240,17 @@ class QuadrotorCoverageTask(ActionFlights, CoverageTask):
         The least of three: the grid's budget (the battery the episode started with, in grid actions, less the
         steps taken), the steps left before ``max_steps``, and the moves the energy left affords. The last prices a
         move at the energy per metre and per second measured on the flight so far
-        (:class:`~hrgl_bench.envs.quadrotor.energy.EnduranceEstimate`) and keeps ``return_reserve`` times the moves
-        home from here (the flight to the nearest landing cell and the landing) in reserve. So the energy actually
-        spent can only shorten the grid's budget: a vehicle that spends more per move than the nominal one (wind, a
+        (:class:`~hrgl_bench.envs.quadrotor.energy.EnduranceEstimate`) and keeps in reserve, for the moves home from
+        here (the flight to the nearest landing cell and the landing), ``return_reserve`` times their excess cost,
+        ``return_spread`` deviations of a move's cost and the dearest move seen. So the energy actually spent can
+        only shorten the grid's budget: a vehicle that spends more per move than the nominal one (wind, a
         heavier airframe, weaker rotors) turns home sooner, and one that flies cheaper moves (routes) flies the
         grid's episode and lands with energy to spare. The action masks, the planners and the hierarchy's subgoal
         and return decisions all read it.
         """
         home = float(self.masker.home_dist[int(self.pos[0])]) + 1.0
-        moves = self.endurance.moves_left(float(self.battery[0]) * self.unit_energy, home, self.quad.return_reserve)
+        moves = self.endurance.moves_left(float(self.battery[0]) * self.unit_energy, home, self.quad.return_reserve,
+                                          self.quad.return_spread)
         grid = np.minimum(self.start_battery - self.steps, self.max_steps - self.steps)
         return np.minimum(np.floor(np.array([max(moves, 0.0)])), grid)
 

@@ -40,10 +40,14 @@ def test_a_slow_flight_prices_moves_higher_and_keeps_a_reserve_for_the_way_home(
     assert estimate.seconds_per_metre == pytest.approx(16.0 / 30.0)
     cost = 100.0 + 125.0 * 16.0 / 30.0 * 10.0  # 766.67 J a move
     assert estimate.move_energy() == pytest.approx(cost)
-    # 10 moves of energy at that cost, less the reserve: 5 moves home, each with its 166.67 J excess once more.
+    # 10 moves of energy at that cost, less the reserve: 5 moves home, each with its 166.67 J excess once more, and
+    # once what the 1100 J move cost beyond that price of 933.33 J (more than 5% beyond it).
+    assert estimate.worst_move == pytest.approx(1100.0)
     assert estimate.moves_left(7666.67, moves_home=5, reserve=1.0) == pytest.approx(
-        7666.67 / cost - 5 * (cost - 600.0) / cost)
-    assert estimate.moves_left(7666.67, moves_home=5, reserve=0.0) == pytest.approx(10.0, abs=1e-3)
+        7666.67 / cost - (5 * (cost - 600.0) + (1100.0 - 933.33)) / cost, abs=1e-4)
+    # Without the per-move reserve a move home is priced at the cost itself; the dear move is kept beyond it.
+    assert estimate.moves_left(7666.67, moves_home=5, reserve=0.0) == pytest.approx(
+        10.0 - (1100.0 - cost) / cost, abs=1e-3)
 
 
 def test_a_head_wind_prices_the_way_home_at_the_slowest_sector():
@@ -56,9 +60,54 @@ def test_a_head_wind_prices_the_way_home_at_the_slowest_sector():
     cost = 100.0 + 125.0 * 6.0  # 850 J an average move
     home = 100.0 + 125.0 * 20.0 / 3.0  # 933.3 J a move at the east sector's pace
     assert estimate.move_energy() == pytest.approx(cost)
-    # Each of 4 moves home costs what it costs beyond an average move, and its excess over 600 J once more.
+    # Each of 4 moves home costs what it costs beyond an average move, and its excess over 600 J once more; the
+    # 1600 J east move is kept once beyond that price.
     price = home + (home - 600.0)
-    assert estimate.moves_left(8500.0, moves_home=4, reserve=1.0) == pytest.approx(10.0 - 4 * (price - cost) / cost)
+    assert estimate.moves_left(8500.0, moves_home=4, reserve=1.0) == pytest.approx(
+        10.0 - (4 * (price - cost) + (1600.0 - price)) / cost)
+
+
+def test_one_dear_move_is_kept_once_and_normal_spread_not_at_all():
+    estimate = EnduranceEstimate(10.0, ROUND)
+    estimate.record(10.0, 4.0, 620.0)  # 3.3% over the calibrated move: within the tolerance, no reserve
+    estimate.record(10.0, 4.0, 580.0)
+    assert estimate.worst_move == pytest.approx(620.0)
+    assert estimate.moves_left(6000.0, moves_home=5, reserve=1.0) == pytest.approx(10.0)
+    # A gust: one 15 m leg (a move that overshot, a route's part) at 1500 J, 1000 J a cell of travel. The fit's rates
+    # move too, so compare with the rule spelled out: the moves home at their price, and 1000 J less that price once.
+    estimate.record(15.0, 6.0, 1500.0)
+    assert estimate.worst_move == pytest.approx(1000.0)
+    cost = estimate.move_energy()
+    price = estimate.move_energy(estimate.slowest_seconds_per_metre)
+    price += max(price - 600.0, 0.0)
+    assert 1.05 * price < 1000.0
+    assert estimate.moves_left(6000.0, moves_home=5, reserve=1.0) == pytest.approx(
+        6000.0 / cost - (5 * (price - cost) + (1000.0 - price)) / cost)
+    estimate.reset()
+    assert estimate.worst_move == 600.0
+
+
+def test_a_spread_of_move_costs_keeps_deviations_over_the_root_of_the_moves_home():
+    estimate = EnduranceEstimate(10.0, ROUND)
+    for joules in (600.0, 620.0):  # normal flight: a spread of 14.1 J, within 5% of a 600 J price
+        estimate.record(10.0, 4.0, joules)
+    assert estimate.move_spread == pytest.approx(np.std([600.0, 620.0], ddof=1))
+    assert estimate.moves_left(6000.0, moves_home=4, reserve=0.0, spread=2.0) == pytest.approx(
+        estimate.moves_left(6000.0, moves_home=4, reserve=0.0))
+    # Gusty moves, each 10 m in 4 s: 600, 620, 500, 700, 600 J. Their sample deviation is 70.7 J; beyond 5% of the
+    # price that is 40.6 J, kept twice over sqrt(4) = 2 moves home. The price is the fit's cost, no slow sector: with
+    # only two design points, (10 m, 4 s) and the hovers' (0 m, 4 s), the fit passes through each point's mean
+    # joules, so a move costs (2 * 600 + 3020) / 7 = 602.86 J.
+    for joules in (500.0, 700.0, 600.0):
+        estimate.record(10.0, 4.0, joules)
+    sd = np.std([600.0, 620.0, 500.0, 700.0, 600.0], ddof=1)
+    assert estimate.move_spread == pytest.approx(sd)
+    cost = estimate.move_energy()
+    assert cost == pytest.approx(4220.0 / 7.0)
+    dear = 700.0 - cost  # the 700 J move, beyond 5% of the price, kept once
+    kept = 2.0 * (sd - 0.05 * cost) * 2.0 + dear
+    assert estimate.moves_left(6000.0, moves_home=4, reserve=0.0, spread=2.0) == pytest.approx(
+        6000.0 / cost - kept / cost)
 
 
 def test_a_costlier_flight_is_fitted_per_metre_and_per_second():
