@@ -7,7 +7,10 @@ From the vehicle's cell to the option's subgoal the route follows a collision-fr
 * the agent's **own low level** where it reaches the subgoal: the agent is rolled forward on a one-env grid core
   that copies the MuJoCo task's cell, battery, step count and coverage (:class:`GridRollout`), for at most the
   option's horizon k (the flight home: its home distance plus k), exactly as it would act on the grid (the learned
-  DDQN's greedy moves, or the BFS descent of ``low_level = "planned"``);
+  DDQN's greedy moves, or the BFS descent of ``low_level = "planned"``). The planned low level's walk is itself a
+  shortest path, so its first k moves are flown whether or not they reach the subgoal, as the grid option walks
+  them (a different shortest path changed what the camera saw and so the high level's next choices: over the
+  planned low level on Mahan, 14–37 pp of coverage were lost that way);
 * a **shortest path** (:func:`~hrgl_bench.maps.graph.shortest_path`) otherwise, cut to the horizon's k moves as the
   grid option would be (the flight home is never cut: it is a commitment).
 
@@ -48,10 +51,11 @@ class GridRollout:
         self.agent = agent
         self.core = GridCore(task.config, 1, seed=0, gmap=task.map)
 
-    def path(self, task, limit: int) -> np.ndarray | None:
+    def path(self, task, limit: int, partial: bool = False) -> np.ndarray | None:
         """Flat cells from the task's cell to its option's subgoal as the agent's low level walks them on the grid
         (hovers and refused moves dropped), or None if it does not get there within ``limit`` moves, its option
-        changes on the way (a forced return) or the grid episode ends first."""
+        changes on the way (a forced return) or the grid episode ends first. With ``partial``, a walk that used up
+        its ``limit`` moves short of the subgoal is returned too (the grid option ends there the same way)."""
         core, agent = self.core, self.agent
         self._copy_state(task)
         live = agent.option_state(task)
@@ -71,7 +75,7 @@ class GridRollout:
                 return np.array(cells, dtype=np.int64)
             if core.done[0]:
                 return None
-        return None
+        return np.array(cells, dtype=np.int64) if partial and len(cells) >= 2 else None
 
     def _copy_state(self, task) -> None:
         core = self.core
@@ -161,7 +165,10 @@ class SubgoalRoutePolicy(_RouteFlyer):
     def _path(self, state, pos: int, subgoal: int, returning: bool) -> np.ndarray | None:
         """The grid path of the next route (see the module docstring); None when the subgoal cannot be reached."""
         home = int(state.masker.home_dist[pos]) if returning else 0
-        learned = self._rollout.path(state, home + self.horizon)
+        # A planned low level's walk is itself a shortest path (BFS descent): its first k moves are the grid
+        # option's, reached or not. A learned one is trusted only where it gets there.
+        partial = self.agent.config.low_level == "planned" and not returning
+        learned = self._rollout.path(state, home + self.horizon, partial=partial)
         if learned is not None and len(learned) >= 2:
             self.sources[LEARNED] += 1
             return learned

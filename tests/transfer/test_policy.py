@@ -52,6 +52,30 @@ def test_subgoal_mode_flies_round_the_buildings_to_a_subgoal_and_lands():
     assert policy.sources[LEARNED] == 2 and policy.sources[SHORTEST] == 0
 
 
+def test_a_planned_low_level_flies_its_own_k_moves_toward_a_far_subgoal_as_on_the_grid():
+    """A subgoal 16 cells off and the default horizon k = 10: the grid option walks 10 moves of its BFS descent
+    and ends short of it; the route flies those same 10 moves (not another shortest path), so after every route the
+    vehicle is in the cell the grid episode was in after as many steps."""
+    config = task_config_for_map("urban", battery_range=(60, 60))
+
+    def planned_agent():
+        agent = build_agent("hrl", method_config("hrl", {"low_level": "planned"}, 0), config, 0)
+        scripted_high_level(agent, [0, 0])
+        return agent
+
+    grid = make_task("grid", config, "discrete", "nominal", 7)
+    trajectory = []
+    play_episodes(planned_agent(), grid, 1, on_step=lambda t, a, s: trajectory.append(int(t.pos[0])))
+    policy = SubgoalRoutePolicy(planned_agent())
+    assert policy.horizon == 10
+    task = make_task("mujoco", config, "subgoal", "nominal", 7)
+    flown = []
+    play_episodes(policy, task, 1, on_step=lambda t, a, s: flown.append((int(t.steps[0]), int(t.pos[0]))))
+    assert flown[1][0] == 10, "the first route ended after the option's 10 moves, short of the subgoal"
+    assert all(trajectory[steps] == pos for steps, pos in flown[:3])
+    assert policy.sources[SHORTEST] == 0
+
+
 def test_subgoal_mode_needs_a_route_task_and_a_hierarchy():
     config = task_config_for_map("urban")
     agent = build_agent("hrl", method_config("hrl", {}, 0), config, 0)
