@@ -10,7 +10,7 @@ From the vehicle's cell to the option's subgoal the route follows a collision-fr
   DDQN's greedy moves, or the BFS descent of ``low_level = "planned"``). The planned low level's walk is itself a
   shortest path, so its first k moves are flown whether or not they reach the subgoal, as the grid option walks
   them (a different shortest path changed what the camera saw and so the high level's next choices: over the
-  planned low level on Mahan, 14–37 pp of coverage were lost that way);
+  planned low level on Mahan, 19–37 pp of coverage were lost that way);
 * a **shortest path** (:func:`~hrgl_bench.maps.graph.shortest_path`) otherwise, cut to the horizon's k moves as the
   grid option would be (the flight home is never cut: it is a commitment).
 
