@@ -15,9 +15,8 @@ vehicle's response time) and then braking at ``brake`` m/s^2:
 with ``n`` the unit vector from the box's nearest point to the vehicle, ``d`` the distance to it and ``radius``
 the airframe's collision radius. Inside the standoff it asks for a speed away from the box of ``push`` times the
 depth. A command that passes a box, on a vehicle that passes it too (both straight lines keep the standoff), is
-left alone however near, so the
-layer leaves grid moves alone, which end half a cell from a wall (a test checks that nominal moves fly the same
-with and without it), and nearly always the legs of a route, which keep ``radius`` plus
+left alone however near, so the layer leaves grid moves alone, which end half a cell from a wall (a test checks
+that nominal moves fly the same with and without it), and nearly always the legs of a route, which keep ``radius`` plus
 :data:`~hrgl_bench.envs.quadrotor.routes.DEFAULT_MARGIN` from every building (it may act for a moment where the
 vehicle swings wide after a rounded corner). The rule is applied to
 each box within reach in turn (a corner between two walls gives two constraints).

@@ -28,10 +28,9 @@ per-cell move cost seen so far, over the square root of the moves home; and once
 beyond that price. Gusts make single moves cost two or three times the average, and the next may come on the way
 home (measured: agents flying their mask's edge under Urban's gusts ran dry after one such move, or after a run
 of them against the wind on the way home). Spread and dear moves within :data:`WORST_MOVE_TOLERANCE` of the price
-are normal flight's and keep nothing. A
-disturbed vehicle that spends more per action than the calibration (wind, more mass, weaker rotors) so turns home
-in time; an undisturbed one keeps the grid's budget exactly (its moves cost within :data:`WORST_MOVE_TOLERANCE` of
-the calibration).
+are normal flight's and keep nothing. A disturbed vehicle that spends more per action than the calibration (wind,
+more mass, weaker rotors) so turns home in time; an undisturbed one keeps the grid's budget exactly (its moves cost
+within :data:`WORST_MOVE_TOLERANCE` of the calibration).
 """
 
 from __future__ import annotations
