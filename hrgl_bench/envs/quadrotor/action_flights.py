@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from hrgl_bench.envs.config import Action
+from hrgl_bench.envs.quadrotor.avoidance import A_HELD
 from hrgl_bench.envs.quadrotor.config import Outcome
 from hrgl_bench.envs.quadrotor.routes import route_length, route_points
 from hrgl_bench.envs.quadrotor.spaces import clamp_target
@@ -36,7 +37,27 @@ class ActionFlights:
         self._steer((x, y, self.quad.altitude))
         if refused or action == Action.HOVER:
             return self._fly(self.hold_ticks, arrive=False), refused
-        return self._fly(self.timeout_ticks, arrive=True), False
+        start = int(self.pos[0])
+        outcome = self._fly(self.timeout_ticks, arrive=True)
+        if outcome is None and self._blocked_in_place(start):
+            return self._hold_blocked(start), True
+        return outcome, False
+
+    def _blocked_in_place(self, start: int) -> bool:
+        """The avoidance layer holds the vehicle off a building, and in its own estimate it has not left the cell
+        ``start`` it set off from: the move cannot be flown from where the vehicle truly is. (With a navigation
+        error a free neighbour on the map can lie behind a building's face; the held flight ends at once, so
+        without this rule the same action would end at once again, frozen in time, up to ``max_steps``.)"""
+        return self.follower.avoid[A_HELD] != 0.0 and self._estimated_cell() == start
+
+    def _hold_blocked(self, start: int) -> Outcome | None:
+        """A blocked move is refused, as the grid refuses a move into an obstacle: the vehicle holds over the
+        centre of the cell it set off from (navigation frame) for the hold period, which costs its time and
+        energy, and the navigation error drifts on meanwhile."""
+        row, col = self.map.cell_of(start)
+        x, y = self.frame.cell_to_xy(row, col)
+        self._steer((x, y, self.quad.altitude))
+        return self._fly(self.hold_ticks, arrive=False)
 
     def _land(self, row: int, col: int) -> Outcome | None:
         x, y = self.frame.cell_to_xy(row, col)
@@ -55,9 +76,10 @@ class ActionFlights:
         self._steer(self._clamp_target(target))
         return self._fly(self.waypoint_ticks, arrive=True)
 
-    def _fly_route(self, route: np.ndarray) -> Outcome | None:
+    def _fly_route(self, route: np.ndarray) -> tuple[Outcome | None, bool]:
         """Fly the leg ends of ``route`` in turn (rows equal to the one before are skipped), turning toward the
-        next one within each row's pass radius and stopping at the last (see :mod:`.routes`).
+        next one within each row's pass radius and stopping at the last (see :mod:`.routes`); returns the
+        outcome and whether the route was refused (blocked before it left its first cell, as a discrete move).
 
         A route counts as one step per cell the vehicle enters (at least one), so ``max_steps`` and the step
         reward count the cells flown as the grid counts moves; a route that reaches ``max_steps`` ends there. The
@@ -71,26 +93,35 @@ class ActionFlights:
         left = max(1, int(math.ceil(quad.timeout_factor * self.calibration.step_period * cells / self.tick)))
         self._route_cells, self._route_cut, self._route_cell = 0, False, self._estimated_cell()
         ground = quad.vehicle.rest_height
+        start = int(self.pos[0])
         try:
-            for k, (x, y, z, radius) in enumerate(points.tolist()):
-                corner = k < len(points) - 1 and radius > 0.0
-                if corner:
-                    self._loop.set_arrival(radius, math.inf)
-                # A leg end on the ground is a touchdown on a pad: flown to the pad itself with precision landing.
-                self._steer(self._clamp_target(np.array([x, y, z])),
-                            on_pad=quad.precision_landing and z <= ground)
-                time_before = float(self.data.time)
-                outcome = self._fly(left, arrive=True)
-                if corner:
-                    self._loop.set_arrival(quad.arrival_tolerance, quad.arrival_speed)
-                left -= int(round((float(self.data.time) - time_before) / self.tick))
-                if outcome is not None or self._route_cut or left <= 0:
-                    return outcome
-            return None
+            outcome = self._fly_legs(points, left, ground)
+            if outcome is None and not self._route_cut and self._blocked_in_place(start):
+                return self._hold_blocked(start), True
+            return outcome, False
         finally:
             extra = max(self._route_cells - 1, 0)
             self.steps[0] += extra
             self._step_reward += self.config.reward.step * extra
+
+    def _fly_legs(self, points: np.ndarray, left: int, ground: float) -> Outcome | None:
+        """The legs of :meth:`_fly_route`, within ``left`` ticks in all."""
+        quad = self.quad
+        for k, (x, y, z, radius) in enumerate(points.tolist()):
+            corner = k < len(points) - 1 and radius > 0.0
+            if corner:
+                self._loop.set_arrival(radius, math.inf)
+            # A leg end on the ground is a touchdown on a pad: flown to the pad itself with precision landing.
+            self._steer(self._clamp_target(np.array([x, y, z])),
+                        on_pad=quad.precision_landing and z <= ground)
+            time_before = float(self.data.time)
+            outcome = self._fly(left, arrive=True)
+            if corner:
+                self._loop.set_arrival(quad.arrival_tolerance, quad.arrival_speed)
+            left -= int(round((float(self.data.time) - time_before) / self.tick))
+            if outcome is not None or self._route_cut or left <= 0:
+                return outcome
+        return None
 
     def _clamp_target(self, target: np.ndarray) -> np.ndarray:
         return clamp_target(target, self.frame, self.map.shape, self.quad.ceiling)

@@ -318,7 +318,7 @@ class QuadrotorCoverageTask(ActionFlights, CoverageTask):
             if self.mode is ActionMode.WAYPOINT:
                 outcome = self._fly_waypoint(action)
             elif self.mode is ActionMode.ROUTE:
-                outcome = self._fly_route(action)
+                outcome, refused = self._fly_route(action)
             else:
                 outcome, refused = self._fly_discrete(action)
         if outcome is None:

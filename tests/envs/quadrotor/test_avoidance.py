@@ -175,3 +175,44 @@ def test_a_route_that_touches_down_lands_on_the_pad_too():
     task.step(land)
     assert task.metrics_of(0)["termination"] == "landed"
     np.testing.assert_allclose(task.follower.position[:2], pad, atol=0.25)
+
+
+def _behind_a_face(mode: str) -> QuadrotorCoverageTask:
+    """Urban, flown to the free cell (15, 3) whose west neighbour is a building, with a navigation error of one
+    cell north: the estimate is (14, 3), whose west neighbour is free on the map, while that move truly ends at
+    the building's face."""
+    task = _task(mode=mode)
+    assert task.cell_of(0) == (17, 5)
+    if mode == "discrete":
+        for action in (Action.NORTH, Action.NORTH, Action.WEST, Action.WEST):
+            task.step(np.array([int(action)]))
+    else:
+        task.step(_route(task, [(15, 5), (15, 3)]))
+    assert task.cell_of(0) == (15, 3) and task.map.obstacle[15, 2] and not task.map.obstacle[14, 2]
+    assert int(task.safety_activations[0]) == 0
+    task.position_error[:] = (0.0, task.map.cell_size, 0.0)  # north is +y
+    task._sense_position()
+    assert task.cell_of(0) == (14, 3)
+    return task
+
+
+def _route(task: QuadrotorCoverageTask, cells: list[tuple[int, int]]) -> np.ndarray:
+    """A route action stopping at each cell's centre at the flight altitude (the last one repeated)."""
+    ends = [(*task.frame.cell_to_xy(*cell), task.quad.altitude, 0.0) for cell in cells]
+    ends += [ends[-1]] * (ROUTE_POINTS - len(ends))
+    return np.array(ends)[None]
+
+
+@pytest.mark.parametrize("mode", ["discrete", "route"])
+def test_a_move_blocked_where_the_vehicle_truly_is_is_refused_and_holds(mode):
+    task = _behind_a_face(mode)
+    action = np.array([int(Action.WEST)]) if mode == "discrete" else _route(task, [(14, 2)])
+    steps_before = int(task.steps[0])
+    result = task.step(action)
+    metrics = task.metrics_of(0)
+    assert metrics["termination"] == ""
+    # Refused as the grid refuses a move into an obstacle: counted, one step, and the cell it set off from.
+    assert bool(result.refused[0]) and int(task.safety_activations[0]) == 1
+    assert int(task.steps[0]) == steps_before + 1 and task.cell_of(0) == (14, 3)
+    # ... after holding for the hold period (held flights used to end at once: 0.03 s, frozen in time).
+    assert metrics["action_time"] >= 0.95 * task.hold_ticks * task.tick
