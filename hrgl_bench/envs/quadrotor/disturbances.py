@@ -259,8 +259,9 @@ class _NoiseHook:
         std = params.std_cells * float(task.map.cell_size)
         self._drift = _OrnsteinUhlenbeck2D(std, params.correlation_time, task.tick, _NormalStream(rng))
         self._blend = 1.0 - math.exp(-task.tick / params.smoothing_time)
-        # Written in place: the task reads this very array.
-        self._error = task.position_error
+        # Written in place: the task reads these very arrays.
+        self._error, self._rate = task.position_error, task.position_error_rate
+        self._inv_tick = 1.0 / task.tick
         task.reset_hooks.append(self.reset)
         task.tick_hooks.append(self.tick)
 
@@ -271,8 +272,10 @@ class _NoiseHook:
     def tick(self, task: QuadrotorCoverageTask) -> None:
         x, y = self._drift.advance()
         b, error = self._blend, self._error
-        error[0] += b * (x - error[0])
-        error[1] += b * (y - error[1])
+        step_x, step_y = b * (x - error[0]), b * (y - error[1])
+        error[0] += step_x
+        error[1] += step_y
+        self._rate[0], self._rate[1] = step_x * self._inv_tick, step_y * self._inv_tick
 
 
 def apply_disturbances(task: QuadrotorCoverageTask, disturbances: Iterable[Disturbance], seed: int) -> None:

@@ -23,7 +23,9 @@ checked in this order:
 4. view: the cell under the vehicle or the footprint size (rings, from the height) changed;
 5. battery: empty;
 6. arrival: within the arrival tolerance of the target and slower than the arrival speed, or slower than it while
-   the obstacle-avoidance layer holds the vehicle off a building short of the target (only if asked).
+   the obstacle-avoidance layer holds the vehicle off a building short of the target (only if asked). Both are
+   judged in the navigation frame (the distance is the same in both; the speed adds the error's drift rate,
+   ``F_DRIFT_*``, which the task keeps at 0 without position noise).
 
 The loop returns after the first tick that raises any of these events, with the events as bit flags
 (``EV_*``), or when the tick budget is spent; the env handles the events in Python (they are rare: a view
@@ -50,8 +52,9 @@ EV_DIVERGED, EV_CONTACT, EV_VIEW, EV_BATTERY, EV_ARRIVED = 1, 2, 4, 8, 16
  L_HALF_ROWS, L_RINGS_SCALE, L_MAX_RINGS, L_ARRIVAL_TOL2, L_ARRIVAL_SPEED2, L_NEAR_GROUND, L_TICK_S) = range(16)
 LIMITS_SIZE = 16
 # Running state, read and written by the loop; the env seeds it before a flight and reads it after events.
-F_BATTERY, F_USED, F_APPROACH, F_CONTACT_APPROACH, F_ROW, F_COL, F_RINGS, F_ODOMETER = range(8)
-STATE_SIZE = 8
+# F_DRIFT_X, F_DRIFT_Y: the navigation error's rate (m/s), which the arrival test adds to the vehicle's velocity.
+F_BATTERY, F_USED, F_APPROACH, F_CONTACT_APPROACH, F_ROW, F_COL, F_RINGS, F_ODOMETER, F_DRIFT_X, F_DRIFT_Y = range(10)
+STATE_SIZE = 10
 
 
 @dataclass(frozen=True)
@@ -108,7 +111,10 @@ def fly_ticks(handles: np.ndarray, substeps: int, max_ticks: int, arrive: bool, 
             events |= EV_BATTERY
         if arrive:
             dx, dy, dz = x - control[S_TX], y - control[S_TY], z - control[S_TZ]
-            slow = vx * vx + vy * vy + vz * vz <= lim[L_ARRIVAL_SPEED2]
+            # Judged in the navigation frame, as an autopilot sees it: the estimate's velocity is the vehicle's plus
+            # the error's drift (a vehicle holding on a drifting estimate is at rest there).
+            nx, ny = vx + state[F_DRIFT_X], vy + state[F_DRIFT_Y]
+            slow = nx * nx + ny * ny + vz * vz <= lim[L_ARRIVAL_SPEED2]
             # Held off a building by the avoidance layer, short of the target: as near as the move can get.
             if slow and (dx * dx + dy * dy + dz * dz <= lim[L_ARRIVAL_TOL2] or avoid[A_HELD] != 0.0):
                 events |= EV_ARRIVED

@@ -20,8 +20,9 @@ cells passed on a disturbed or timed-out flight; ``waypoint`` flights over any p
 
 Hooks
 -----
-Disturbances plug in without touching the flight loop's code, through ``tick_hooks``, ``reset_hooks`` and
-``position_error``: :mod:`hrgl_bench.envs.quadrotor.disturbances` documents them.
+Disturbances plug in without touching the flight loop's code, through ``tick_hooks``, ``reset_hooks``,
+``position_error`` and its rate ``position_error_rate``: :mod:`hrgl_bench.envs.quadrotor.disturbances` documents
+them.
 
 Speed
 -----
@@ -102,6 +103,8 @@ class QuadrotorCoverageTask(ActionFlights, CoverageTask):
         self.tick_hooks: list[TaskHook] = []
         self.reset_hooks: list[TaskHook] = []
         self.position_error = np.zeros(3)
+        # Its rate, m/s (written by the hook that moves the error; the arrival test reads it).
+        self.position_error_rate = np.zeros(3)
         self._nav_target = (0.0, 0.0, 0.0)
         self._nav_relative = True
         self._route_cells = 0
@@ -197,6 +200,7 @@ class QuadrotorCoverageTask(ActionFlights, CoverageTask):
         self.outcome, self.divergence = Outcome.RUNNING, ""
         self.energy_used = self.last_action_time = 0.0
         self._loop.state[flight.F_ODOMETER] = 0.0
+        self.position_error_rate[:] = 0.0
         self.endurance.reset()
         self._place_vehicle(*self.map.cell_of(int(self.pos[0])))
         for hook in self.reset_hooks:
@@ -360,6 +364,7 @@ class QuadrotorCoverageTask(ActionFlights, CoverageTask):
                 for hook in hooks:
                     hook(self)
                 self._send_target()
+                state[flight.F_DRIFT_X], state[flight.F_DRIFT_Y] = self.position_error_rate[:2].tolist()
             ticks, events = loop.run(1 if hooks else left, arrive)
             left -= ticks
             if hooks:

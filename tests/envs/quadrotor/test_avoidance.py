@@ -216,3 +216,28 @@ def test_a_move_blocked_where_the_vehicle_truly_is_is_refused_and_holds(mode):
     assert int(task.steps[0]) == steps_before + 1 and task.cell_of(0) == (14, 3)
     # ... after holding for the hold period (held flights used to end at once: 0.03 s, frozen in time).
     assert metrics["action_time"] >= 0.95 * task.hold_ticks * task.tick
+
+
+def _drifting(task: QuadrotorCoverageTask, speed: float, report_rate: bool) -> None:
+    """A tick hook that moves the navigation error east at ``speed`` m/s, writing its rate only if asked."""
+    def drift(t: QuadrotorCoverageTask) -> None:
+        t.position_error[0] += speed * t.tick
+        t.position_error_rate[0] = speed if report_rate else 0.0
+    task.tick_hooks.append(drift)
+
+
+@pytest.mark.parametrize("report_rate", [True, False])
+def test_arrival_is_judged_in_the_navigation_frame_under_a_drifting_estimate(report_rate):
+    """A vehicle that holds on a drifting estimate is at rest in the navigation frame: it has arrived. Judged by
+    its true speed it never has (it trails the drifting target faster than the arrival speed) until the timeout."""
+    task = _task()
+    # Above the arrival speed (0.25 m/s), and slow enough that the follower trails it within the arrival tolerance
+    # (its lag is about 0.8 s of the drift: 0.25 m here; 0.33 m at 0.4 m/s, which no speed rule would let arrive).
+    _drifting(task, 0.3, report_rate)
+    task.step(np.array([int(Action.NORTH)]))
+    action_time = task.metrics_of(0)["action_time"]
+    period = task.calibration.step_period
+    if report_rate:
+        assert action_time < 1.25 * period
+    else:
+        assert action_time >= 0.99 * task.timeout_ticks * task.tick
