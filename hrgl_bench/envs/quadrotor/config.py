@@ -93,8 +93,8 @@ class QuadrotorConfig:
             times its excess over the nominal move (see :meth:`~hrgl_bench.envs.quadrotor.energy.EnduranceEstimate.
             moves_left`): 1 counts the disturbance seen so far twice on the way home.
         return_spread: the flight home also keeps this many standard deviations of the measured per-cell move
-            cost (beyond normal flight's spread), over the square root of the moves home: gusts make single moves
-            two or three times dearer, and a flight at its mask's edge must survive a run of them.
+            cost (beyond normal flight's spread) per move home: gusts and a drifting navigation error make runs of
+            moves dearer together, and a flight at its mask's edge must survive such a run.
         vehicle, controller, energy: the airframe, its flight controller and the power model.
         avoidance: the follower's range-sensed obstacle avoidance (:mod:`~hrgl_bench.envs.quadrotor.avoidance`).
         precision_landing: the landing descent flies to the pad's own position (a downward camera's fix on its
@@ -119,7 +119,7 @@ class QuadrotorConfig:
     divergence_rate: float = 100.0
     render_size: tuple[int, int] = (480, 640)
     return_reserve: float = 1.0
-    return_spread: float = 2.0
+    return_spread: float = 1.0
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
     energy: EnergyParams = field(default_factory=EnergyParams)

@@ -24,7 +24,8 @@ The budget the return rule keeps (:meth:`~hrgl_bench.envs.quadrotor.task.Quadrot
 by :class:`EnduranceEstimate`: the energy per metre and per second fitted to the flight so far, and its seconds per
 metre, give what one more grid move costs, and the flight home keeps a reserve of ``return_reserve`` times the
 excess of that cost over the nominal move, once more per move home; ``return_spread`` standard deviations of the
-per-cell move cost seen so far, over the square root of the moves home; and once the costliest move seen so far
+per-cell move cost seen so far, per move home (consecutive moves' costs are correlated: a gust or a drifting
+navigation error lasts several moves, so their deviations add up); and once the costliest move seen so far
 beyond that price. Gusts make single moves cost two or three times the average, and the next may come on the way
 home (measured: agents flying their mask's edge under Urban's gusts ran dry after one such move, or after a run
 of them against the wind on the way home). Spread and dear moves within :data:`WORST_MOVE_TOLERANCE` of the price
@@ -249,7 +250,8 @@ class EnduranceEstimate:
         landing cell and the landing) will need beyond that: each move home is priced at the slowest sector's pace,
         plus ``reserve`` times its excess over the nominal move (the disturbance seen so far may be worse on the way
         home); ``spread`` times the per-cell cost's standard deviation beyond :data:`WORST_MOVE_TOLERANCE` of the
-        price, times the square root of ``moves_home`` (a run of dear moves); and, once, what the costliest move seen
+        price, times ``moves_home`` (a run of dear moves: the costs of consecutive moves are correlated, so the
+        deviations add up, they do not average out); and, once, what the costliest move seen
         so far cost beyond that price, if more than that tolerance (one such move may come on the way home).
         Undisturbed flight has no excess, no slow sector, no spread and no dear move, so it keeps the grid's
         budget."""
@@ -258,5 +260,8 @@ class EnduranceEstimate:
         price = home + reserve * max(home - self.prior.move_energy, 0.0)
         tolerance = WORST_MOVE_TOLERANCE * price
         dear = self._worst_move - price if self._worst_move > price + tolerance else 0.0
-        runs = spread * max(self.move_spread - tolerance, 0.0) * math.sqrt(max(moves_home, 0.0))
+        # Times the moves home, not their square root: the disturbances are slow processes (gusts, a navigation
+        # error that drifts for a minute), so the costs of the moves home rise and fall together, not as
+        # independent draws; the sum of n such moves deviates up to n times one move's deviation.
+        runs = spread * max(self.move_spread - tolerance, 0.0) * max(moves_home, 0.0)
         return joules_left / cost - (moves_home * (price - cost) + runs + dear) / cost

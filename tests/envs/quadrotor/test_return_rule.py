@@ -87,7 +87,7 @@ def test_one_dear_move_is_kept_once_and_normal_spread_not_at_all():
     assert estimate.worst_move == 600.0
 
 
-def test_a_spread_of_move_costs_keeps_deviations_over_the_root_of_the_moves_home():
+def test_a_spread_of_move_costs_keeps_deviations_for_each_move_home():
     estimate = EnduranceEstimate(10.0, ROUND)
     for joules in (600.0, 620.0):  # normal flight: a spread of 14.1 J, within 5% of a 600 J price
         estimate.record(10.0, 4.0, joules)
@@ -95,7 +95,8 @@ def test_a_spread_of_move_costs_keeps_deviations_over_the_root_of_the_moves_home
     assert estimate.moves_left(6000.0, moves_home=4, reserve=0.0, spread=2.0) == pytest.approx(
         estimate.moves_left(6000.0, moves_home=4, reserve=0.0))
     # Gusty moves, each 10 m in 4 s: 600, 620, 500, 700, 600 J. Their sample deviation is 70.7 J; beyond 5% of the
-    # price that is 40.6 J, kept twice over sqrt(4) = 2 moves home. The price is the fit's cost, no slow sector: with
+    # price that is 40.6 J, kept twice for each of the 4 moves home (correlated moves: the deviations add, where
+    # independent ones would keep only sqrt(4) = 2 times as much). The price is the fit's cost, no slow sector: with
     # only two design points, (10 m, 4 s) and the hovers' (0 m, 4 s), the fit passes through each point's mean
     # joules, so a move costs (2 * 600 + 3020) / 7 = 602.86 J.
     for joules in (500.0, 700.0, 600.0):
@@ -105,7 +106,7 @@ def test_a_spread_of_move_costs_keeps_deviations_over_the_root_of_the_moves_home
     cost = estimate.move_energy()
     assert cost == pytest.approx(4220.0 / 7.0)
     dear = 700.0 - cost  # the 700 J move, beyond 5% of the price, kept once
-    kept = 2.0 * (sd - 0.05 * cost) * 2.0 + dear
+    kept = 2.0 * (sd - 0.05 * cost) * 4.0 + dear
     assert estimate.moves_left(6000.0, moves_home=4, reserve=0.0, spread=2.0) == pytest.approx(
         6000.0 / cost - kept / cost)
 
