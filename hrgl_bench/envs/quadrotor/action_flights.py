@@ -61,6 +61,10 @@ class ActionFlights:
 
     def _land(self, row: int, col: int) -> Outcome | None:
         x, y = self.frame.cell_to_xy(row, col)
+        if self.quad.precision_landing:
+            outcome = self._centre_over_pad(x, y, self.timeout_ticks)
+            if outcome is not None:
+                return outcome
         self._landing = True
         self._steer((x, y, self.quad.vehicle.rest_height - self.quad.landing_depth),
                     on_pad=self.quad.precision_landing)
@@ -68,6 +72,17 @@ class ActionFlights:
         # A descent that has not touched down by the timeout leaves the vehicle low; the next action climbs.
         self._landing = False
         return outcome
+
+    def _centre_over_pad(self, x: float, y: float, max_ticks: int) -> Outcome | None:
+        """Before a precision landing's descent, fly over the pad at (x, y) at the flight altitude, as the
+        downward camera's fix on its marker shows it, if the navigation estimate is off by more than the arrival
+        tolerance (without an error the vehicle is over the pad already, and nothing is flown). A descent begun
+        a few metres off the pad flies the metres while it sinks and touches down moving sideways: a hard
+        landing (measured under ``noise``: 4.9 m/s across at 1.7 m up, a 6 m error)."""
+        if math.hypot(*self.position_error[:2].tolist()) <= self.quad.arrival_tolerance:
+            return None
+        self._steer((x, y, self.quad.altitude), on_pad=True)
+        return self._fly(max_ticks, arrive=True)
 
     def _fly_waypoint(self, offset: np.ndarray) -> Outcome | None:
         quad, cs = self.quad, self.map.cell_size
@@ -109,13 +124,17 @@ class ActionFlights:
         quad = self.quad
         for k, (x, y, z, radius) in enumerate(points.tolist()):
             corner = k < len(points) - 1 and radius > 0.0
+            # A leg end on the ground is a touchdown on a pad: flown to the pad itself with precision landing.
+            on_pad = quad.precision_landing and z <= ground
+            time_before = float(self.data.time)
+            outcome = self._centre_over_pad(x, y, left) if on_pad else None
+            if outcome is not None:
+                return outcome
             if corner:
                 self._loop.set_arrival(radius, math.inf)
-            # A leg end on the ground is a touchdown on a pad: flown to the pad itself with precision landing.
-            self._steer(self._clamp_target(np.array([x, y, z])),
-                        on_pad=quad.precision_landing and z <= ground)
-            time_before = float(self.data.time)
-            outcome = self._fly(left, arrive=True)
+            self._steer(self._clamp_target(np.array([x, y, z])), on_pad=on_pad)
+            outcome = self._fly(max(left - int(round((float(self.data.time) - time_before) / self.tick)), 1),
+                                arrive=True)
             if corner:
                 self._loop.set_arrival(quad.arrival_tolerance, quad.arrival_speed)
             left -= int(round((float(self.data.time) - time_before) / self.tick))

@@ -364,7 +364,9 @@ class QuadrotorCoverageTask(ActionFlights, CoverageTask):
                 for hook in hooks:
                     hook(self)
                 self._send_target()
-                state[flight.F_DRIFT_X], state[flight.F_DRIFT_Y] = self.position_error_rate[:2].tolist()
+                # A target the vehicle sees directly (a pad) does not drift with the estimate.
+                drift = self.position_error_rate[:2].tolist() if self._nav_relative else (0.0, 0.0)
+                state[flight.F_DRIFT_X], state[flight.F_DRIFT_Y] = drift
             ticks, events = loop.run(1 if hooks else left, arrive)
             left -= ticks
             if hooks:

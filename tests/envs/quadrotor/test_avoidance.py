@@ -241,3 +241,22 @@ def test_arrival_is_judged_in_the_navigation_frame_under_a_drifting_estimate(rep
         assert action_time < 1.25 * period
     else:
         assert action_time >= 0.99 * task.timeout_ticks * task.tick
+
+
+@pytest.mark.parametrize("mode", ["discrete", "route"])
+def test_precision_landing_centres_over_the_pad_before_it_descends(mode):
+    """9.5 m of navigation error east: the vehicle hovers 9.5 m west of the pad it believes it is over. The descent
+    starts only over the pad, so it touches down slowly on it (a descent begun off the pad crossed the metres while
+    it sank and landed hard in both modes; from 4.5 or 6 m it still landed)."""
+    task = _task(mode=mode)
+    task.position_error[:] = (9.5, 0.0, 0.0)
+    pad = task.frame.cell_to_xy(16, 5)
+    north = np.array([int(Action.NORTH)]) if mode == "discrete" else _route(task, [(16, 5)])
+    task.step(north)
+    assert task.cell_of(0) == (16, 5)
+    assert task.follower.position[0] == pytest.approx(pad[0] - 9.5, abs=0.3)
+    land = (np.array([int(Action.LAND)]) if mode == "discrete"
+            else np.tile(np.array([*pad, 0.0, 0.0]), (ROUTE_POINTS, 1))[None])
+    task.step(land)
+    assert task.metrics_of(0)["termination"] == "landed"
+    np.testing.assert_allclose(task.follower.position[:2], pad, atol=0.25)
