@@ -262,6 +262,7 @@ class _NoiseHook:
         # Written in place: the task reads these very arrays.
         self._error, self._rate = task.position_error, task.position_error_rate
         self._inv_tick = 1.0 / task.tick
+        task.navigation_sd = std
         task.reset_hooks.append(self.reset)
         task.tick_hooks.append(self.tick)
 

@@ -65,6 +65,10 @@ from hrgl_bench.envs.task import CoverageTask, StepResult
 from hrgl_bench.maps.gridmap import GridMap
 
 VEHICLE_STATE_SIZE = 13
+
+LANDING_HOP_SDS = 3.0
+"""The centring hop before a precision landing that the return rule keeps, in standard deviations of the
+navigation error per axis: the horizontal error exceeds 3 of them in 1.1% of fixes (a Rayleigh tail, exp(-4.5))."""
 NEAR_GROUND = 1.0
 """Height above the resting height (m) below which the flight loop tracks the touchdown speed."""
 
@@ -103,8 +107,11 @@ class QuadrotorCoverageTask(ActionFlights, CoverageTask):
         self.tick_hooks: list[TaskHook] = []
         self.reset_hooks: list[TaskHook] = []
         self.position_error = np.zeros(3)
-        # Its rate, m/s (written by the hook that moves the error; the arrival test reads it).
+        # Its rate, m/s (written by the hook that moves the error; the arrival test reads it), and the stated
+        # accuracy of the estimate, m (one standard deviation per axis, as a receiver reports it; the return rule
+        # reads it).
         self.position_error_rate = np.zeros(3)
+        self.navigation_sd = 0.0
         self._nav_target = (0.0, 0.0, 0.0)
         self._nav_relative = True
         self._route_cells = 0
@@ -250,13 +257,23 @@ class QuadrotorCoverageTask(ActionFlights, CoverageTask):
         only shorten the grid's budget: a vehicle that spends more per move than the nominal one (wind, a
         heavier airframe, weaker rotors) turns home sooner, and one that flies cheaper moves (routes) flies the
         grid's episode and lands with energy to spare. The action masks, the planners and the hierarchy's subgoal
-        and return decisions all read it.
+        and return decisions all read it. With precision landing, the moves home also hold the hop that centres
+        the vehicle over the pad before it descends: three times the navigation's stated accuracy
+        (``navigation_sd``, the receiver's reported standard deviation; 0 without position noise), in cells.
         """
-        home = float(self.masker.home_dist[int(self.pos[0])]) + 1.0
+        # The hop is flown on top of the moves the masks count: kept whole, at a move home's price.
+        hop = self._landing_hop()
+        home = float(self.masker.home_dist[int(self.pos[0])]) + 1.0 + hop
         moves = self.endurance.moves_left(float(self.battery[0]) * self.unit_energy, home, self.quad.return_reserve,
-                                          self.quad.return_spread)
+                                          self.quad.return_spread) - hop
         grid = np.minimum(self.start_battery - self.steps, self.max_steps - self.steps)
         return np.minimum(np.floor(np.array([max(moves, 0.0)])), grid)
+
+    def _landing_hop(self) -> float:
+        """Cells of the centring hop a precision landing may fly (see :meth:`budget`)."""
+        if not self.quad.precision_landing:
+            return 0.0
+        return LANDING_HOP_SDS * self.navigation_sd / float(self.map.cell_size)
 
     @property
     def distance_flown(self) -> float:
