@@ -144,29 +144,29 @@ def test_the_budget_is_the_grids_in_undisturbed_flight_and_shrinks_with_the_ener
     assert heavy.action_masks().shape == (1, 6)
 
 
-def test_position_noise_keeps_the_precision_landings_centring_hop_in_the_budget():
+@pytest.mark.parametrize("precise", [True, False])
+def test_position_noise_keeps_the_precision_landings_centring_hop_in_the_budget(precise):
     """The hop, 3 sd over the cell (2 m sd, 10 m cells: 0.6 cells), is kept whole at a move home's price, on top of
     the moves the masks count; without precision landing there is no hop to keep."""
     from hrgl_bench.envs.quadrotor.disturbances import PositionNoise
-    for precise in (True, False):
-        task = QuadrotorCoverageTask(task_config_for_map("urban", battery_range=(30, 30)),
-                                     QuadrotorConfig(precision_landing=precise), seed=0)
-        apply_disturbances(task, [PositionNoise(0.2)], seed=0)
-        task.reset()
-        assert task.navigation_sd == pytest.approx(2.0)
-        for action in (Action.NORTH, Action.NORTH, Action.WEST):
-            task.step(np.array([int(action)]))
-        home = float(task.masker.home_dist[int(task.pos[0])]) + 1.0
-        estimate, quad = task.endurance, task.quad
+    task = QuadrotorCoverageTask(task_config_for_map("urban", battery_range=(30, 30)),
+                                 QuadrotorConfig(precision_landing=precise), seed=0)
+    apply_disturbances(task, [PositionNoise(0.2)], seed=0)
+    task.reset()
+    assert task.navigation_sd == pytest.approx(2.0)
+    for action in (Action.NORTH, Action.NORTH, Action.WEST):
+        task.step(np.array([int(action)]))
+    home = float(task.masker.home_dist[int(task.pos[0])]) + 1.0
+    estimate, quad = task.endurance, task.quad
 
-        def moves_left(joules: float, moves_home: float) -> float:
-            return estimate.moves_left(joules, moves_home, quad.return_reserve, quad.return_spread)
+    def moves_left(joules: float, moves_home: float) -> float:
+        return estimate.moves_left(joules, moves_home, quad.return_reserve, quad.return_spread)
 
-        # Energy for 20.5 moves with the hop kept (moves_left is linear in the joules): 21 or more without it.
-        joules = (20.5 + 0.6 - moves_left(0.0, home + 0.6)) * estimate.move_energy()
-        assert np.floor(moves_left(joules, home)) == 21
-        task.battery[0] = joules / task.unit_energy
-        assert task.budget()[0] == (20 if precise else 21)
+    # Energy for 20.5 moves with the hop kept (moves_left is linear in the joules): 21 or more without it.
+    joules = (20.5 + 0.6 - moves_left(0.0, home + 0.6)) * estimate.move_energy()
+    assert np.floor(moves_left(joules, home)) == 21
+    task.battery[0] = joules / task.unit_energy
+    assert task.budget()[0] == (20 if precise else 21)
 
 
 # An L-shaped corridor of 10 m cells between 20 m buildings, targets along it (rows 0-3, cols 0-4).
