@@ -78,7 +78,7 @@ class ActionFlights:
         downward camera's fix on its marker shows it, if the navigation estimate is off by more than the arrival
         tolerance (without an error the vehicle is over the pad already, and nothing is flown). A descent begun
         a few metres off the pad flies the metres while it sinks and touches down moving sideways: a hard
-        landing (measured under ``noise``: 4.9 m/s across at 1.7 m up, a 6 m error)."""
+        landing (measured under ``noise``: begun about 10 m off the pad, still 4.9 m/s across at 1.7 m up)."""
         if math.hypot(*self.position_error[:2].tolist()) <= self.quad.arrival_tolerance:
             return None
         self._steer((x, y, self.quad.altitude), on_pad=True)
