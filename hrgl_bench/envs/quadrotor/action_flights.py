@@ -133,14 +133,17 @@ class ActionFlights:
             if corner:
                 self._loop.set_arrival(radius, math.inf)
             self._steer(self._clamp_target(np.array([x, y, z])), on_pad=on_pad)
-            outcome = self._fly(max(left - int(round((float(self.data.time) - time_before) / self.tick)), 1),
-                                arrive=True)
+            outcome = self._fly(max(left - self._ticks_since(time_before), 1), arrive=True)
             if corner:
                 self._loop.set_arrival(quad.arrival_tolerance, quad.arrival_speed)
-            left -= int(round((float(self.data.time) - time_before) / self.tick))
+            left -= self._ticks_since(time_before)
             if outcome is not None or self._route_cut or left <= 0:
                 return outcome
         return None
+
+    def _ticks_since(self, time_before: float) -> int:
+        """Control ticks flown since the simulation time ``time_before``."""
+        return int(round((float(self.data.time) - time_before) / self.tick))
 
     def _clamp_target(self, target: np.ndarray) -> np.ndarray:
         return clamp_target(target, self.frame, self.map.shape, self.quad.ceiling)
